@@ -1,0 +1,1 @@
+"""ROS-free core of InterScene: humanoid, scenes, simulator, rendering and bag I/O."""

@@ -1,0 +1,16 @@
+# Health of the simulator, published at 2 Hz and on every change of state.
+
+string STATE_RUNNING = "running"    # PD targets arriving in time
+string STATE_HOLDING = "holding"    # no valid target within the timeout: holding the last valid pose
+string STATE_PAUSED = "paused"
+
+std_msgs/Header header              # stamp = simulation time
+string state                        # one of the STATE_* constants
+string mode                         # "realtime" or "lockstep"
+float64 sim_time                    # s
+uint64 step                         # control steps since the last reset
+float64 seconds_since_target        # simulation seconds since the last valid PD target
+uint64 targets_accepted
+uint64 targets_rejected
+string last_rejection               # reason of the most recent rejected PD target; empty if none
+string message                      # human-readable summary of the state

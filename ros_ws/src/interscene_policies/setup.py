@@ -1,0 +1,25 @@
+from setuptools import find_packages, setup
+
+PACKAGE = 'interscene_policies'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='InterScene maintainers',
+    maintainer_email='maintainers@interscene.dev',
+    description='Policy nodes: character state in, PD targets out',
+    license='Apache-2.0',
+    extras_require={'test': ['pytest']},
+    entry_points={
+        'console_scripts': [
+            'policy = interscene_policies.policy_node:main',
+        ],
+    },
+)
