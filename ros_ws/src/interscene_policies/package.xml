@@ -10,6 +10,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>interscene_msgs</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>interscene_sim</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <export>

@@ -1,0 +1,74 @@
+"""Small pieces every InterScene node shares: typed config ↔ ROS parameters, QoS profiles, the Jazzy main idiom.
+
+Config precedence for a field: an explicit command-line option > a ROS parameter (`--ros-args -p`,
+`--params-file`) > the dataclass default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from typing import Callable, Sequence, TypeVar
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.utilities import remove_ros_args
+
+from interscene_core.config import explicit_fields, parse_config, validate_choices
+
+T = TypeVar("T")
+
+LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+STATE_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+
+
+def config_from_cli(cls: type[T], argv: Sequence[str], prog: str) -> tuple[T, set[str]]:
+    """Parse the non-ROS part of argv into `cls`; returns the config and the explicitly given field names."""
+    user_args = remove_ros_args(list(argv))[1:]
+    return parse_config(cls, user_args, prog=prog), explicit_fields(cls, user_args)
+
+
+def apply_ros_parameters(node: Node, config: T, explicit: set[str]) -> T:
+    """Declare every config field as a ROS parameter and merge overrides; raises ValueError on bad choices."""
+    values = {}
+    for field in dataclasses.fields(config):
+        cli_value = getattr(config, field.name)
+        descriptor = ParameterDescriptor(description=field.metadata.get("help", ""))
+        declared = node.declare_parameter(field.name, cli_value, descriptor).value
+        values[field.name] = cli_value if field.name in explicit else type(cli_value)(declared)
+    merged = dataclasses.replace(config, **values)
+    validate_choices(merged)
+    return merged
+
+
+def run_node(make_node: Callable[[], Node], argv: Sequence[str] | None = None) -> int:
+    """Jazzy main idiom: init → spin (single-threaded) → clean shutdown on Ctrl-C / SIGTERM.
+
+    `make_node` may raise ValueError for bad configuration: it is printed to stderr and the exit code is 2.
+    """
+    rclpy.init(args=list(sys.argv if argv is None else argv))
+    node = None
+    executor = SingleThreadedExecutor()
+    try:
+        node = make_node()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    finally:
+        executor.shutdown()
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,257 @@
+"""`ros2 run interscene_sim sim`: the MuJoCo simulator node. The simulator owns time.
+
+Loads a scene, steps physics at 120 Hz (4 substeps per 30 Hz control step), applies the latest valid PD
+targets, and publishes per control step: CharacterState, /joint_states, /tf, /clock; latched: the scene
+description and scene markers; SimStatus at 2 Hz and on every change.
+
+Modes: `realtime` (a wall-clock timer steps the physics at 30 Hz) and `lockstep` (one control step per
+PD target that answers the latest published state, as fast as the graph goes; if none arrives within
+`target_timeout` of wall time, the simulator steps anyway holding the last valid targets).
+Safety: targets are clamped to joint ranges; NaN / wrong-size / stale targets are rejected with a reason;
+with no valid target for `target_timeout` s of simulation time it holds the last valid pose under damped
+PD and reports `holding` on the status topic.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+
+import numpy as np
+from interscene_msgs.msg import CharacterState as CharacterStateMsg
+from interscene_msgs.msg import PDTargets, SceneDescription, SimStatus
+from interscene_msgs.srv import ResetSim, StepSim
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool
+from tf2_msgs.msg import TFMessage
+from visualization_msgs.msg import MarkerArray
+
+from interscene_core import graph_names as names
+from interscene_core.config import option
+from interscene_core.humanoid import BODY_NAMES, humanoid_fingerprint
+from interscene_core.scene import SceneError, compile_scene, load_scene, scene_path
+from interscene_core.simulator import Simulator
+
+from .conversions import body_tf_msg, joint_state_msg, sim_time_msg, state_to_msg
+from .ros_common import LATCHED_QOS, STATE_QOS, apply_ros_parameters, config_from_cli, run_node
+from .scene_messages import scene_description_msg, scene_markers_msg
+
+MAX_CATCH_UP_STEPS = 3
+
+
+@dataclasses.dataclass(frozen=True)
+class SimConfig:
+    """MuJoCo simulator node of InterScene."""
+
+    scene: str = option("living_room", "bundled scene name or path to a scene YAML file")
+    mode: str = option("realtime", "realtime: 30 Hz wall clock; lockstep: one step per PD target",
+                       choices=("realtime", "lockstep"))
+    target_timeout: float = option(0.1, "s without a valid PD target before holding the last valid pose")
+    start_paused: bool = option(False, "start paused (advance with the step service)")
+    status_rate: float = option(2.0, "Hz of the periodic SimStatus")
+
+
+def resolve_scene_file(scene: str) -> str:
+    """A bundled scene name or a file path → file path; raises SceneError for neither."""
+    if scene.endswith((".yaml", ".yml")) or "/" in scene:
+        return scene
+    return str(scene_path(scene))
+
+
+class SimNode(Node):
+    def __init__(self, config: SimConfig, explicit: set[str] = frozenset()):
+        super().__init__("interscene_sim")
+        self.config = apply_ros_parameters(self, config, explicit)
+        scene_file = resolve_scene_file(self.config.scene)
+        self.compiled = compile_scene(load_scene(scene_file))
+        self.sim = Simulator(self.compiled.model)
+        self.fingerprint = humanoid_fingerprint()
+        self.parent_index = _body_parent_index(self.compiled.model)
+        self.control_dt = 1.0 / self.sim.physics.control_hz
+        self.lockstep = self.config.mode == "lockstep"
+        self.paused = self.config.start_paused
+        self.last_target_sim_time = 0.0
+        self.last_target_wall = time.monotonic()
+        self.accepted = 0
+        self.rejected = 0
+        self.last_rejection = ""
+        self.received_any = False
+        self.status_state = ""
+
+        self.pub_state = self.create_publisher(CharacterStateMsg, names.CHARACTER_STATE, STATE_QOS)
+        self.pub_joints = self.create_publisher(JointState, names.JOINT_STATES, STATE_QOS)
+        self.pub_tf = self.create_publisher(TFMessage, names.TF, STATE_QOS)
+        self.pub_clock = self.create_publisher(Clock, names.CLOCK, STATE_QOS)
+        self.pub_status = self.create_publisher(SimStatus, names.SIM_STATUS, STATE_QOS)
+        self.pub_scene = self.create_publisher(SceneDescription, names.SCENE, LATCHED_QOS)
+        self.pub_markers = self.create_publisher(MarkerArray, names.SCENE_MARKERS, LATCHED_QOS)
+        self.create_subscription(PDTargets, names.PD_TARGETS, self.on_targets, STATE_QOS)
+        self.create_service(ResetSim, names.SIM_RESET, self.on_reset)
+        self.create_service(SetBool, names.SIM_PAUSE, self.on_pause)
+        self.create_service(StepSim, names.SIM_STEP, self.on_step)
+
+        scene_msg = scene_description_msg(self.compiled)
+        scene_msg.source_file = scene_file
+        self.pub_scene.publish(scene_msg)
+        self.pub_markers.publish(scene_markers_msg(self.compiled))
+        self.create_timer(1.0 / self.config.status_rate, self.publish_status)
+        if self.lockstep:
+            self.create_timer(self.config.target_timeout, self.on_lockstep_watchdog)
+        else:
+            self.wall_start = time.monotonic()
+            self.sim_time_at_start = self.sim.time
+            self.create_timer(self.control_dt, self.on_realtime_tick)
+        self.publish_state()
+        self.get_logger().info(
+            f"scene '{self.compiled.scene.name}' ({scene_file}), mode {self.config.mode}, "
+            f"{'paused' if self.paused else 'running'}")
+
+    # --- stepping -------------------------------------------------------------------------------
+    def advance(self, steps: int = 1) -> None:
+        for _ in range(steps):
+            self.sim.step_control()
+            reason = self.sim.reset_if_diverged()
+            if reason:
+                self.get_logger().error(f"simulation diverged ({reason}); reset to the scene start")
+            self.publish_state()
+        self.update_status()
+
+    def on_realtime_tick(self) -> None:
+        if self.paused:
+            return
+        behind = (time.monotonic() - self.wall_start) - (self.sim.time - self.sim_time_at_start)
+        steps = int(np.clip(np.floor(behind / self.control_dt), 1, MAX_CATCH_UP_STEPS))
+        if behind > MAX_CATCH_UP_STEPS * self.control_dt:  # too far behind: give up catching up
+            self.wall_start = time.monotonic() - (self.sim.time - self.sim_time_at_start)
+        self.advance(steps)
+
+    def on_lockstep_watchdog(self) -> None:
+        if not self.paused and time.monotonic() - self.last_target_wall > self.config.target_timeout:
+            self.last_target_wall = time.monotonic()
+            self.advance(1)
+
+    # --- inputs ---------------------------------------------------------------------------------
+    def on_targets(self, msg: PDTargets) -> None:
+        if self.lockstep and msg.state_step != self.sim.step_count:
+            self.reject(f"stale targets for step {msg.state_step} (current step {self.sim.step_count})")
+            return
+        ok, reason = self.sim.set_pd_targets(np.asarray(msg.positions, dtype=np.float64))
+        if not ok:
+            self.reject(f"from '{msg.source}': {reason}")
+            return
+        self.accepted += 1
+        self.received_any = True
+        self.last_target_sim_time = self.sim.time
+        self.last_target_wall = time.monotonic()
+        if self.lockstep and not self.paused:
+            self.advance(1)
+        else:
+            self.update_status()
+
+    def reject(self, reason: str) -> None:
+        self.rejected += 1
+        new_reason = reason != self.last_rejection
+        self.last_rejection = reason
+        self.get_logger().warning(f"PD targets rejected: {reason}", throttle_duration_sec=1.0)
+        self.update_status(force=new_reason)
+
+    def on_reset(self, request: ResetSim.Request, response: ResetSim.Response) -> ResetSim.Response:
+        try:
+            if request.to_scene_start:
+                self.sim.reset(reason="reset service: scene start")
+            else:
+                qvel = np.asarray(request.qvel) if len(request.qvel) else None
+                self.sim.reset(np.asarray(request.qpos), qvel, reason="reset service: given state")
+        except ValueError as error:
+            response.success, response.message = False, f"reset refused: {error}"
+            return response
+        if not self.lockstep:
+            self.wall_start, self.sim_time_at_start = time.monotonic(), self.sim.time
+        self.last_target_sim_time = self.sim.time
+        self.publish_state()
+        self.update_status(force=True)
+        response.success, response.message = True, "reset done"
+        return response
+
+    def on_pause(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        self.paused = bool(request.data)
+        if not self.paused and not self.lockstep:
+            self.wall_start, self.sim_time_at_start = time.monotonic(), self.sim.time
+        self.update_status(force=True)
+        response.success, response.message = True, "paused" if self.paused else "running"
+        return response
+
+    def on_step(self, request: StepSim.Request, response: StepSim.Response) -> StepSim.Response:
+        if not self.paused:
+            response.success, response.message = False, "step needs a paused simulation (use the pause service)"
+        elif request.steps < 1:
+            response.success, response.message = False, "steps must be >= 1"
+        else:
+            self.advance(int(request.steps))
+            response.success, response.message = True, f"stepped {request.steps}"
+        response.sim_time, response.step = self.sim.time, self.sim.step_count
+        return response
+
+    # --- outputs --------------------------------------------------------------------------------
+    def publish_state(self) -> None:
+        state = self.sim.state()
+        self.pub_clock.publish(Clock(clock=sim_time_msg(state.time)))
+        self.pub_state.publish(state_to_msg(state, self.fingerprint))
+        efforts = self.sim.data.actuator_force[self.sim.index.actuator_ids]
+        self.pub_joints.publish(joint_state_msg(state, efforts))
+        self.pub_tf.publish(body_tf_msg(state, self.parent_index))
+
+    def current_state_and_message(self) -> tuple[str, str]:
+        if self.paused:
+            return SimStatus.STATE_PAUSED, "paused"
+        since = self.sim.time - self.last_target_sim_time
+        if not self.received_any:
+            return SimStatus.STATE_HOLDING, "holding the start pose: no PD target received yet"
+        if since > self.config.target_timeout:
+            return SimStatus.STATE_HOLDING, f"holding the last valid pose: no valid PD target for {since:.2f} s"
+        return SimStatus.STATE_RUNNING, "running"
+
+    def update_status(self, force: bool = False) -> None:
+        state, _ = self.current_state_and_message()
+        if force or state != self.status_state:
+            self.publish_status()
+
+    def publish_status(self) -> None:
+        state, message = self.current_state_and_message()
+        if state == SimStatus.STATE_HOLDING and self.status_state == SimStatus.STATE_RUNNING:
+            self.get_logger().warning(message)
+        self.status_state = state
+        msg = SimStatus(state=state, mode=self.config.mode, sim_time=self.sim.time,
+                        step=self.sim.step_count, message=message,
+                        seconds_since_target=self.sim.time - self.last_target_sim_time,
+                        targets_accepted=self.accepted, targets_rejected=self.rejected,
+                        last_rejection=self.last_rejection)
+        msg.header.stamp = sim_time_msg(self.sim.time)
+        self.pub_status.publish(msg)
+
+
+def _body_parent_index(model) -> np.ndarray:
+    """BODY_NAMES index of each body's parent body; -1 for the pelvis (its parent is the world)."""
+    ids = [model.body(name).id for name in BODY_NAMES]
+    position = {body_id: i for i, body_id in enumerate(ids)}
+    return np.array([position.get(int(model.body_parentid[b]), -1) for b in ids])
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv if argv is None else argv)
+    config, explicit = config_from_cli(SimConfig, argv, prog="ros2 run interscene_sim sim")
+
+    def make() -> SimNode:
+        try:
+            return SimNode(config, explicit)
+        except (SceneError, FileNotFoundError, KeyError) as error:
+            raise ValueError(f"cannot load scene '{config.scene}': {error}") from error
+
+    return run_node(make, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
