@@ -11,6 +11,7 @@
   <exec_depend>interscene_msgs</exec_depend>
   <exec_depend>interscene_sim</exec_depend>
   <exec_depend>interscene_policies</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <export>

@@ -35,8 +35,8 @@ class PolicyConfig:
 
 
 class PolicyNode(LifecycleNode):
-    def __init__(self, config: PolicyConfig, explicit: set[str] = frozenset()):
-        super().__init__(config.node_name or f"interscene_policy_{config.skill}")
+    def __init__(self, config: PolicyConfig, explicit: set[str] = frozenset(), context=None):
+        super().__init__(config.node_name or f"interscene_policy_{config.skill}", context=context)
         self.config = apply_ros_parameters(self, config, explicit)
         self.controller = None
         self.active = False

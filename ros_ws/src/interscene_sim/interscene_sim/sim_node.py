@@ -62,8 +62,8 @@ def resolve_scene_file(scene: str) -> str:
 
 
 class SimNode(Node):
-    def __init__(self, config: SimConfig, explicit: set[str] = frozenset()):
-        super().__init__("interscene_sim")
+    def __init__(self, config: SimConfig, explicit: set[str] = frozenset(), context=None):
+        super().__init__("interscene_sim", context=context)
         self.config = apply_ros_parameters(self, config, explicit)
         scene_file = resolve_scene_file(self.config.scene)
         self.compiled = compile_scene(load_scene(scene_file))

@@ -1,0 +1,123 @@
+"""The simulator node in-process: lockstep stepping, target validation, hold-on-timeout, services."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from graph_harness import InProcessGraph, call_service, rclpy, wait_until  # noqa: F401 (skips without ROS)
+
+from interscene_msgs.msg import CharacterState, PDTargets, SimStatus, SceneDescription  # noqa: E402
+from interscene_msgs.srv import ResetSim, StepSim  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from std_srvs.srv import SetBool  # noqa: E402
+
+from interscene_core import graph_names as names  # noqa: E402
+from interscene_core.humanoid import DOF_RANGE_HIGH, NUM_DOF  # noqa: E402
+from interscene_sim.ros_common import LATCHED_QOS, STATE_QOS  # noqa: E402
+from interscene_sim.sim_node import SimConfig, SimNode  # noqa: E402
+
+
+class Probe(Node):
+    def __init__(self, context):
+        super().__init__("probe", context=context)
+        self.states: list[CharacterState] = []
+        self.statuses: list[SimStatus] = []
+        self.scenes: list[SceneDescription] = []
+        self.create_subscription(CharacterState, names.CHARACTER_STATE, self.states.append, STATE_QOS)
+        self.create_subscription(SimStatus, names.SIM_STATUS, self.statuses.append, STATE_QOS)
+        self.create_subscription(SceneDescription, names.SCENE, self.scenes.append, LATCHED_QOS)
+        self.targets = self.create_publisher(PDTargets, names.PD_TARGETS, STATE_QOS)
+        self.reset = self.create_client(ResetSim, names.SIM_RESET)
+        self.pause = self.create_client(SetBool, names.SIM_PAUSE)
+        self.step = self.create_client(StepSim, names.SIM_STEP)
+
+    def send(self, positions, step):
+        self.targets.publish(PDTargets(state_step=step, source="test", positions=list(positions)))
+
+
+@pytest.fixture
+def graph():
+    graph = InProcessGraph()
+    yield graph
+    graph.close()
+
+
+def make_sim(graph, **overrides):
+    config = SimConfig(**overrides)
+    sim = graph.add(SimNode(config, set(overrides), context=graph.context))
+    probe = graph.add(Probe(graph.context))
+    assert wait_until(lambda: probe.targets.get_subscription_count() > 0 and probe.scenes, 5.0)
+    return sim, probe
+
+
+def test_lockstep_steps_once_per_answering_target(graph):
+    sim, probe = make_sim(graph, mode="lockstep", target_timeout=5.0)
+    assert sim.sim.step_count == 0
+    for expected_step in range(1, 6):
+        probe.send(np.zeros(NUM_DOF), sim.sim.step_count)
+        assert wait_until(lambda: sim.sim.step_count == expected_step, 3.0)
+    assert wait_until(lambda: probe.states and probe.states[-1].step == 5, 3.0)
+    assert math.isclose(probe.states[-1].header.stamp.nanosec * 1e-9, 5 / 30, abs_tol=1e-6)
+
+
+def test_lockstep_rejects_stale_nan_and_wrong_size_targets(graph):
+    sim, probe = make_sim(graph, mode="lockstep", target_timeout=5.0)
+    probe.send(np.zeros(NUM_DOF), 7)  # answers a state that was never published
+    assert wait_until(lambda: sim.rejected == 1, 3.0)
+    assert "stale" in sim.last_rejection
+    bad = np.zeros(NUM_DOF)
+    bad[3] = np.nan
+    probe.send(bad, 0)
+    assert wait_until(lambda: sim.rejected == 2, 3.0)
+    assert "finite" in sim.last_rejection or "nan" in sim.last_rejection.lower()
+    probe.send(np.zeros(NUM_DOF - 1), 0)
+    assert wait_until(lambda: sim.rejected == 3, 3.0)
+    assert str(NUM_DOF) in sim.last_rejection
+    assert sim.sim.step_count == 0 and sim.accepted == 0
+    assert wait_until(lambda: any(s.last_rejection == sim.last_rejection for s in probe.statuses), 3.0)
+
+
+def test_targets_are_clamped_to_joint_ranges(graph):
+    sim, probe = make_sim(graph, mode="lockstep", target_timeout=5.0)
+    probe.send(np.full(NUM_DOF, 100.0), 0)
+    assert wait_until(lambda: sim.accepted == 1, 3.0)
+    np.testing.assert_allclose(sim.sim.pd_targets, DOF_RANGE_HIGH)
+
+
+def test_realtime_holds_and_reports_when_targets_stop(graph):
+    sim, probe = make_sim(graph, mode="realtime", target_timeout=0.1)
+    assert wait_until(lambda: sim.sim.step_count >= 3, 3.0)
+    probe.send(np.zeros(NUM_DOF), 0)
+    assert wait_until(lambda: any(s.state == SimStatus.STATE_RUNNING for s in probe.statuses), 3.0)
+    assert wait_until(lambda: probe.statuses[-1].state == SimStatus.STATE_HOLDING, 3.0)
+    assert "no valid PD target" in probe.statuses[-1].message
+
+
+def test_pause_step_and_reset_services(graph):
+    sim, probe = make_sim(graph, mode="realtime")
+    assert call_service(probe, probe.pause, SetBool.Request(data=True)).success
+    paused_at = sim.sim.step_count
+    response = call_service(probe, probe.step, StepSim.Request(steps=4))
+    assert response.success and response.step == paused_at + 4
+    assert not call_service(probe, probe.step, StepSim.Request(steps=0)).success
+    start = sim.compiled.start_qpos.copy()
+    given = start.copy()
+    given[0] += 0.5
+    assert call_service(probe, probe.reset, ResetSim.Request(to_scene_start=False, qpos=given.tolist())).success
+    assert sim.sim.step_count == 0 and math.isclose(sim.sim.state().root_pos[0], given[0])
+    refused = call_service(probe, probe.reset, ResetSim.Request(to_scene_start=False, qpos=[0.0] * 3))
+    assert not refused.success and "qpos" in refused.message
+    assert call_service(probe, probe.reset, ResetSim.Request(to_scene_start=True)).success
+    np.testing.assert_allclose(sim.sim.state().root_pos, start[:3])
+
+
+def test_scene_description_is_latched_for_late_subscribers(graph):
+    sim, probe = make_sim(graph, mode="lockstep", target_timeout=5.0)
+    late = graph.add(Probe(graph.context))
+    assert wait_until(lambda: late.scenes, 3.0)
+    scene = late.scenes[0]
+    assert scene.name == sim.compiled.scene.name
+    assert {o.name for o in scene.objects} == set(sim.compiled.objects)
