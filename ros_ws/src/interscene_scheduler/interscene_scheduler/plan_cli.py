@@ -22,7 +22,7 @@ from pathlib import Path
 import rclpy
 
 from interscene_core.config import option, parse_config
-from interscene_core.scene import SceneError, load_scene, parse_plan_step
+from interscene_core.scene import SceneError, check_plan, load_scene, parse_plan_step
 from interscene_sim.sim_node import resolve_scene_file
 
 from .episode_monitor import EpisodeMonitor
@@ -52,11 +52,13 @@ def resolve_plan(config: PlanConfig):
     if any(c.isspace() for c in config.plan.strip()):
         texts = [t.strip() for t in config.plan.split(";") if t.strip()]
         try:
-            return scene_file, scene, "inline", [parse_plan_step(t) for t in texts]
-        except ValueError as error:
-            raise SceneError(f"--plan '{config.plan}': {error}") from error
+            steps = [parse_plan_step(t) for t in texts]
+            check_plan(scene, steps)
+        except ValueError as error:  # PlanError is a ValueError
+            raise SceneError("command line", "--plan", str(error)) from error
+        return scene_file, scene, "inline", steps
     known = ", ".join(scene.plans) or "none"
-    raise SceneError(f"--plan: scene '{scene.name}' has no plan '{config.plan}' (plans: {known})")
+    raise SceneError("command line", "--plan", f"scene '{scene.name}' has no plan '{config.plan}' (plans: {known})")
 
 
 def make_episode_dir(out_root: str) -> Path:
