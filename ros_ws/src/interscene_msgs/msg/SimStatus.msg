@@ -13,4 +13,7 @@ float64 seconds_since_target        # simulation seconds since the last valid PD
 uint64 targets_accepted
 uint64 targets_rejected
 string last_rejection               # reason of the most recent rejected PD target; empty if none
+uint32 state_subscribers            # subscriptions matched to the CharacterState publisher
+uint32 stream_subscribers           # fewest subscriptions matched to any of /joint_states, /tf, /clock
+uint32 target_publishers            # publishers matched to the PD target subscription
 string message                      # human-readable summary of the state

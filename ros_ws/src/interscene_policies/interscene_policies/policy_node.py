@@ -21,7 +21,7 @@ from interscene_core.config import option
 from interscene_core.controllers import available_skills, make_controller
 from interscene_core.humanoid import humanoid_fingerprint
 from interscene_sim.conversions import msg_to_state
-from interscene_sim.ros_common import STATE_QOS, apply_ros_parameters, config_from_cli, run_node
+from interscene_sim.ros_common import CHARACTER_STATE_QOS, STATE_QOS, apply_ros_parameters, config_from_cli, run_node
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,7 +43,7 @@ class PolicyNode(LifecycleNode):
         self.fingerprint = humanoid_fingerprint()
         self.refused_fingerprint = ""
         self.publisher = None
-        self.create_subscription(CharacterStateMsg, names.CHARACTER_STATE, self.on_state, STATE_QOS)
+        self.create_subscription(CharacterStateMsg, names.CHARACTER_STATE, self.on_state, CHARACTER_STATE_QOS)
         if self.config.autostart:
             self.trigger_configure()
             self.trigger_activate()

@@ -11,6 +11,7 @@ from interscene_msgs.msg import CharacterState as CharacterStateMsg
 from interscene_msgs.msg import SimStatus
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from std_srvs.srv import SetBool
 
 from interscene_core import graph_names as names
 from interscene_core.state import CharacterState
@@ -26,6 +27,7 @@ class EpisodeMonitor(Node):
         self.sim_status: SimStatus | None = None
         self.create_subscription(CharacterStateMsg, names.CHARACTER_STATE, self._on_state, STATE_QOS)
         self.create_subscription(SimStatus, names.SIM_STATUS, self._on_status, STATE_QOS)
+        self.pause_client = self.create_client(SetBool, names.SIM_PAUSE)
         self.executor_ = SingleThreadedExecutor(context=context)
         self.executor_.add_node(self)
 
@@ -44,6 +46,23 @@ class EpisodeMonitor(Node):
                 return True
             self.executor_.spin_once(timeout_sec=0.05)
         return bool(predicate())
+
+    def graph_matched(self, state_subscribers: int, target_publishers: int) -> bool:
+        """Whether the simulator reports at least these matched endpoints (DDS matching, not just
+        discovery): subscriptions on its character state (and on every other per-step stream) and
+        publishers of PD targets."""
+        status = self.sim_status
+        return (status is not None and status.state_subscribers >= state_subscribers
+                and status.stream_subscribers >= 1 and status.target_publishers >= target_publishers)
+
+    def set_paused(self, paused: bool, timeout_s: float = 10.0) -> str:
+        """Pause or resume the simulator; "" on success, else the reason."""
+        if not self.pause_client.wait_for_service(timeout_sec=timeout_s):
+            return f"the pause service {names.SIM_PAUSE} is not available"
+        future = self.pause_client.call_async(SetBool.Request(data=paused))
+        if not self.spin_until(future.done, timeout_s):
+            return "the pause service did not answer"
+        return "" if future.result().success else future.result().message
 
     def close(self) -> None:
         self.executor_.shutdown()

@@ -79,13 +79,31 @@ def make_episode_dir(out_root: str) -> Path:
 def start_graph(config: PlanConfig, scene_file: str, episode: Path) -> ProcessGroup:
     logs = episode / "logs"
     group = ProcessGroup()
-    group.start(ManagedProcess("record", ros2_run("interscene_sim", "record", str(episode / "bag")),
+    group.start(ManagedProcess("record", ros2_run("interscene_sim", "record", "--output", str(episode / "bag")),
                                logs / "record.log"))
     group.start(ManagedProcess("policy_stand", ros2_run("interscene_policies", "policy", "--skill", "stand",
                                                         "--autostart"), logs / "policy_stand.log"))
     group.start(ManagedProcess("sim", ros2_run("interscene_sim", "sim", "--scene", scene_file,
-                                               "--mode", config.mode), logs / "sim.log"))
+                                               "--mode", config.mode, "--start-paused"), logs / "sim.log"))
     return group
+
+
+def bring_up(monitor: EpisodeMonitor, group: ProcessGroup) -> str:
+    """Wait until the simulator has matched the policy, the recorder and this monitor on its state topic
+    (and the recorder on the other streams) and the policy's PD targets, then unpause it."""
+    def ready() -> bool:
+        return monitor.graph_matched(state_subscribers=3, target_publishers=1)
+
+    if not monitor.spin_until(lambda: ready() or group.dead(), STARTUP_TIMEOUT_S):
+        return f"the graph did not come up within {STARTUP_TIMEOUT_S:.0f} s"
+    if group.dead():
+        return f"node(s) exited during start-up: {', '.join(p.name for p in group.dead())}"
+    problem = monitor.set_paused(False)
+    if problem:
+        return problem
+    if not monitor.spin_until(lambda: monitor.states_received > 0, STARTUP_TIMEOUT_S):
+        return "no character state after resuming the simulator"
+    return ""
 
 
 def render(episode: Path, scene_file: str, size: str) -> list[Path]:
@@ -120,11 +138,11 @@ def run(config: PlanConfig) -> int:
     monitor = EpisodeMonitor()
     results: list[StepResult] = []
     try:
-        if not monitor.spin_until(lambda: monitor.states_received > 0 or group.dead(), STARTUP_TIMEOUT_S) \
-                or group.dead():
-            dead = ", ".join(p.name for p in group.dead()) or "none"
-            print(f"error: the graph did not come up within {STARTUP_TIMEOUT_S:.0f} s (exited: {dead})",
-                  file=sys.stderr)
+        # The simulator starts paused; it runs once the policy, the recorder and this monitor listen,
+        # so the bag holds the episode from its first step.
+        problem = bring_up(monitor, group)
+        if problem:
+            print(f"error: {problem}", file=sys.stderr)
             for process in group.dead():
                 print(f"--- {process.name} log:\n{process.log_tail()}", file=sys.stderr)
             return 3

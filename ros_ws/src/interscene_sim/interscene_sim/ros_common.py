@@ -25,6 +25,11 @@ LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=R
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 STATE_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
+# The character state keeps its latest sample for late joiners: a (re)started policy node answers the
+# current state at once, which is what restarts a lockstep loop. Depth 1: never replays old steps.
+CHARACTER_STATE_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                                 reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def config_from_cli(cls: type[T], argv: Sequence[str], prog: str) -> tuple[T, set[str]]:

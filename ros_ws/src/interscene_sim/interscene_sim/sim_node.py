@@ -36,7 +36,7 @@ from interscene_core.scene import SceneError, compile_scene, load_scene, scene_p
 from interscene_core.simulator import Simulator
 
 from .conversions import body_tf_msg, joint_state_msg, sim_time_msg, state_to_msg
-from .ros_common import LATCHED_QOS, STATE_QOS, apply_ros_parameters, config_from_cli, run_node
+from .ros_common import CHARACTER_STATE_QOS, LATCHED_QOS, STATE_QOS, apply_ros_parameters, config_from_cli, run_node
 from .scene_messages import scene_description_msg, scene_markers_msg
 
 MAX_CATCH_UP_STEPS = 3
@@ -81,14 +81,14 @@ class SimNode(Node):
         self.received_any = False
         self.status_state = ""
 
-        self.pub_state = self.create_publisher(CharacterStateMsg, names.CHARACTER_STATE, STATE_QOS)
+        self.pub_state = self.create_publisher(CharacterStateMsg, names.CHARACTER_STATE, CHARACTER_STATE_QOS)
         self.pub_joints = self.create_publisher(JointState, names.JOINT_STATES, STATE_QOS)
         self.pub_tf = self.create_publisher(TFMessage, names.TF, STATE_QOS)
         self.pub_clock = self.create_publisher(Clock, names.CLOCK, STATE_QOS)
         self.pub_status = self.create_publisher(SimStatus, names.SIM_STATUS, STATE_QOS)
         self.pub_scene = self.create_publisher(SceneDescription, names.SCENE, LATCHED_QOS)
         self.pub_markers = self.create_publisher(MarkerArray, names.SCENE_MARKERS, LATCHED_QOS)
-        self.create_subscription(PDTargets, names.PD_TARGETS, self.on_targets, STATE_QOS)
+        self.sub_targets = self.create_subscription(PDTargets, names.PD_TARGETS, self.on_targets, STATE_QOS)
         self.create_service(ResetSim, names.SIM_RESET, self.on_reset)
         self.create_service(SetBool, names.SIM_PAUSE, self.on_pause)
         self.create_service(StepSim, names.SIM_STEP, self.on_step)
@@ -228,7 +228,11 @@ class SimNode(Node):
                         step=self.sim.step_count, message=message,
                         seconds_since_target=self.sim.time - self.last_target_sim_time,
                         targets_accepted=self.accepted, targets_rejected=self.rejected,
-                        last_rejection=self.last_rejection)
+                        last_rejection=self.last_rejection,
+                        state_subscribers=self.pub_state.get_subscription_count(),
+                        stream_subscribers=min(p.get_subscription_count()
+                                               for p in (self.pub_joints, self.pub_tf, self.pub_clock)),
+                        target_publishers=self.sub_targets.get_publisher_count())
         msg.header.stamp = sim_time_msg(self.sim.time)
         self.pub_status.publish(msg)
 

@@ -1,0 +1,101 @@
+"""Multi-process: the simulator node in real time with the stand policy and the recorder, read back from the bag;
+and the `plan` command end to end (bag, video, summary, exit code)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from graph_harness import InProcessGraph, wait_until  # noqa: F401 (skips without ROS)
+
+from interscene_msgs.msg import CharacterState  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+
+from interscene_core import graph_names as names  # noqa: E402
+from interscene_core.bagio import read_character_states, topic_message_counts  # noqa: E402
+from interscene_sim.ros_common import STATE_QOS  # noqa: E402
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+class RateProbe(Node):
+    def __init__(self, context):
+        super().__init__("rate_probe", context=context)
+        self.arrivals: list[float] = []
+        self.heights: list[float] = []
+        self.create_subscription(CharacterState, names.CHARACTER_STATE, self.on_state, STATE_QOS)
+
+    def on_state(self, msg: CharacterState) -> None:
+        self.arrivals.append(time.monotonic())
+        self.heights.append(float(msg.root_pos[2]))
+
+
+def test_realtime_state_rate_and_recorded_bag(spawn, tmp_path):
+    bag = tmp_path / "bag"
+    recorder = spawn("record", ["ros2", "run", "interscene_sim", "record", "--output", str(bag)])
+    spawn("policy", ["ros2", "run", "interscene_policies", "policy", "--skill", "stand", "--autostart"])
+    spawn("sim", ["ros2", "run", "interscene_sim", "sim", "--scene", "living_room", "--mode", "realtime"])
+    graph = InProcessGraph()
+    try:
+        probe = graph.add(RateProbe(graph.context))
+        assert wait_until(lambda: len(probe.arrivals) > 5, 30.0), "no character state within 30 s"
+        time.sleep(1.0)  # past start-up transients of discovery
+        start = len(probe.arrivals)
+        time.sleep(5.0)
+        window = probe.arrivals[start:]
+    finally:
+        graph.close()
+    rate = (len(window) - 1) / (window[-1] - window[0])
+    assert rate >= 29.0, f"state rate {rate:.2f} Hz over 5 s"
+    assert max(probe.heights) - min(probe.heights) < 0.05, "standing root height moved more than 5 cm"
+    assert recorder.stop() == 0, recorder.output()
+
+    counts = topic_message_counts(bag)
+    for topic in (names.CHARACTER_STATE, names.JOINT_STATES, names.TF, names.CLOCK, names.PD_TARGETS,
+                  names.SIM_STATUS, names.SCENE, names.SCENE_MARKERS):
+        assert counts.get(topic, 0) > 0, f"{topic} missing from the bag: {counts}"
+    assert counts[names.SCENE] == 1 and counts[names.SCENE_MARKERS] == 1
+    track = read_character_states(bag)
+    assert len(track) == counts[names.CHARACTER_STATE] >= 150
+    assert np.all(np.diff(track.time) > 0), "simulation stamps must increase"
+
+
+def test_plan_command_runs_a_short_plan_end_to_end(child_env, tmp_path):
+    result = subprocess.run(
+        ["ros2", "run", "interscene_scheduler", "plan", "--scene", "living_room", "--plan", "wait 2; wait 1",
+         "--out-root", str(tmp_path), "--video-size", "320x240"],
+        env=child_env, capture_output=True, text=True, timeout=240)
+    assert result.returncode == 0, result.stdout + result.stderr
+    episode = (tmp_path / "latest").resolve()
+    summary = json.loads((episode / "summary.json").read_text())
+    assert summary["succeeded"] and [s["success"] for s in summary["steps"]] == [True, True]
+    assert all(code == 0 for code in summary["process_exit_codes"].values()), summary["process_exit_codes"]
+    assert "bag:" in result.stdout and str(episode / "bag") in result.stdout
+    videos = list(episode.glob("*.mp4"))
+    assert videos and list(episode.glob("*.png")), list(episode.iterdir())
+    assert topic_message_counts(episode / "bag")[names.CHARACTER_STATE] >= 90  # 3 s at 30 Hz
+
+
+def test_plan_command_fails_with_a_reason_for_a_skill_without_controller(child_env, tmp_path):
+    result = subprocess.run(
+        ["ros2", "run", "interscene_scheduler", "plan", "--plan", "wait 1; sit chair_1; getup chair_1",
+         "--out-root", str(tmp_path), "--no-video"],
+        env=child_env, capture_output=True, text=True, timeout=240)
+    assert result.returncode == 1, result.stdout + result.stderr
+    summary = json.loads(((tmp_path / "latest").resolve() / "summary.json").read_text())
+    outcome = [(s["action"], s["success"], s["not_run"]) for s in summary["steps"]]
+    assert outcome == [("wait", True, False), ("sit", False, False), ("getup", False, True)]
+    assert "no controller for 'sit'" in summary["steps"][1]["reason"]
+
+
+def test_plan_command_rejects_an_unknown_object_before_starting_anything(child_env, tmp_path):
+    result = subprocess.run(["ros2", "run", "interscene_scheduler", "plan", "--plan", "sit no_such_chair",
+                             "--out-root", str(tmp_path)], env=child_env, capture_output=True, text=True,
+                            timeout=60)
+    assert result.returncode == 2
+    assert "no_such_chair" in result.stderr and "--plan" in result.stderr
+    assert not (tmp_path / "latest").exists()
