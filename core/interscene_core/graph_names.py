@@ -13,6 +13,7 @@ SCENE = f"{NAMESPACE}/scene"                       # interscene_msgs/SceneDescri
 SCENE_MARKERS = f"{NAMESPACE}/scene_markers"       # visualization_msgs/MarkerArray, latched
 SCHEDULER_STATUS = f"{NAMESPACE}/scheduler_status" # interscene_msgs/SchedulerStatus
 INSTRUCTION = f"{NAMESPACE}/instruction"           # interscene_msgs/Instruction
+PLANNED_PATH = f"{NAMESPACE}/planned_path"         # nav_msgs/Path, latched: the last planned path
 JOINT_STATES = "/joint_states"                     # sensor_msgs/JointState, 30 Hz
 TF = "/tf"                                         # tf2_msgs/TFMessage, 30 Hz
 CLOCK = "/clock"                                   # rosgraph_msgs/Clock, every control step
@@ -26,4 +27,4 @@ EXECUTE_INSTRUCTION = f"{NAMESPACE}/execute"       # interscene_msgs/action/Exec
 WORLD_FRAME = "world"
 
 # Topics that are published once and latched (transient local durability); recorders must match it.
-LATCHED_TOPICS = (SCENE, SCENE_MARKERS)
+LATCHED_TOPICS = (SCENE, SCENE_MARKERS, PLANNED_PATH)

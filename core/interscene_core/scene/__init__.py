@@ -7,7 +7,7 @@ about +z, 0 = facing +x. Quaternions are MuJoCo's (w, x, y, z).
 from .compiler import CompiledScene, compile_scene, look_at_quat, start_qpos_for, yaw_quat
 from .format import (ACTIONS, CHARACTER_RADIUS, PlanError, PlanStep, Pose2D, Room, Scene,
                      SceneError, SceneObject, Walls, bundled_scene_names, check_plan, load_scene,
-                     parse_plan_step, parse_scene, scene_path)
+                     parse_plan_step, parse_scene, resolve_scene_file, scene_path)
 from .furniture import (APPROACH_DISTANCE, CATEGORIES, CATEGORY_AFFORDANCES, SIT_TARGET_HEIGHT,
                         AssetResolver, BoxPart, DimensionSpec, FurnitureGeometry, ObjectInfo,
                         place_furniture, register_asset_resolver, resolve_asset)
@@ -18,5 +18,5 @@ __all__ = [
     "FurnitureGeometry", "ObjectInfo", "PlanError", "PlanStep", "Pose2D", "Room", "Scene",
     "SceneError", "SceneObject", "Walls", "bundled_scene_names", "check_plan", "compile_scene",
     "load_scene", "look_at_quat", "parse_plan_step", "parse_scene", "place_furniture",
-    "register_asset_resolver", "resolve_asset", "scene_path", "start_qpos_for", "yaw_quat",
+    "register_asset_resolver", "resolve_asset", "resolve_scene_file", "scene_path", "start_qpos_for", "yaw_quat",
 ]

@@ -372,6 +372,16 @@ def bundled_scene_names() -> list[str]:
     return sorted(p.stem for p in _bundled_dir().glob("*.yaml"))
 
 
+def resolve_scene_file(scene: str) -> str:
+    """A bundled scene name ("living_room") or a path to a YAML file → the file path.
+
+    Anything ending in .yaml / .yml or containing a "/" is taken as a path; otherwise KeyError for an
+    unknown bundled name (listing the known ones)."""
+    if scene.endswith((".yaml", ".yml")) or "/" in scene:
+        return scene
+    return str(scene_path(scene))
+
+
 def scene_path(name: str) -> pathlib.Path:
     """Path of the bundled scene ``name``; KeyError listing the known names otherwise."""
     path = _bundled_dir() / f"{name}.yaml"

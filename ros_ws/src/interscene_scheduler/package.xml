@@ -12,6 +12,9 @@
   <exec_depend>interscene_sim</exec_depend>
   <exec_depend>interscene_policies</exec_depend>
   <exec_depend>std_srvs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <export>

@@ -20,6 +20,7 @@ setup(
     entry_points={
         'console_scripts': [
             'plan = interscene_scheduler.plan_cli:main',
+            'planner = interscene_scheduler.planner_node:main',
         ],
     },
 )

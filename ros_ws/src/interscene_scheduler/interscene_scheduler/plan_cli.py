@@ -22,8 +22,7 @@ from pathlib import Path
 import rclpy
 
 from interscene_core.config import option, parse_config
-from interscene_core.scene import SceneError, check_plan, load_scene, parse_plan_step
-from interscene_sim.sim_node import resolve_scene_file
+from interscene_core.scene import SceneError, check_plan, load_scene, parse_plan_step, resolve_scene_file
 
 from .episode_monitor import EpisodeMonitor
 from .processes import ManagedProcess, ProcessGroup, ros2_run

@@ -32,7 +32,7 @@ from visualization_msgs.msg import MarkerArray
 from interscene_core import graph_names as names
 from interscene_core.config import option
 from interscene_core.humanoid import BODY_NAMES, humanoid_fingerprint
-from interscene_core.scene import SceneError, compile_scene, load_scene, scene_path
+from interscene_core.scene import SceneError, compile_scene, load_scene, resolve_scene_file
 from interscene_core.simulator import Simulator
 
 from .conversions import body_tf_msg, joint_state_msg, sim_time_msg, state_to_msg
@@ -52,13 +52,6 @@ class SimConfig:
     target_timeout: float = option(0.1, "s without a valid PD target before holding the last valid pose")
     start_paused: bool = option(False, "start paused (advance with the step service)")
     status_rate: float = option(2.0, "Hz of the periodic SimStatus")
-
-
-def resolve_scene_file(scene: str) -> str:
-    """A bundled scene name or a file path → file path; raises SceneError for neither."""
-    if scene.endswith((".yaml", ".yml")) or "/" in scene:
-        return scene
-    return str(scene_path(scene))
 
 
 class SimNode(Node):
