@@ -28,13 +28,14 @@ import time
 from functools import partial
 
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 from interscene_core import graph_names as names
-from interscene_core.bagio import build_typestore, open_bag_writer
+from interscene_core.bagio import build_typestore, open_bag_writer, register_msg_dirs
 from interscene_core.config import option
 
 from .ros_common import apply_ros_parameters, config_from_cli, run_node
@@ -88,8 +89,9 @@ class RecorderNode(Node):
     """Subscribes (raw) to the selected topics as they appear and writes them to the bag."""
 
     def __init__(self, config: RecorderConfig, explicit: set[str] = frozenset()):
-        super().__init__("recorder", parameter_overrides=[Parameter("use_sim_time", value=config.clock_time)])
+        super().__init__("recorder")
         self.config = apply_ros_parameters(self, config, explicit)
+        self.set_parameters([Parameter("use_sim_time", value=self.config.clock_time)])
         if self.config.flush_period <= 0 or self.config.discovery_period <= 0:
             raise ValueError("flush_period and discovery_period must be > 0")
         self.requested = [t.strip() for t in self.config.topics.split(",") if t.strip()]
@@ -107,8 +109,10 @@ class RecorderNode(Node):
         self.subscriptions_by_topic: dict[str, object] = {}
         self.skipped: set[str] = set()
         self.pending_before_clock: list[tuple[object, bytes]] = []
-        self.create_timer(self.config.discovery_period, self.discover)
-        self.create_timer(self.config.flush_period, self.writer.flush)
+        # Wall-clock timers: with --clock-time the node clock stands still until /clock ticks.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(self.config.discovery_period, self.discover, clock=steady)
+        self.create_timer(self.config.flush_period, self.writer.flush, clock=steady)
         self.get_logger().info(f"recording to {path} "
                                f"({', '.join(self.requested) if self.requested else 'all graph topics'})")
         self.discover()
@@ -139,7 +143,7 @@ class RecorderNode(Node):
         try:
             cls = message_class(msgtype)
             if msgtype not in self.typestore.fielddefs:
-                self.typestore = self.register_package_of(msgtype)
+                register_msg_dirs(self.typestore, [get_package_share_directory(msgtype.split("/")[0])])
             type_hash = self.typestore.hash_rihs01(msgtype)
         except Exception as error:  # import, lookup or parse failures all mean "cannot embed it"
             self.skip(topic, f"no definition for {msgtype} ({error})")
@@ -157,11 +161,6 @@ class RecorderNode(Node):
             cls, topic, partial(self.on_message, connection), qos, raw=True)
         self.get_logger().info(f"recording {topic} [{msgtype}] {qos.reliability.name.lower()}, "
                                f"{qos.durability.name.lower()}")
-
-    def register_package_of(self, msgtype: str):
-        """The typestore plus every .msg of ``msgtype``'s package (found through the ament index)."""
-        shares = [get_package_share_directory(p) for p in (*INTERFACE_PACKAGES, msgtype.split("/")[0])]
-        return build_typestore(shares)
 
     def on_message(self, connection, data: bytes, info: dict) -> None:
         if not self.config.clock_time:
