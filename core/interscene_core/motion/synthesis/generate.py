@@ -1,0 +1,159 @@
+"""Generate the library of synthesised interaction clips.
+
+    python -m interscene_core.motion.synthesis.generate [--data-dir data] [--count N] [--seed S]
+
+Writes `<data-dir>/motions/clips/<name>.npz|.json` (next to the imported clips) and the list
+`<data-dir>/motions/interaction_clips.json`: {"format", "seed", "count", "clips": [{"name",
+"file" (relative to the list), "kind", "category", "seat_height", "attempts", "checks"}],
+"summary"}. Clip i is drawn from its own generator seeded with (seed, i), so a clip depends only
+on the seed and its index. Every clip is checked (`furniture_checks.check_interaction_clip`);
+a failing draw is redrawn (a seat fit that does not exist lowers the seat by SEAT_STEP) up to
+MAX_ATTEMPTS times and the failures are recorded with the clip; a clip that still fails stops the
+generation with an error naming the clip and the measures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from ...scene.furniture import PRIMITIVE_DIMENSIONS
+from ..clip import MotionClip
+from ..clip_io import save_clip
+from .furniture_checks import InteractionCheckError, check_interaction_clip
+from .interaction_clips import KINDS, InteractionSpec, build_clip
+from .locomotion import GaitParams
+
+LIST_FORMAT = "interscene-interaction-clip-list-1"
+KIND_SHARES = {"sit": 0.3, "getup": 0.3, "lie": 0.2, "getup_lying": 0.2}
+SIT_CATEGORIES = {"chair": 0.4, "stool": 0.3, "sofa": 0.3}
+LIE_CATEGORIES = {"bed": 0.5, "sofa": 0.5}
+MAX_ATTEMPTS = 6
+SEAT_STEP = 0.05  # m the seat is lowered after a draw with no seated pose
+
+
+def kind_schedule(count: int) -> list[str]:
+    """`count` kinds in KIND_SHARES proportions (largest remainder), interleaved."""
+    exact = {k: share * count for k, share in KIND_SHARES.items()}
+    counts = {k: int(v) for k, v in exact.items()}
+    for k in sorted(exact, key=lambda k: exact[k] - counts[k], reverse=True)[:count - sum(counts.values())]:
+        counts[k] += 1
+    schedule, used = [], dict.fromkeys(KINDS, 0)
+    for i in range(count):  # pick the kind furthest behind its share
+        kind = max(KINDS, key=lambda k: (counts[k] * (i + 1) / count - used[k], -KINDS.index(k)))
+        schedule.append(kind)
+        used[kind] += 1
+    return schedule
+
+
+def _pick(rng: np.random.Generator, shares: dict[str, float]) -> str:
+    names = list(shares)
+    return names[int(rng.choice(len(names), p=np.array(list(shares.values())) / sum(shares.values())))]
+
+
+def draw_spec(kind: str, rng: np.random.Generator) -> InteractionSpec:
+    """A random spec of `kind`: furniture from the primitive ranges, approach, gait, timing."""
+    category = _pick(rng, SIT_CATEGORIES if kind in ("sit", "getup") else LIE_CATEGORIES)
+    dims = {k: float(rng.uniform(spec.low, spec.high)) for k, spec in PRIMITIVE_DIMENSIONS[category].items()}
+    seat_offset = 0.0
+    if category == "sofa" and kind in ("sit", "getup"):
+        room = dims["width"] / 2 - 0.15 - 0.35  # stay 0.35 m clear of the armrests
+        seat_offset = float(rng.uniform(-room, room))
+    gait = GaitParams(step_length=float(rng.uniform(0.45, 0.6)), step_period=float(rng.uniform(0.5, 0.6)))
+    return InteractionSpec(
+        kind=kind, category=category, dimensions=dims, approach_angle=float(rng.uniform(-np.pi / 2, np.pi / 2)),
+        walk_distance=float(rng.uniform(1.5, 3.0)), path_bend=float(rng.uniform(-0.4, 0.4)),
+        seat_offset=seat_offset, lie_side=int(rng.choice([-1, 1])), seated_time=float(rng.uniform(0.8, 1.6)),
+        gait=gait)
+
+
+def _lower_seat(spec: InteractionSpec) -> InteractionSpec:
+    key = "mattress_height" if spec.category == "bed" else "seat_height"
+    low = PRIMITIVE_DIMENSIONS[spec.category][key].low
+    return replace(spec, dimensions={**spec.dimensions, key: max(spec.dimensions[key] - SEAT_STEP, low)})
+
+
+def generate_one(name: str, kind: str, rng: np.random.Generator) -> tuple[MotionClip, dict, list[str]]:
+    """A passing clip, its check values and the failures of earlier attempts."""
+    spec, failures = draw_spec(kind, rng), []
+    for attempt in range(1, MAX_ATTEMPTS + 1):
+        try:
+            clip = build_clip(name, spec)
+        except ValueError as err:  # no seated / lying pose fits this furniture
+            failures.append(f"attempt {attempt}: {err}")
+            spec = _lower_seat(spec)
+            continue
+        report = check_interaction_clip(clip)
+        if report.passed:
+            clip.import_info["generation_attempts"] = failures
+            return clip, {r.measure: r.value for r in report.results}, failures
+        failures.append(f"attempt {attempt}: " + "; ".join(report.failures()))
+        redraw = draw_spec(kind, rng)  # same furniture, new approach, gait and timing
+        spec = replace(redraw, category=spec.category, dimensions=spec.dimensions)
+    raise InteractionCheckError(f"{name}: no passing clip in {MAX_ATTEMPTS} attempts: " + " | ".join(failures))
+
+
+def generate_library(data_dir: str | Path, count: int, seed: int, log=print) -> dict:
+    """Generate, check and write `count` clips; returns the list written (see module doc)."""
+    motions = Path(data_dir) / "motions"
+    clips_dir = motions / "clips"
+    entries, started = [], time.perf_counter()
+    for index, kind in enumerate(kind_schedule(count)):
+        rng = np.random.default_rng([seed, index])
+        name = f"synth_{kind}_{index:03d}"
+        clip, checks, failures = generate_one(name, kind, rng)
+        save_clip(clip, clips_dir)
+        entries.append({"name": name, "file": f"clips/{name}.npz", "kind": kind,
+                        "category": clip.interaction.category,
+                        "seat_height": round(clip.interaction.dimensions["seat_height"], 4),
+                        "num_frames": clip.num_frames, "attempts": len(failures) + 1,
+                        "checks": {k: round(v, 5) for k, v in checks.items()}})
+        log(f"[{index + 1}/{count}] {name}: {clip.interaction.category}, {clip.num_frames} frames, "
+            f"{len(failures) + 1} attempt(s)")
+    listing = {"format": LIST_FORMAT, "seed": seed, "count": count, "clips": entries,
+               "summary": summarise(entries, time.perf_counter() - started)}
+    motions.mkdir(parents=True, exist_ok=True)
+    (motions / "interaction_clips.json").write_text(json.dumps(listing, indent=2) + "\n")
+    return listing
+
+
+def summarise(entries: list[dict], seconds: float) -> dict:
+    """Counts per kind and category, worst check values, attempts and generation time."""
+    def worst(measure):
+        values = [e["checks"][measure] for e in entries if measure in e["checks"]]
+        return round(max(values), 5) if values else None
+
+    counts: dict[str, int] = {}
+    for e in entries:
+        key = f"{e['kind']}/{e['category']}"
+        counts[key] = counts.get(key, 0) + 1
+    return {"per_kind": {k: sum(e["kind"] == k for e in entries) for k in KINDS},
+            "per_kind_category": dict(sorted(counts.items())),
+            "max": {m: worst(m) for m in ("furniture_penetration", "seat_gap", "lying_gap",
+                                          "planted_foot_sliding", "foot_penetration", "joint_limit_excess")},
+            "seat_height_range": [min(e["seat_height"] for e in entries), max(e["seat_height"] for e in entries)],
+            "redrawn_clips": sum(e["attempts"] > 1 for e in entries),
+            "generation_seconds": round(seconds, 1)}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m interscene_core.motion.synthesis.generate",
+                                     description="Synthesise and check interaction clips.")
+    parser.add_argument("--data-dir", type=Path, default=Path("data"), help="data folder (default: data)")
+    parser.add_argument("--count", type=int, default=120, help="number of clips (default 120)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    args = parser.parse_args(argv)
+    if args.count < 1:
+        parser.error("--count must be at least 1")
+    listing = generate_library(args.data_dir, args.count, args.seed)
+    print(json.dumps(listing["summary"], indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,190 @@
+"""Synthesised interaction clips: key poses, leg IK, clip assembly, furniture checks, generation."""
+
+import json
+
+import numpy as np
+import pytest
+
+from interscene_core.humanoid import BODY_NAMES
+from interscene_core.motion.clip import clip_from_qpos, forward_kinematics
+from interscene_core.motion.clip_io import load_clip
+from interscene_core.motion.interaction import object_world_pose
+from interscene_core.motion.synthesis import generate
+from interscene_core.motion.synthesis.furniture_checks import check_interaction_clip
+from interscene_core.motion.synthesis.ik import TOE_POINT, FootPlacement, foot_targets, solve_legs
+from interscene_core.motion.synthesis.interaction_clips import InteractionSpec, build_clip
+from interscene_core.motion.synthesis.keyposes import seat_feet, seated, stand_up_poses, standing
+from interscene_core.motion.synthesis.seat_fit import SeatSpot, fit_seated_pose
+from interscene_core.motion.synthesis.track import transition
+from interscene_core.rotations import quat_rotate
+from interscene_core.scene.furniture import build_chair
+
+CHAIR_045 = {"seat_height": 0.45, "seat_width": 0.48, "seat_depth": 0.46, "backrest_height": 0.45}
+FOOT_IDS = [BODY_NAMES.index(n) for n in ("right_foot", "left_foot")]
+
+
+def _toe_points(qpos):
+    body_pos, body_quat = forward_kinematics(qpos)
+    return body_pos[:, FOOT_IDS] + quat_rotate(body_quat[:, FOOT_IDS], np.broadcast_to(TOE_POINT, (len(qpos), 2, 3)))
+
+
+def _sole_heights(qpos):
+    body_pos, body_quat = forward_kinematics(qpos)
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+    corners = np.array([0.045, 0.0, -0.0225]) + corners * np.array([0.0885, 0.045, 0.0275])
+    pos, quat = body_pos[:, FOOT_IDS, None], body_quat[:, FOOT_IDS, None]
+    world = pos + quat_rotate(np.broadcast_to(quat, pos.shape[:2] + (8, 4)),
+                              np.broadcast_to(corners, pos.shape[:2] + (8, 3)))
+    return world[..., 2].min(axis=-1)
+
+
+@pytest.fixture(scope="module")
+def chair_fit():
+    chair = build_chair(**CHAIR_045)
+    return fit_seated_pose(chair, SeatSpot(0.0, 0.0, 0.0), chair.sit_target[0])
+
+
+@pytest.fixture(scope="module")
+def sit_clip():
+    return build_clip("test_sit", InteractionSpec("sit", "chair", CHAIR_045, approach_angle=0.6,
+                                                  walk_distance=1.8, seated_time=0.6))
+
+
+def test_leg_ik_reaches_targets_exactly():
+    rng = np.random.default_rng(3)
+    n = 20
+    root = np.column_stack((rng.normal(0, 0.05, (n, 2)), np.full(n, 0.8)))
+    quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    feet = {side: foot_targets(np.column_stack((rng.uniform(0.0, 0.3, n), np.full(n, sign * 0.1), np.zeros(n))),
+                               rng.uniform(-0.3, 0.3, n), rng.uniform(0.0, 0.4, n))
+            for side, sign in (("right", -1.0), ("left", 1.0))}
+    dof, errors = solve_legs(root, quat, np.zeros((n, 28)), feet)
+    body_pos, _ = forward_kinematics(np.concatenate((root, quat, dof), axis=1))
+    for k, side in enumerate(("right", "left")):
+        assert np.max(np.abs(errors[side])) == 0.0
+        assert np.max(np.abs(body_pos[:, FOOT_IDS[k]] - feet[side][0])) < 1e-9
+
+
+def test_seated_pose_on_a_045_seat(chair_fit):
+    pose = seated(chair_fit)
+    qpos = np.concatenate((pose.root_pos, pose.root_quat, pose.dof))[None]
+    # Upright pelvis: its lower sphere (r 0.09 at z 0.07) bottoms out 0.09 - 0.07 = 0.02 m below the root.
+    np.testing.assert_allclose(pose.root_quat, [1.0, 0.0, 0.0, 0.0], atol=1e-12)
+    pelvis_bottom = pose.root_pos[2] - 0.02
+    assert 0.45 <= pelvis_bottom <= 0.45 + 0.02
+    # Feet on the floor: the lowest foot-box corner of each foot at z = 0 (within 1 mm).
+    np.testing.assert_allclose(_sole_heights(qpos)[0], [0.0, 0.0], atol=1e-3)
+    # The root is on the seat, within the sit target's 0.2 m (target 0.10 m above the seat centre).
+    chair = build_chair(**CHAIR_045)
+    assert np.linalg.norm(pose.root_pos - np.asarray(chair.sit_target)) < 0.2
+    assert abs(pose.root_pos[0]) < chair.bbox_max[0]
+
+
+def test_planted_feet_stay_within_5mm_through_a_stand_up(chair_fit):
+    sit = seated(chair_fit)
+    feet = {side: FootPlacement(p.toe, p.yaw, 0.0) for side, p in seat_feet(chair_fit).items()}
+    stand = standing(feet, 0.0)
+    lean, seat_off = stand_up_poses(chair_fit, stand)
+    qpos = transition([sit, lean, seat_off, stand], [0.6, 0.45, 0.75], 30.0).qpos()
+    toes = _toe_points(qpos)
+    planted = np.array([feet["right"].toe, feet["left"].toe])
+    assert np.max(np.linalg.norm(toes - planted, axis=-1)) < 0.005
+    assert qpos[-1, 2] - qpos[0, 2] > 0.3  # it did stand up
+
+
+def test_clip_velocities_match_positions_and_are_continuous(sit_clip):
+    clip = sit_clip
+    inner = slice(1, -1)
+    np.testing.assert_allclose(clip.root_lin_vel[inner], (clip.root_pos[2:] - clip.root_pos[:-2]) * clip.fps / 2,
+                               atol=1e-9)
+    np.testing.assert_allclose(clip.dof_vel[inner], (clip.dof_pos[2:] - clip.dof_pos[:-2]) * clip.fps / 2, atol=1e-9)
+    # Segments join at rest: no velocity jumps anywhere (root acceleration < 15 m/s², DoFs < 200 rad/s²).
+    assert np.max(np.abs(np.diff(clip.root_lin_vel, axis=0))) * clip.fps < 15.0
+    assert np.max(np.abs(np.diff(clip.dof_vel, axis=0))) * clip.fps < 200.0
+    assert np.max(np.linalg.norm(clip.root_lin_vel[:, :2], axis=1)) < 2.0
+
+
+def test_sit_clip_records_its_chair_and_passes_all_checks(sit_clip):
+    clip = sit_clip
+    assert clip.kind == "sit" and clip.interaction.category == "chair"
+    np.testing.assert_allclose(clip.root_pos[0, :2], 0.0, atol=1e-12)
+    assert clip.interaction.dimensions["seat_height"] == pytest.approx(0.45)
+    x, y, _ = object_world_pose(clip)
+    start, stop = clip.annotations["seated"]
+    assert stop == clip.num_frames
+    # Seated, the root is close to the chair's sit target (0.02, 0, 0.55 in the chair frame).
+    c, s = np.cos(clip.interaction.yaw), np.sin(clip.interaction.yaw)
+    target = np.array([x + c * 0.02, y + s * 0.02, 0.55])
+    assert np.linalg.norm(clip.root_pos[start] - target) < 0.2
+    report = check_interaction_clip(clip)
+    assert report.passed, report.failures()
+    measures = {r.measure for r in report.results}
+    assert {"furniture_penetration", "seat_gap", "foot_penetration", "planted_foot_sliding",
+            "joint_limit_excess"} <= measures
+
+
+def _with_seated_height_offset(clip, dz):
+    qpos = clip.qpos.copy()
+    start, stop = clip.annotations["seated"]
+    qpos[start:stop, 2] += dz
+    return clip_from_qpos(clip.name, qpos, clip.fps, kind=clip.kind, interaction=clip.interaction,
+                          annotations=clip.annotations, import_info=clip.import_info)
+
+
+def test_checks_catch_a_sunk_pelvis(sit_clip):
+    report = check_interaction_clip(_with_seated_height_offset(sit_clip, -0.05))
+    failed = {r.measure: r for r in report.results if not r.passed}
+    assert "furniture_penetration" in failed and failed["furniture_penetration"].value > 0.03
+    assert "seat_gap" in failed
+
+
+def test_checks_catch_a_floating_pelvis(sit_clip):
+    report = check_interaction_clip(_with_seated_height_offset(sit_clip, +0.05))
+    results = {r.measure: r for r in report.results}
+    assert not results["seat_gap"].passed and results["seat_gap"].value > 0.04
+    assert results["furniture_penetration"].passed
+
+
+def test_kind_schedule_follows_the_shares():
+    schedule = generate.kind_schedule(120)
+    assert {k: schedule.count(k) for k in generate.KINDS} == {"sit": 36, "getup": 36, "lie": 24, "getup_lying": 24}
+    assert len(set(schedule[:4])) == 4  # interleaved, not in blocks
+
+
+def test_generation_is_deterministic_for_a_seed():
+    a, _, _ = generate.generate_one("a", "getup", np.random.default_rng([5, 1]))
+    b, _, _ = generate.generate_one("a", "getup", np.random.default_rng([5, 1]))
+    c, _, _ = generate.generate_one("a", "getup", np.random.default_rng([6, 1]))
+    np.testing.assert_array_equal(a.qpos, b.qpos)
+    assert a.interaction == b.interaction
+    assert a.qpos.shape != c.qpos.shape or not np.allclose(a.qpos, c.qpos)
+
+
+def test_generated_library_of_each_kind_passes_and_loads(tmp_path):
+    listing = generate.generate_library(tmp_path, count=4, seed=11, log=lambda *_: None)
+    written = json.loads((tmp_path / "motions" / "interaction_clips.json").read_text())
+    assert written["format"] == generate.LIST_FORMAT and written["count"] == 4
+    assert sorted(e["kind"] for e in written["clips"]) == sorted(generate.KINDS)
+    for entry in listing["clips"]:
+        clip = load_clip(tmp_path / "motions" / entry["file"])
+        report = check_interaction_clip(clip)
+        assert report.passed, report.failures()
+        assert entry["checks"]["furniture_penetration"] <= 0.02
+        label = "lying" if clip.kind in ("lie", "getup_lying") else "seated"
+        assert label in clip.annotations
+    assert written["summary"]["max"]["furniture_penetration"] <= 0.02
+
+
+def test_preview_renders_a_gif(sit_clip, tmp_path):
+    from interscene_core.motion.clip_io import save_clip
+    from interscene_core.motion.preview import main
+
+    npz = save_clip(sit_clip, tmp_path)
+    out = tmp_path / "preview.gif"
+    assert main([str(npz), "--out", str(out), "--size", "64x48", "--stride", "40"]) == 0
+    import imageio.v2 as imageio
+
+    frames = imageio.mimread(out)
+    assert len(frames) == len(range(0, sit_clip.num_frames, 40))
+    assert frames[0].shape[:2] == (48, 64)
+    assert np.ptp(np.asarray(frames[0])) > 0  # not a blank image
