@@ -113,6 +113,8 @@ def bag_verb(argv: list[str]) -> int:
             print_bag_info(path, reader)
     except Exception as error:  # rosbags raises several unrelated types for broken bags
         print(f"[ERROR] [ros2bag]: cannot read bag {path}: {error}", file=sys.stderr)
+        print("If its recorder was killed, repair it with: python -m interscene_core.bagio reindex "
+              f"{path}", file=sys.stderr)
         return 1
     return 0
 
