@@ -175,9 +175,9 @@ def test_library_samples_by_weight_and_uniformly_in_time():
 def test_library_from_directory_and_manifest(tmp_path):
     for clip in two_clip_library().clips:
         save_clip(clip, tmp_path / "clips")
-    manifest = {"format": "interscene-motion-manifest-1",
-                "clips": [{"name": "a", "file": "clips/a", "kind": "locomotion"},
-                          {"name": "b", "file": "clips/b", "kind": "locomotion"}]}
+    manifest = {"format": "interscene-motion-manifest-2",  # files: stems or .npz paths
+                "clips": [{"name": "a", "file": "clips/a", "origin": "imported", "kind": "locomotion"},
+                          {"name": "b", "file": "clips/b.npz", "origin": "synthesised", "kind": "locomotion"}]}
     (tmp_path / "manifest.json").write_text(json.dumps(manifest))
     assert MotionLibrary.from_directory(tmp_path / "clips").names == ["a", "b"]
     weighted = MotionLibrary.from_manifest(tmp_path / "manifest.json", weights={"b": 2.0})

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from interscene_core import humanoid as h
-from interscene_core.motion import InteractionObject, check_clip, clip_from_qpos, load_clip
+from interscene_core.motion import InteractionObject, MotionLibrary, check_clip, clip_from_qpos, load_clip
 from interscene_core.motion import prepare as prep
 from interscene_core.motion.bvh import (CMU_RETARGET, bvh_global_poses, bvh_track, import_bvh, parse_bvh,
                                         read_bvh)
@@ -152,21 +152,42 @@ def test_contact_cleanup_pins_sliding_feet():
     np.testing.assert_array_equal(cleaned[:, :7], qpos[:, :7])  # the pelvis is not moved
 
 
-def test_interaction_checks_seat_gap_and_furniture_penetration():
-    qpos = standing_qpos(num_frames=4)
-    # Pelvis lower sphere: centre 0.07 above the pelvis origin, radius 0.09.
-    pelvis_bottom = qpos[0, 2] + 0.07 - 0.09
-    seat = InteractionObject("stool", {"seat_height": pelvis_bottom - 0.05}, 0.5, 0.0, np.pi)
-    clip = clip_from_qpos("perch", qpos, FPS, kind="sit", interaction=seat, annotations={"seated": (0, 4)})
+def _stool_model(front_x: float):
+    """MuJoCo model: our humanoid and a 0.2 m box (x front_x … front_x + 0.2, z 0.6 … 0.8) around the
+    right thigh (y = -0.084887)."""
     spec = mujoco.MjSpec()
-    box = spec.worldbody.add_body(name="stool", pos=(0.11, -0.084887, 0.7))  # spans x 0.01 … 0.21
+    box = spec.worldbody.add_body(name="stool", pos=(front_x + 0.1, -0.084887, 0.7))
     box.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=(0.1, 0.1, 0.1))
     h.add_humanoid(spec)
-    results = {r.measure: r for r in check_clip(clip, furniture_model=spec.compile()).results}
-    assert results["pelvis_seat_gap"].value == pytest.approx(0.05) and not results["pelvis_seat_gap"].passed
-    # Thigh capsule radius 0.055 around x = 0; the box starts at x = 0.01 → 0.045 m deep.
-    assert results["furniture_penetration"].value == pytest.approx(0.045, abs=1e-6)
-    assert not results["furniture_penetration"].passed
+    return spec.compile()
+
+
+@pytest.mark.parametrize("lift, front_x, gap, gap_ok, depth, depth_ok", [
+    ((0.05,) * 4, 0.01, 0.05, False, 0.045, False),
+    ((0.015,) * 4, 0.04, 0.015, True, 0.015, True),
+    ((0.0, 0.0, 0.0, 0.03), 0.04, 0.03, False, 0.015, True),  # mean 7.5 mm: the largest gap counts
+])
+def test_interaction_checks_seat_gap_and_furniture_penetration(lift, front_x, gap, gap_ok, depth, depth_ok):
+    qpos = standing_qpos(num_frames=4)
+    # Pelvis lower sphere: centre 0.07 above the pelvis origin, radius 0.09.
+    seat = InteractionObject("stool", {"seat_height": qpos[0, 2] + 0.07 - 0.09}, 0.5, 0.0, np.pi)
+    qpos[:, 2] += lift
+    clip = clip_from_qpos("perch", qpos, FPS, kind="sit", interaction=seat, annotations={"seated": (0, 4)})
+    results = {r.measure: r for r in check_clip(clip, furniture_model=_stool_model(front_x)).results}
+    assert results["seat_gap"].value == pytest.approx(gap) and results["seat_gap"].passed == gap_ok
+    assert results["seat_gap"].limit == 0.02 and f"frame {int(np.argmax(lift))}," in results["seat_gap"].detail
+    # Thigh capsule radius 0.055 around x = 0: the box starting at x = front_x overlaps 0.055 - front_x.
+    assert results["furniture_penetration"].value == pytest.approx(depth, abs=1e-6)
+    assert results["furniture_penetration"].passed == depth_ok and results["furniture_penetration"].limit == 0.02
+    assert "right_thigh" in results["furniture_penetration"].detail
+
+
+def test_interaction_clip_without_recorded_furniture_or_model_gets_only_the_seat_gap():
+    qpos = standing_qpos(num_frames=3)
+    seat = InteractionObject("stool", {"seat_height": qpos[0, 2] - 0.02}, 0.5, 0.0, np.pi)
+    clip = clip_from_qpos("perch", qpos, FPS, kind="sit", interaction=seat, annotations={"seated": (0, 3)})
+    measures = [r.measure for r in check_clip(clip).results]
+    assert measures == ["foot_penetration", "planted_foot_sliding", "joint_limit_excess", "seat_gap"]
 
 
 # --- preparation -----------------------------------------------------------------------
@@ -177,14 +198,68 @@ def test_prepare_fails_loudly_and_keeps_the_manifest(tmp_path, monkeypatch):
     monkeypatch.setattr(prep, "fetch_deepmimic_source", lambda data_dir: tmp_path)
     monkeypatch.setattr(prep, "import_deepmimic", lambda path, name, kind: clip_from_qpos(
         name, sunk if name == "run" else good, FPS, kind=kind, source=Path(path).name))
-    manifest = prep.prepare(tmp_path, ["walk"], log=lambda _: None)
+    manifest = prep.prepare(tmp_path, ["walk"], log=lambda _: None, synthesise=False)
     assert [e["name"] for e in manifest["clips"]] == ["walk"] and manifest["clips"][0]["checks"]["passed"]
     with pytest.raises(prep.ClipCheckError, match=r"run: foot_penetration = 0\.03 m"):
-        prep.prepare(tmp_path, ["walk", "run"], log=lambda _: None)
+        prep.prepare(tmp_path, ["walk", "run"], log=lambda _: None, synthesise=False)
     on_disk = json.loads((tmp_path / "motions" / "manifest.json").read_text())
     assert [e["name"] for e in on_disk["clips"]] == ["walk"]
     with pytest.raises(ValueError, match="unknown clips"):
         prep.prepare(tmp_path, ["moonwalk"])
+
+
+def test_prepare_lists_imported_and_synthesised_clips_and_skips_valid_work(tmp_path, monkeypatch):
+    from interscene_core.motion.synthesis import generate
+
+    calls = {"import": 0, "generate": 0}
+    stool = {"seat_height": 0.45, "seat_width": 0.4, "seat_depth": 0.4}
+
+    def fake_import(path, name, kind):
+        calls["import"] += 1
+        return clip_from_qpos(name, standing_qpos(), FPS, kind=kind, source=Path(path).name, licence="zlib")
+
+    def fake_generate(name, kind, rng):  # a still pose 2 m from a stool: every check passes
+        calls["generate"] += 1
+        clip = clip_from_qpos(name, standing_qpos(), FPS, kind=kind, interaction=InteractionObject(
+            "stool", dict(stool), 2.0, 0.0, 0.0), import_info={"furniture": {"asset": "primitive",
+                                                                             "dimensions": stool}})
+        return clip, {"furniture_penetration": 0.0}, []
+
+    monkeypatch.setattr(prep, "fetch_deepmimic_source", lambda data_dir: tmp_path)
+    monkeypatch.setattr(prep, "import_deepmimic", fake_import)
+    monkeypatch.setattr(generate, "generate_one", fake_generate)
+    manifest_path = tmp_path / "motions" / "manifest.json"
+
+    def run(**options):
+        return prep.prepare(tmp_path, ["walk"], log=lambda _: None, count=2, seed=3, **options)
+
+    manifest = run()
+    assert manifest["format"] == prep.MANIFEST_FORMAT and calls == {"import": 1, "generate": 2}
+    by_name = {e["name"]: e for e in manifest["clips"]}
+    assert list(by_name) == ["walk", "synth_sit_000", "synth_getup_001"]
+    walk, sit = by_name["walk"], by_name["synth_sit_000"]
+    assert (walk["origin"], walk["kind"], walk["category"], walk["split"]) == ("imported", "locomotion", None, None)
+    assert (sit["origin"], sit["kind"], sit["category"], sit["split"]) == ("synthesised", "sit", "stool", None)
+    assert walk["licence"] == "zlib" and walk["frames"] == 10 and walk["fps"] == FPS
+    assert sit["synthesis"] == {"list": "interaction_clips.json", "seed": 3, "index": 0, "attempts": 1,
+                                "seat_height": 0.45}
+    assert all(e["checks"]["passed"] for e in manifest["clips"])
+    assert "furniture_penetration" in [r["measure"] for r in sit["checks"]["results"]]
+    assert manifest["summary"] == {"clips": 3, "per_origin": {"imported": 1, "synthesised": 2},
+                                   "per_kind": {"getup": 1, "locomotion": 1, "sit": 1}, "all_passed": True}
+    assert MotionLibrary.from_manifest(manifest_path, kinds=("sit",)).names == ["synth_sit_000"]
+    assert MotionLibrary.from_manifest(manifest_path, weights={"walk": 1.0}).weights.tolist() == [1.0, 0.0, 0.0]
+
+    written = manifest_path.read_bytes()
+    run()  # everything present and valid: nothing imported, generated or rewritten differently
+    assert calls == {"import": 1, "generate": 2} and manifest_path.read_bytes() == written
+    (tmp_path / "motions" / "clips" / "synth_getup_001.npz").unlink()
+    run()  # only the missing clip is made again
+    assert calls == {"import": 1, "generate": 3}
+    run(synthesise=False)  # the synthesised entries stay listed while their files exist
+    assert [e["name"] for e in json.loads(manifest_path.read_text())["clips"]] == list(by_name)
+    run(force=True)
+    assert calls == {"import": 2, "generate": 5}
 
 
 @pytest.fixture(scope="module")
@@ -195,7 +270,7 @@ def walk_clip(tmp_path_factory):
         return load_clip(prepared)
     data_dir = tmp_path_factory.mktemp("data")
     try:
-        prep.prepare(data_dir, ["walk"], log=lambda _: None)
+        prep.prepare(data_dir, ["walk"], log=lambda _: None, synthesise=False)
     except (subprocess.CalledProcessError, FileNotFoundError) as err:
         pytest.skip(f"pybullet wheel not available for the DeepMimic walk: {err}")
     return load_clip(data_dir / "motions" / "clips" / "walk.npz")

@@ -1,6 +1,7 @@
 """Synthesised interaction clips: key poses, leg IK, clip assembly, furniture checks, generation."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -9,8 +10,8 @@ from interscene_core.humanoid import BODY_NAMES
 from interscene_core.motion.clip import clip_from_qpos, forward_kinematics
 from interscene_core.motion.clip_io import load_clip
 from interscene_core.motion.interaction import object_world_pose
+from interscene_core.motion.kinematic_checks import check_clip
 from interscene_core.motion.synthesis import generate
-from interscene_core.motion.synthesis.furniture_checks import check_interaction_clip
 from interscene_core.motion.synthesis.ik import TOE_POINT, FootPlacement, foot_targets, solve_legs
 from interscene_core.motion.synthesis.interaction_clips import InteractionSpec, build_clip
 from interscene_core.motion.synthesis.keyposes import seat_feet, seated, stand_up_poses, standing
@@ -116,7 +117,7 @@ def test_sit_clip_records_its_chair_and_passes_all_checks(sit_clip):
     c, s = np.cos(clip.interaction.yaw), np.sin(clip.interaction.yaw)
     target = np.array([x + c * 0.02, y + s * 0.02, 0.55])
     assert np.linalg.norm(clip.root_pos[start] - target) < 0.2
-    report = check_interaction_clip(clip)
+    report = check_clip(clip)
     assert report.passed, report.failures()
     measures = {r.measure for r in report.results}
     assert {"furniture_penetration", "seat_gap", "foot_penetration", "planted_foot_sliding",
@@ -132,14 +133,14 @@ def _with_seated_height_offset(clip, dz):
 
 
 def test_checks_catch_a_sunk_pelvis(sit_clip):
-    report = check_interaction_clip(_with_seated_height_offset(sit_clip, -0.05))
+    report = check_clip(_with_seated_height_offset(sit_clip, -0.05))
     failed = {r.measure: r for r in report.results if not r.passed}
     assert "furniture_penetration" in failed and failed["furniture_penetration"].value > 0.03
     assert "seat_gap" in failed
 
 
 def test_checks_catch_a_floating_pelvis(sit_clip):
-    report = check_interaction_clip(_with_seated_height_offset(sit_clip, +0.05))
+    report = check_clip(_with_seated_height_offset(sit_clip, +0.05))
     results = {r.measure: r for r in report.results}
     assert not results["seat_gap"].passed and results["seat_gap"].value > 0.04
     assert results["furniture_penetration"].passed
@@ -167,12 +168,30 @@ def test_generated_library_of_each_kind_passes_and_loads(tmp_path):
     assert sorted(e["kind"] for e in written["clips"]) == sorted(generate.KINDS)
     for entry in listing["clips"]:
         clip = load_clip(tmp_path / "motions" / entry["file"])
-        report = check_interaction_clip(clip)
+        report = check_clip(clip)
         assert report.passed, report.failures()
         assert entry["checks"]["furniture_penetration"] <= 0.02
         label = "lying" if clip.kind in ("lie", "getup_lying") else "seated"
         assert label in clip.annotations
     assert written["summary"]["max"]["furniture_penetration"] <= 0.02
+
+
+def test_generation_keeps_the_clips_already_made_for_the_seed(sit_clip, tmp_path, monkeypatch):
+    monkeypatch.setattr(generate, "generate_one", lambda name, kind, rng: (replace(sit_clip, name=name), {}, []))
+    first = generate.generate_library(tmp_path, count=1, seed=2, log=lambda *_: None)
+    listing = tmp_path / "motions" / "interaction_clips.json"
+    text = listing.read_text()
+
+    def refuse(name, kind, rng):
+        raise AssertionError(f"{name} regenerated")
+
+    monkeypatch.setattr(generate, "generate_one", refuse)
+    assert generate.generate_library(tmp_path, count=1, seed=2, log=lambda *_: None) == first
+    assert listing.read_text() == text  # nothing redone or rewritten
+    with pytest.raises(AssertionError, match="synth_sit_000 regenerated"):
+        generate.generate_library(tmp_path, count=1, seed=2, log=lambda *_: None, reuse=False)
+    with pytest.raises(AssertionError, match="synth_sit_000 regenerated"):
+        generate.generate_library(tmp_path, count=1, seed=3, log=lambda *_: None)  # another seed
 
 
 def test_preview_renders_a_gif(sit_clip, tmp_path):

@@ -32,6 +32,16 @@ def clip_paths(path: str | Path) -> tuple[Path, Path]:
     return stem.with_name(stem.name + ".npz"), stem.with_name(stem.name + ".json")
 
 
+def is_current(path: str | Path) -> bool:
+    """Whether the clip's metadata (file or stem) was written for the current humanoid definition
+    (its `humanoid_fingerprint`); False if the metadata cannot be read."""
+    try:
+        meta = json.loads(clip_paths(path)[1].read_text())
+    except (OSError, json.JSONDecodeError):
+        return False
+    return isinstance(meta, dict) and meta.get("humanoid_fingerprint") == humanoid_fingerprint()
+
+
 def _metadata(clip: MotionClip) -> dict:
     interaction = None
     if clip.interaction is not None:

@@ -1,4 +1,5 @@
-"""Kinematic plausibility of a clip: feet vs the floor, foot sliding, joint limits (+ furniture).
+"""Kinematic plausibility of a clip: feet vs the floor, foot sliding, joint limits (+ furniture,
+see `interaction`).
 
 Everything is measured on the clip's own forward kinematics (world frame, floor at z = 0, m, s).
 
@@ -194,15 +195,18 @@ def check_feet_and_limits(clip: MotionClip) -> list[CheckResult]:
 
 
 def check_clip(clip: MotionClip, furniture_model=None) -> ClipReport:
-    """All checks for `clip`; with `furniture_model`, also the interaction checks.
+    """All checks for `clip`: feet and joint limits, plus the furniture checks of
+    `interaction.check_interaction` when the clip has an interaction object or `furniture_model`
+    is given.
 
     `furniture_model` is a compiled MuJoCo model holding the furniture *and* our humanoid (built
     with `humanoid.add_humanoid`), the furniture placed in the world where the clip's interaction
-    object is (see `interaction.object_world_pose`).
+    object is (see `interaction.object_world_pose`). Without it the furniture is rebuilt from the
+    clip's `import_info["furniture"]` when recorded (`interaction.clip_geometry`).
     """
     report = ClipReport(clip.name, check_feet_and_limits(clip))
     if furniture_model is not None or clip.interaction is not None:
-        from .interaction import check_interaction
+        from .interaction import check_interaction  # imported here: interaction imports CheckResult
 
         report.results.extend(check_interaction(clip, furniture_model))
     return report

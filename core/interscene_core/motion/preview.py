@@ -46,8 +46,7 @@ def build_preview_model(clip: MotionClip, geometry=None):
                              castshadow=True)
     add_humanoid(spec)
     if clip.interaction is not None:
-        from .interaction import object_world_pose
-        from .synthesis.furniture_checks import clip_geometry
+        from .interaction import clip_geometry, object_world_pose
 
         geometry = clip_geometry(clip) if geometry is None else geometry
         x, y, yaw = object_world_pose(clip)

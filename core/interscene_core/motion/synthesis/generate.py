@@ -6,10 +6,15 @@ Writes `<data-dir>/motions/clips/<name>.npz|.json` (next to the imported clips) 
 `<data-dir>/motions/interaction_clips.json`: {"format", "seed", "count", "clips": [{"name",
 "file" (relative to the list), "kind", "category", "seat_height", "attempts", "checks"}],
 "summary"}. Clip i is drawn from its own generator seeded with (seed, i), so a clip depends only
-on the seed and its index. Every clip is checked (`furniture_checks.check_interaction_clip`);
-a failing draw is redrawn (a seat fit that does not exist lowers the seat by SEAT_STEP) up to
-MAX_ATTEMPTS times and the failures are recorded with the clip; a clip that still fails stops the
-generation with an error naming the clip and the measures.
+on the seed and its index. Every clip is checked (`kinematic_checks.check_clip`, with the
+furniture checks of `motion.interaction`); a failing draw is redrawn (a seat fit that does not
+exist lowers the seat by SEAT_STEP) up to MAX_ATTEMPTS times and the failures are recorded with the
+clip; a clip that still fails stops the generation with an error naming the clip and the measures.
+
+Re-running is cheap: a clip that the list on disk records for the same seed, index and kind, and
+whose files load (written for the current humanoid), is kept with its list entry; a list that
+already holds exactly the clips asked for is not rewritten. `--force` regenerates every clip.
+`python -m interscene_core.motion.prepare` runs this step and lists the clips in the manifest.
 """
 
 from __future__ import annotations
@@ -24,8 +29,8 @@ import numpy as np
 
 from ...scene.furniture import PRIMITIVE_DIMENSIONS
 from ..clip import MotionClip
-from ..clip_io import save_clip
-from .furniture_checks import InteractionCheckError, check_interaction_clip
+from ..clip_io import ClipFormatError, is_current, load_clip, save_clip
+from ..kinematic_checks import check_clip
 from .interaction_clips import KINDS, InteractionSpec, build_clip
 from .locomotion import GaitParams
 
@@ -35,6 +40,11 @@ SIT_CATEGORIES = {"chair": 0.4, "stool": 0.3, "sofa": 0.3}
 LIE_CATEGORIES = {"bed": 0.5, "sofa": 0.5}
 MAX_ATTEMPTS = 6
 SEAT_STEP = 0.05  # m the seat is lowered after a draw with no seated pose
+LIST_NAME = "interaction_clips.json"
+
+
+class InteractionCheckError(ValueError):
+    """No draw of a clip passed the checks; the message names the clip and the measures."""
 
 
 def kind_schedule(count: int) -> list[str]:
@@ -88,7 +98,7 @@ def generate_one(name: str, kind: str, rng: np.random.Generator) -> tuple[Motion
             failures.append(f"attempt {attempt}: {err}")
             spec = _lower_seat(spec)
             continue
-        report = check_interaction_clip(clip)
+        report = check_clip(clip)
         if report.passed:
             clip.import_info["generation_attempts"] = failures
             return clip, {r.measure: r.value for r in report.results}, failures
@@ -98,14 +108,55 @@ def generate_one(name: str, kind: str, rng: np.random.Generator) -> tuple[Motion
     raise InteractionCheckError(f"{name}: no passing clip in {MAX_ATTEMPTS} attempts: " + " | ".join(failures))
 
 
-def generate_library(data_dir: str | Path, count: int, seed: int, log=print) -> dict:
-    """Generate, check and write `count` clips; returns the list written (see module doc)."""
+def clip_name(kind: str, index: int) -> str:
+    return f"synth_{kind}_{index:03d}"
+
+
+def read_listing(motions_dir: str | Path) -> dict | None:
+    """The list `<motions_dir>/interaction_clips.json`, or None if absent or not this format."""
+    path = Path(motions_dir) / LIST_NAME
+    if not path.is_file():
+        return None
+    try:
+        listing = json.loads(path.read_text())
+    except json.JSONDecodeError:
+        return None
+    return listing if isinstance(listing, dict) and listing.get("format") == LIST_FORMAT else None
+
+
+def _reusable_entries(motions_dir: Path, seed: int) -> dict[str, dict]:
+    """Entries of the list on disk made with `seed` whose clip files load for the current humanoid."""
+    listing = read_listing(motions_dir)
+    if listing is None or listing.get("seed") != seed:
+        return {}
+    kept = {}
+    for entry in listing.get("clips", []):
+        try:
+            path = motions_dir / entry["file"]
+            clip = load_clip(path) if is_current(path) else None  # else: made for another humanoid
+        except (ClipFormatError, KeyError, TypeError):
+            continue
+        if clip is not None and clip.name == entry["name"] and clip.kind == entry["kind"]:
+            kept[entry["name"]] = entry
+    return kept
+
+
+def generate_library(data_dir: str | Path, count: int, seed: int, log=print, reuse: bool = True) -> dict:
+    """Generate, check and write `count` clips; returns the list (see module doc).
+
+    With `reuse`, clips already made for this seed (module doc) are kept, not regenerated.
+    """
     motions = Path(data_dir) / "motions"
     clips_dir = motions / "clips"
+    previous = read_listing(motions) if reuse else None
+    kept = _reusable_entries(motions, seed) if reuse else {}
     entries, started = [], time.perf_counter()
     for index, kind in enumerate(kind_schedule(count)):
+        name = clip_name(kind, index)
+        if name in kept:
+            entries.append(kept[name])
+            continue
         rng = np.random.default_rng([seed, index])
-        name = f"synth_{kind}_{index:03d}"
         clip, checks, failures = generate_one(name, kind, rng)
         save_clip(clip, clips_dir)
         entries.append({"name": name, "file": f"clips/{name}.npz", "kind": kind,
@@ -115,10 +166,15 @@ def generate_library(data_dir: str | Path, count: int, seed: int, log=print) -> 
                         "checks": {k: round(v, 5) for k, v in checks.items()}})
         log(f"[{index + 1}/{count}] {name}: {clip.interaction.category}, {clip.num_frames} frames, "
             f"{len(failures) + 1} attempt(s)")
-    listing = {"format": LIST_FORMAT, "seed": seed, "count": count, "clips": entries,
-               "summary": summarise(entries, time.perf_counter() - started)}
+    reused = sum(e["name"] in kept for e in entries)
+    if previous is not None and reused == count and previous.get("count") == count:
+        log(f"{motions / LIST_NAME}: all {count} clips present and valid, nothing to do")
+        return previous
+    summary = summarise(entries, time.perf_counter() - started)
+    summary["reused_clips"] = reused
+    listing = {"format": LIST_FORMAT, "seed": seed, "count": count, "clips": entries, "summary": summary}
     motions.mkdir(parents=True, exist_ok=True)
-    (motions / "interaction_clips.json").write_text(json.dumps(listing, indent=2) + "\n")
+    (motions / LIST_NAME).write_text(json.dumps(listing, indent=2) + "\n")
     return listing
 
 
@@ -147,10 +203,11 @@ def main(argv=None) -> int:
     parser.add_argument("--data-dir", type=Path, default=Path("data"), help="data folder (default: data)")
     parser.add_argument("--count", type=int, default=120, help="number of clips (default 120)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--force", action="store_true", help="regenerate clips already present and valid")
     args = parser.parse_args(argv)
     if args.count < 1:
         parser.error("--count must be at least 1")
-    listing = generate_library(args.data_dir, args.count, args.seed)
+    listing = generate_library(args.data_dir, args.count, args.seed, reuse=not args.force)
     print(json.dumps(listing["summary"], indent=2))
     return 0
 

@@ -10,7 +10,7 @@ the body's planes (y = 0 for the trunk, the leg band for the legs). Among candid
 overlap is within `max_overlap`, it prefers (weights below) the root near the sit target, a small
 gap, flat feet, shins slightly forward and knees near 90°. The standing pose on the same toe
 points (flat feet, vertical shins), where sitting down starts and standing up ends, must be clear too. MuJoCo's 3-D collision check of the
-finished clip (`furniture_checks`) is the final word.
+finished clip (`interaction`) is the final word.
 """
 
 from __future__ import annotations
