@@ -4,16 +4,21 @@ SHELL := /bin/bash
 .DEFAULT_GOAL := help
 RUN := source env.sh &&
 
-.PHONY: help setup demo test test-fast bench clean
+.PHONY: help setup data demo test bench clean
 
 help:
 	@echo "make setup  - create .venv, install pinned ROS 2 wheels + deps, build ros_ws (idempotent)"
 	@echo "make demo   - run the default scene and plan end to end; prints where the bag and video went"
 	@echo "make test   - run the test suite"
+	@echo "make data   - data preparation: reference motions (imported + synthesised), furniture library"
 	@echo "make bench  - run the benchmarks (figures as ratios against a baseline measured in the same run)"
 
 setup:
 	@bash tools/setup.sh
+
+data: setup
+	@$(RUN) python -m interscene_core.motion.prepare --data-dir data && \
+	  python -m interscene_core.furniture_lib.prepare --data-dir data
 
 demo: setup
 	@$(RUN) ros2 run interscene_scheduler plan

@@ -79,3 +79,6 @@ def _make_stand(checkpoint: str | None) -> Controller:
 
 
 register_controller("stand", _make_stand)
+
+
+from . import learned_controllers  # noqa: E402,F401  (registers the learned skills, e.g. "sit")

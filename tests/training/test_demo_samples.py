@@ -1,0 +1,96 @@
+"""Demo samples and sit reference states from (synthetic) motion clips."""
+
+import numpy as np
+import pytest
+
+from interscene_core import features as F
+from interscene_core.humanoid import DOF_NAMES, SPAWN_HEIGHT
+from interscene_core.motion import InteractionObject, MotionLibrary, clip_from_qpos
+from interscene_training.config import TrainConfig
+from interscene_training.demos import DemoBank, SitReference, clip_object
+from interscene_training.env import TaskEnv
+from interscene_training.tasks.sit import SitTask
+
+DT = 1 / 30
+SHOULDER = 7 + DOF_NAMES.index("right_shoulder_x")
+
+
+def raising_arm_clip(object_x=1.2, seconds=2.0, fps=60.0):
+    """Standing at (0.5, -0.3) facing +y while the right shoulder turns at 0.3 rad/s; a chair
+    `object_x` m ahead in the start frame, facing the character."""
+    t = np.arange(int(seconds * fps)) / fps
+    qpos = np.zeros((len(t), 35))
+    qpos[:, :3] = (0.5, -0.3, SPAWN_HEIGHT)
+    qpos[:, 3:7] = (np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4))
+    qpos[:, SHOULDER] = -0.3 * t
+    chair = InteractionObject("chair", {"seat_height": 0.45}, object_x, 0.0, np.pi)
+    return clip_from_qpos("raise_arm_sit", qpos, fps, kind="sit", interaction=chair)
+
+
+def shoulder_angle(frame):
+    """Hinge angle a of right_shoulder_x from a frame's joint 6D (b = c = 0: z axis (0, -sin a, cos a))."""
+    joint = frame[F.layout_slices(F.DISCRIMINATOR_FRAME_LAYOUT)["joint_rot"]].reshape(12, 6)[3]
+    return np.arctan2(-joint[4], joint[5])
+
+
+def test_demo_samples_stack_frames_one_control_period_apart():
+    library = MotionLibrary([raising_arm_clip()])
+    bank = DemoBank(library, [0], frames=4, dt=DT, oversample=4, with_object=True)
+    samples = bank.sample(64, np.random.default_rng(0))
+    assert samples.shape == (64, 4 * 125 + 35) and samples.dtype == np.float32
+    for sample in samples[:10]:
+        frames = sample[:500].reshape(4, 125)
+        newest = shoulder_angle(frames[0]) / -0.3  # the sample's time, s
+        for k in range(1, 4):
+            expected = max(newest - k * DT, 0.0)  # clamped at the clip start
+            assert shoulder_angle(frames[k]) / -0.3 == pytest.approx(expected, abs=1e-4)
+
+
+def test_demo_object_state_is_the_clip_object_seen_from_the_root():
+    library = MotionLibrary([raising_arm_clip(object_x=1.2)])
+    bank = DemoBank(library, [0], frames=2, dt=DT)
+    context = bank.sample(8, np.random.default_rng(1))[:, 250:]
+    parts = F.layout_slices(F.OBJECT_STATE_LAYOUT)
+    expected = np.tile([1.2, 0, -SPAWN_HEIGHT], (8, 1))  # the object origin is on the floor
+    np.testing.assert_allclose(context[:, parts["object_pos"]], expected, atol=1e-5)
+    np.testing.assert_allclose(context[:, parts["object_facing"]], np.tile([-1, 0], (8, 1)), atol=1e-5)
+
+
+def test_sit_reference_moves_the_object_to_the_origin_and_keeps_the_relative_pose():
+    library = MotionLibrary([raising_arm_clip(object_x=1.2)])
+    bank = DemoBank(library, [0], frames=3, dt=DT)
+    reference = SitReference(bank, [0])
+    states = reference.sample(16, np.random.default_rng(2))
+    np.testing.assert_allclose(states.object_pos, 0.0)
+    np.testing.assert_allclose(np.linalg.norm(states.qpos[:, :2], axis=1), 1.2, atol=1e-9)
+    # The character still faces the object: its heading points from the root to the origin.
+    heading = F.HeadingFrame(states.qpos[:, 3:7])
+    to_object = -states.qpos[:, :2] / 1.2
+    np.testing.assert_allclose(np.column_stack((heading.cos, heading.sin)), to_object, atol=1e-9)
+    assert states.disc_history.shape == (16, 3, 125)
+    assert reference.objects[0].category == "chair" and reference.objects[0].dimensions["seat_height"] == 0.45
+
+
+def test_reference_state_init_through_the_sit_task():
+    library = MotionLibrary([raising_arm_clip()])
+    reference = SitReference(DemoBank(library, [0], frames=10, dt=DT), [0])
+    config = TrainConfig()
+    config.sit.num_objects, config.sit.rsi_probability = 4, 1.0
+    config.env.num_envs, config.env.num_threads = 4, 1
+    env = TaskEnv(SitTask(config.sit, 4, "train", reference), config.env, seed=0)
+    env.reset()
+    assert (env.task.object_index >= 4).all()  # the clip's own chair, after the 4 procedural ones
+    np.testing.assert_allclose(np.linalg.norm(env.batch.root_pos[:, :2], axis=1), 1.2, atol=1e-9)
+    assert np.abs(env.history[:, 0] - env.history[:, 9]).max() > 0.0  # a real history, not repeats
+    env.close()
+
+
+def test_frames_inside_the_object_are_not_used_for_rsi():
+    library = MotionLibrary([raising_arm_clip(object_x=0.0)])  # the chair stands where the character is
+    with pytest.raises(ValueError, match="penetration"):
+        SitReference(DemoBank(library, [0], frames=2, dt=DT), [0])
+
+
+def test_clip_object_uses_known_dimensions_and_defaults():
+    obj = clip_object(raising_arm_clip())
+    assert obj.geometry.seat_height == 0.45 and obj.dimensions["seat_width"] == 0.48

@@ -1,0 +1,136 @@
+"""The trainer end to end: it learns, it is deterministic, it resumes, the CLI and evaluation run."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from interscene_core.actions import pd_target_to_action
+from interscene_core.checkpoint import load_policy
+from interscene_training import checkpointing
+from interscene_training.config import TrainConfig
+from interscene_training.evaluate import evaluate
+from interscene_training.train import Trainer, main
+
+
+def small_config(**ppo) -> TrainConfig:
+    """A reduced location task: stay standing at the start point (reach with ~0 offset)."""
+    c = TrainConfig()
+    c.task, c.motions, c.seed, c.torch_threads = "reach", "", 1, 1
+    c.env.num_envs, c.env.num_threads, c.env.episode_seconds = 32, 1, 2.0
+    c.reach.min_offset, c.reach.max_offset, c.reach.min_height, c.reach.max_height = 0.0, 0.1, 0.8, 0.9
+    c.net.actor = c.net.critic = c.net.discriminator = "64,64"
+    c.net.log_std = -1.2
+    c.ppo.horizon, c.ppo.minibatch, c.ppo.epochs, c.ppo.learning_rate = 32, 256, 4, 1e-3
+    c.ppo.task_weight, c.ppo.style_weight = 1.0, 0.0
+    c.amp.minibatch = 128
+    for k, v in ppo.items():
+        setattr(c.ppo, k, v)
+    return c
+
+
+@pytest.mark.slow
+def test_does_it_learn():
+    """PPO on the reduced task: the episode return must rise clearly above the initial policy's
+    (measured: ~8 -> ~14 after 40 iterations = 41k env steps, ~60 s on a busy 2-core machine)."""
+    trainer = Trainer(small_config(), None)
+    returns = [trainer.iterate().get("episode/task_return", np.nan) for _ in range(40)]
+    trainer.env.close()
+    first, last = np.nanmean(returns[:3]), np.nanmean(returns[-5:])
+    assert last > 1.3 * first, f"return {first:.2f} -> {last:.2f}"
+
+
+@pytest.mark.slow
+def test_amp_iterations_train_the_discriminator():
+    config = small_config(style_weight=0.5, task_weight=0.5)
+    config.env.num_envs, config.ppo.horizon, config.ppo.minibatch = 16, 16, 128
+    trainer = Trainer(config, None)
+    stats = [trainer.iterate() for _ in range(4)]
+    trainer.env.close()
+    assert all(np.isfinite(v) for s in stats for v in s.values())
+    assert stats[-1]["amp/disc_demo_acc"] > 0.5 and stats[-1]["amp/disc_agent_acc"] > 0.5
+    assert len(trainer.learner.replay) > 0
+    assert "amp/disc_grad_penalty" in stats[-1] and stats[-1]["reward/style"] > 0
+
+
+def test_same_seed_same_training():
+    runs = []
+    for _ in range(2):
+        config = small_config()
+        config.env.num_envs, config.ppo.horizon, config.env.num_threads = 8, 8, 2
+        trainer = Trainer(config, None)
+        runs.append([trainer.iterate() for _ in range(2)])
+        trainer.env.close()
+    for a, b in zip(*runs):
+        assert {k: v for k, v in a.items() if not k.startswith("perf/")} == \
+               {k: v for k, v in b.items() if not k.startswith("perf/")}
+
+
+def test_checkpoint_resume_restores_everything(tmp_path):
+    config = small_config(style_weight=0.5, task_weight=0.5)
+    config.env.num_envs, config.ppo.horizon = 8, 8
+    trainer = Trainer(config, tmp_path)
+    trainer.iterate()
+    trainer.iterate()
+    folder = checkpointing.save_training_state(tmp_path, trainer)
+    (tmp_path / "checkpoints" / "iter_99999999.tmp").mkdir()  # a write killed half-way
+    resumed = Trainer(config, tmp_path)
+    assert checkpointing.latest_checkpoint(tmp_path) == folder
+    assert resumed.counters() == trainer.counters()
+    for a, b in ((trainer.model, resumed.model), (trainer.disc, resumed.disc)):
+        for (name, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items()):
+            assert torch.equal(x, y), name
+    opt_a = trainer.learner.policy_optimizer.state_dict()["state"]
+    opt_b = resumed.learner.policy_optimizer.state_dict()["state"]
+    assert all(torch.equal(opt_a[k]["exp_avg"], opt_b[k]["exp_avg"]) for k in opt_a)
+    assert torch.equal(trainer.collector.generator.get_state(), resumed.collector.generator.get_state())
+    assert trainer.env.rng.random() == resumed.env.rng.random()
+    resumed.iterate()
+    assert resumed.env_steps == trainer.env_steps + 64
+    policy = load_policy(tmp_path / "policy.json", skill="reach")
+    assert policy.contract["training"]["env_steps"] == 128
+    trainer.env.close()
+    resumed.env.close()
+
+
+def test_command_line_train_export_and_eval(tmp_path, capsys):
+    run = tmp_path / "run"
+    args = ["train", "--run-dir", str(run), "--no-progress", "--task", "reach", "--motions", "",
+            "--env.num-envs", "8", "--env.num-threads", "1", "--ppo.horizon", "8",
+            "--ppo.style-weight", "0", "--net.actor", "32", "--net.critic", "32",
+            "--max-env-steps", "128", "--torch-threads", "1"]
+    main(args)
+    assert (run / "policy.json").exists() and json.loads((run / "config.json").read_text())["task"] == "reach"
+    with pytest.raises(SystemExit, match="ppo.horizon"):
+        main(args[:-4] + ["--ppo.horizon", "16"])  # another configuration in the same run dir
+    main(["export", "--run-dir", str(run), "--out", str(tmp_path / "exported")])
+    main(["eval", "--policy", str(tmp_path / "exported.json"), "--trials", "4", "--episode-seconds", "0.5",
+          "--num-threads", "1"])
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["trials"] == 4 and 0.0 <= result["success_rate"] <= 1.0
+
+
+def test_evaluation_protocol_on_a_trivial_policy():
+    config = small_config()
+    config.reach.min_offset = config.reach.max_offset = 0.0
+    config.reach.min_height = config.reach.max_height = 0.889  # the standing pelvis height
+    stand = pd_target_to_action(np.zeros(28))
+    result = evaluate(lambda obs: np.tile(stand, (len(obs), 1)), config, trials=4, seed=0,
+                      episode_seconds=1.0)
+    assert result.success_rate == 1.0 and result.fall_rate == 0.0
+    assert result.mean_time_s == pytest.approx(1 / 30)  # inside the radius from the first step
+    assert 0.0 <= result.mean_error_mm < 20.0
+
+
+def test_benchmarks_run_on_a_small_configuration(capsys):
+    from interscene_training.bench import env_overhead
+    from interscene_training.bench_learner import run_sweep
+
+    config = small_config()
+    config.task, config.sit.num_objects, config.env.num_envs = "sit", 2, 4
+    times = env_overhead(config, steps=2, repeats=1)
+    assert set(times) == {"bare", "vec_physics", "rollout", "task_env"} and min(times.values()) > 0
+    config.env.num_envs, config.ppo.horizon = 8, 4
+    best = run_sweep(config, rounds=1, variants={"base": {}, "bf16": {"bf16": True}})
+    assert set(best) == {"base", "bf16"} and "ratio to base" in capsys.readouterr().out

@@ -1,0 +1,133 @@
+"""Vectorised environment and sit task: fresh observations, resets, falls, IET, rewards, starts."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from interscene_core import features as F
+from interscene_core.actions import pd_target_to_action
+from interscene_core.humanoid import SPAWN_HEIGHT
+from interscene_core.scene.furniture import point_polygon_distance
+from interscene_core.state import character_state_from_mjdata
+from interscene_training.config import TrainConfig
+from interscene_training.env import TaskEnv
+from interscene_training.object_pool import object_to_world
+from interscene_training.tasks import make_task
+from interscene_training.tasks.sit import sit_task_reward
+
+STAND = pd_target_to_action(np.zeros(28))  # the actions holding all hinges at 0
+
+
+def make_env(task="sit", num_envs=6, threads=2, **sit):
+    config = TrainConfig()
+    config.env.num_envs, config.env.num_threads = num_envs, threads
+    config.sit.num_objects = 6
+    for k, v in sit.items():
+        setattr(config.sit, k, v)
+    return TaskEnv(make_task(task, config, num_envs), config.env, seed=4)
+
+
+def test_observations_describe_the_state_after_the_step():
+    env = make_env()
+    env.reset()
+    for _ in range(3):
+        result = env.step(np.tile(STAND, (env.num_envs, 1)))
+    i = 1
+    model = env.physics.models[env.physics.model_index[i]]
+    data = mujoco.MjData(model)  # recompute everything from qpos/qvel alone
+    data.qpos[:], data.qvel[:] = env.physics.datas[i].qpos, env.physics.datas[i].qvel
+    data.mocap_pos[:], data.mocap_quat[:] = env.physics.datas[i].mocap_pos, env.physics.datas[i].mocap_quat
+    mujoco.mj_forward(model, data)
+    state = character_state_from_mjdata(model, data, 0)
+    np.testing.assert_allclose(result.obs[i, :223], F.policy_features_from_state(state), atol=1e-5)
+    assert result.obs.shape == (6, 252) and result.amp_obs.shape == (6, 10 * 125 + 35)
+    env.close()
+
+
+def test_threads_do_not_change_the_simulation():
+    results = []
+    for threads in (1, 3):
+        env = make_env(threads=threads)
+        env.reset()
+        actions = np.random.default_rng(0).normal(0, 0.1, (20, env.num_envs, 28))
+        results.append([env.step(a).obs for a in actions][-1])
+        env.close()
+    np.testing.assert_array_equal(results[0], results[1])
+
+
+def test_a_fall_ends_the_episode_and_resets():
+    env = make_env(num_envs=2)
+    env.reset()
+    fell = np.zeros(2, dtype=bool)
+    for _ in range(60):  # the default-action crouch ends on the floor
+        result = env.step(np.zeros((2, 28)))
+        fell |= result.fell
+        if result.fell.any():
+            i = np.flatnonzero(result.fell)[0]
+            assert result.final_obs[i, 0] < 0.6  # the ended episode's root height
+            assert result.obs[i, 0] == pytest.approx(SPAWN_HEIGHT, abs=1e-6)  # the new one's
+            assert env.episode_step[i] == 0
+    assert fell.all()
+    env.close()
+
+
+def test_divergence_counts_as_a_fall_without_nans(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo logs the warning to MUJOCO_LOG.TXT in the working directory
+    env = make_env(num_envs=2, threads=1)
+    env.reset()
+    env.physics.datas[0].qvel[:] = 1e12
+    result = env.step(np.zeros((2, 28)))
+    assert result.fell[0] and np.isfinite(result.obs).all() and np.isfinite(result.amp_obs).all()
+    env.close()
+
+
+def test_starts_are_in_the_ring_clear_of_the_object():
+    env = make_env(num_envs=64, min_distance=1.0, max_distance=5.0, clearance=0.3)
+    env.reset()
+    task, root = env.task, env.batch.root_pos
+    distance = np.linalg.norm(root[:, :2] - task.object_pos[:, :2], axis=1)
+    assert distance.min() >= 1.0 - 1e-9 and distance.max() <= 5.0 + 1e-9
+    for i in range(64):
+        corners = np.column_stack((task.pool.footprint[task.object_index[i]], np.zeros(4)))[None]
+        footprint = object_to_world(corners, task.object_pos[i:i + 1], task.object_yaw[i:i + 1])[0, :, :2]
+        assert point_polygon_distance(root[i, :2], footprint) >= 0.3 - 1e-9
+    targets = task.target - task.object_pos
+    seat_heights = np.array([o.geometry.seat_height for o in task.pool.objects])[task.object_index]
+    np.testing.assert_allclose(targets[:, 2], seat_heights + 0.10)  # 10 cm above the seat
+    env.close()
+
+
+def test_interaction_early_termination_counts_steps_near_the_target():
+    env = make_env(num_envs=2, iet_steps=3)
+    env.reset()
+    task = env.task
+    task.target[:] = env.batch.root_pos  # pretend the target is where the character stands
+    ends = []
+    for _ in range(3):
+        task.target[:] = env.physics.character_batch().root_pos
+        ends.append(env.step(np.tile(STAND, (2, 1))).finished.copy())
+    assert not ends[0].any() and not ends[1].any() and ends[2].all()
+    task.eval_mode = True
+    env.reset()
+    task.target[:] = env.batch.root_pos
+    assert not any(env.step(np.tile(STAND, (2, 1))).finished.any() for _ in range(4))
+    env.close()
+
+
+def test_sit_reward_hand_values():
+    quat = np.array([[1.0, 0, 0, 0]])  # heading +x
+    # On the target: near = 1; d^2 < 0.5 so far = 1.
+    r = sit_task_reward(np.array([[0.0, 0, 0.55]]), np.array([[0.0, 0, 0.55]]), quat,
+                        np.array([[0.0, 0, 0.55]]), np.array([[0.1, 0.0]]), 1 / 30)
+    assert r[0] == pytest.approx(1.0)
+    # 3 m before the object, walking at 1.5 m/s straight at it, facing it.
+    root, prev = np.array([[-3.0, 0, 0.9]]), np.array([[-3.05, 0, 0.9]])
+    target = np.array([[0.0, 0, 0.55]])
+    r = sit_task_reward(root, prev, quat, target, np.array([[0.0, 0.0]]), 1 / 30)
+    near = np.exp(-10 * (9 + 0.35**2))
+    far = 0.5 * np.exp(-0.5 * 9) + 0.4 * 1.0 + 0.1 * 1.0
+    assert r[0] == pytest.approx(0.7 * near + 0.3 * far)
+    # Walking away: no velocity term; facing away: no facing term.
+    away = np.array([[0.0, 0, 0, 1.0]])  # heading -x
+    r = sit_task_reward(prev, root, away, target, np.array([[0.0, 0.0]]), 1 / 30)
+    assert r[0] == pytest.approx(0.7 * np.exp(-10 * (3.05**2 + 0.35**2)) + 0.3 * 0.5 * np.exp(-0.5 * 3.05**2))

@@ -1,0 +1,222 @@
+"""Typed training configuration: nested dataclasses with help text, command line and JSON.
+
+Every leaf field is made with `interscene_core.config.option` (default + help [+ choices]). A nested
+section is a field whose default is a dataclass instance; on the command line its leaves are
+spelled ``--section.field`` (``--ppo.learning-rate 1e-4``), in JSON they nest as objects.
+Units: seconds, metres, radians unless a help text says otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from interscene_core.config import option
+
+
+def section(factory):
+    """A nested config section (a dataclass with its own defaults)."""
+    return field(default_factory=factory)
+
+
+@dataclass
+class EnvConfig:
+    """The vectorised MuJoCo environment."""
+
+    num_envs: int = option(256, "parallel simulations")
+    num_threads: int = option(2, "worker threads stepping the simulations (mj_step releases the GIL)")
+    episode_seconds: float = option(10.0, "episode length before a time-out (paper: 10 s train, 20 s eval)")
+    fall_height: float = option(0.20, "a body other than the feet below this height (m) is a fall")
+    head_fall_height: float = option(0.30, "the head below this height (m) is a fall")
+    fall_grace_steps: int = option(2, "control steps after a reset during which falls are not checked")
+    disc_frames: int = option(10, "discriminator frames stacked per sample (released sit code: 10)")
+
+
+@dataclass
+class SitTaskConfig:
+    """The sit task: move the root onto a target above the seat centre."""
+
+    categories: str = option("chair,stool,sofa", "comma-separated furniture categories to sit on")
+    num_objects: int = option(64, "procedural objects in the training pool (train split)")
+    min_distance: float = option(1.0, "closest character start to the object origin (m)")
+    max_distance: float = option(5.0, "farthest character start to the object origin (m)")
+    clearance: float = option(0.3, "minimum start distance (m) from the object's footprint")
+    rsi_probability: float = option(0.5, "share of resets from a sit clip frame (needs sit clips)")
+    iet_steps: int = option(30, "interaction early termination: steps within iet_radius that end an "
+                                "episode (0 = off; paper best 30, release 60)")
+    iet_radius: float = option(0.2, "root-target distance (m) counted by IET and by success")
+    target_speed: float = option(1.5, "speed (m/s) towards the object rewarded by the far term")
+    near_distance_sq: float = option(0.5, "squared xy distance (m^2) under which the far reward is 1")
+
+
+@dataclass
+class ReachTaskConfig:
+    """A small location task (tests, smoke runs): bring the root to a nearby 3D point."""
+
+    min_offset: float = option(0.2, "smallest horizontal target offset from the start root (m)")
+    max_offset: float = option(0.5, "largest horizontal target offset from the start root (m)")
+    min_height: float = option(0.55, "lowest target root height (m)")
+    max_height: float = option(0.85, "highest target root height (m)")
+    radius: float = option(0.1, "distance (m) counted as reached (success)")
+
+
+@dataclass
+class NetworkConfig:
+    """MLP sizes (ReLU); the paper uses (1024, 512) for all three networks."""
+
+    actor: str = option("512,256", "actor hidden layer sizes")
+    critic: str = option("512,256", "critic hidden layer sizes")
+    discriminator: str = option("512,256", "discriminator hidden layer sizes")
+    log_std: float = option(-2.9, "fixed log standard deviation of the Gaussian policy (std 0.055)")
+
+
+@dataclass
+class PPOConfig:
+    """Proximal policy optimisation (rl_games-style, as in the released sit code)."""
+
+    horizon: int = option(32, "control steps per env per iteration")
+    learning_rate: float = option(5e-5, "Adam learning rate of actor and critic (paper: 2e-5)")
+    gamma: float = option(0.99, "discount")
+    gae_lambda: float = option(0.95, "GAE lambda")
+    clip: float = option(0.2, "ratio clip of the surrogate and of the value update")
+    critic_coef: float = option(5.0, "critic loss weight")
+    bounds_coef: float = option(10.0, "weight of the penalty on action means beyond +-1")
+    minibatch: int = option(4096, "samples per minibatch (paper: 16384 of 131072)")
+    epochs: int = option(4, "passes over each rollout (paper: 6)")
+    max_grad_norm: float = option(1.0, "gradient norm clip (0 = off)")
+    task_weight: float = option(0.5, "weight of the task reward")
+    style_weight: float = option(0.5, "weight of the discriminator (style) reward; 0 disables AMP")
+
+
+@dataclass
+class AMPConfig:
+    """The adversarial motion prior's discriminator."""
+
+    learning_rate: float = option(5e-5, "Adam learning rate of the discriminator")
+    minibatch: int = option(512, "negative (agent + replay) samples per discriminator step, as many demos")
+    logit_reg: float = option(0.01, "L2 weight on the output layer's weights")
+    grad_penalty: float = option(5.0, "gradient penalty weight on demo inputs")
+    grad_penalty_every: int = option(2, "compute the (costly) gradient penalty every k-th minibatch; "
+                                         "its weight is scaled by k to keep the average")
+    weight_decay: float = option(1e-4, "L2 weight on all discriminator weights (a loss term)")
+    replay_size: int = option(100_000, "replay buffer of past agent samples (float16)")
+    replay_share: float = option(0.5, "share of the negative samples taken from the replay buffer")
+    replay_keep: float = option(0.1, "share of each rollout's agent samples kept in the replay buffer")
+    demo_kinds: str = option("sit,locomotion,idle", "comma-separated clip kinds used as demonstrations")
+    reward_scale: float = option(2.0, "style reward = -log(max(1 - D, 1e-4)) * scale")
+    object_conditioning: bool = option(True, "feed the target object's state to the discriminator "
+                                             "(paper); falls back to off if the demos have no object")
+
+
+@dataclass
+class TrainConfig:
+    """Everything one training run needs; saved as JSON in the run directory."""
+
+    task: str = option("sit", "task to train (see interscene_training.tasks)")
+    seed: int = option(0, "seed of numpy, torch and the environments")
+    device: str = option("cpu", "learner device (cpu or cuda); environments always run on CPU")
+    torch_threads: int = option(2, "torch intra-op threads")
+    bf16: bool = option(False, "bfloat16 autocast for the critic and discriminator (the actor stays "
+                               "float32); fast on CPUs with AMX/AVX512-BF16")
+    max_env_steps: int = option(0, "stop after this many env steps (0 = no limit)")
+    max_minutes: float = option(0.0, "stop after this much wall time (0 = no limit)")
+    checkpoint_minutes: float = option(5.0, "wall time between checkpoints")
+    log_every: int = option(1, "iterations between TensorBoard/console log lines")
+    motions: str = option("data/motions/clips", "folder of prepared motion clips ('' = none)")
+    env: EnvConfig = section(EnvConfig)
+    sit: SitTaskConfig = section(SitTaskConfig)
+    reach: ReachTaskConfig = section(ReachTaskConfig)
+    net: NetworkConfig = section(NetworkConfig)
+    ppo: PPOConfig = section(PPOConfig)
+    amp: AMPConfig = section(AMPConfig)
+
+
+RESUME_OVERRIDABLE = frozenset({
+    "device", "torch_threads", "max_env_steps", "max_minutes", "checkpoint_minutes", "log_every",
+    "env.num_threads",
+})
+"""Fields that may differ between a saved run and the command line that resumes it."""
+
+
+def hidden_sizes(text: str) -> tuple[int, ...]:
+    """'512,256' -> (512, 256)."""
+    sizes = tuple(int(x) for x in text.split(",") if x.strip())
+    if not sizes or min(sizes) <= 0:
+        raise ValueError(f"hidden layer sizes must be positive integers, got {text!r}")
+    return sizes
+
+
+def _is_section(f: dataclasses.Field) -> bool:
+    return f.default_factory is not dataclasses.MISSING and dataclasses.is_dataclass(f.default_factory)
+
+
+def add_config_arguments(parser: argparse.ArgumentParser, cls: type, prefix: str = "") -> None:
+    """Add one ``--[section.]name`` option per leaf field of `cls` (dest = dotted path)."""
+    for f in dataclasses.fields(cls):
+        if _is_section(f):
+            add_config_arguments(parser, f.default_factory, prefix + f.name + ".")
+            continue
+        dest = prefix + f.name
+        flag = "--" + prefix + f.name.replace("_", "-")
+        kind = type(f.default)
+        help_text = f.metadata.get("help", "")
+        if kind is bool:
+            parser.add_argument(flag, dest=dest, action=argparse.BooleanOptionalAction,
+                                default=argparse.SUPPRESS, help=f"{help_text} (default {f.default})")
+        else:
+            parser.add_argument(flag, dest=dest, type=kind, default=argparse.SUPPRESS,
+                                choices=f.metadata.get("choices"),
+                                help=f"{help_text} (default {f.default})")
+
+
+def overrides_from_args(namespace: argparse.Namespace) -> dict[str, Any]:
+    """The dotted config paths given on the command line and their values."""
+    return {k: v for k, v in vars(namespace).items() if "." in k or k in _TOP_LEVEL}
+
+
+_TOP_LEVEL = frozenset(f.name for f in dataclasses.fields(TrainConfig))
+
+
+def apply_overrides(config: Any, overrides: dict[str, Any]) -> Any:
+    """A copy of `config` with dotted-path values replaced; KeyError for an unknown path."""
+    config = config_from_dict(type(config), config_to_dict(config))
+    for path, value in overrides.items():
+        *sections, name = path.split(".")
+        target = config
+        for s in sections:
+            target = getattr(target, s)
+        if not hasattr(target, name):
+            raise KeyError(f"unknown config field {path!r}")
+        setattr(target, name, value)
+    return config
+
+
+def config_to_dict(config: Any) -> dict:
+    return dataclasses.asdict(config)
+
+
+def config_from_dict(cls: type, data: dict) -> Any:
+    """Rebuild `cls` from `config_to_dict` output; unknown keys raise ValueError naming them."""
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(known))
+    if unknown:
+        raise ValueError(f"{cls.__name__}: unknown config keys {unknown}")
+    kwargs = {}
+    for name, value in data.items():
+        f = known[name]
+        kwargs[name] = config_from_dict(f.default_factory, value) if _is_section(f) else value
+    return cls(**kwargs)
+
+
+def flatten(config: Any, prefix: str = "") -> dict[str, Any]:
+    """Dotted path -> leaf value (for diffs and TensorBoard hparams)."""
+    out = {}
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        if dataclasses.is_dataclass(value):
+            out.update(flatten(value, prefix + f.name + "."))
+        else:
+            out[prefix + f.name] = value
+    return out

@@ -1,0 +1,140 @@
+"""Training models: the humanoid on a floor plus one movable piece of furniture.
+
+Every model of a pool has the same size signature (same bodies, geoms, DoF), so one `MjData` per
+environment works with any of them and an environment can switch objects at reset for free. The
+object is a mocap body named ``object`` (its pose is ``data.mocap_pos[0]`` / ``mocap_quat[0]``,
+world frame, quaternion w, x, y, z) with `max_parts` box geoms; parts an object does not use are
+zero-size, invisible and collide with nothing.
+
+Object frame (furniture.py): origin on the floor at the footprint centre, +x the facing direction.
+The humanoid is the first body tree: bodies 1..15 in BODY_NAMES order, qpos[0:35], qvel[0:34].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from interscene_core.humanoid import CONTACT_FRICTION, PhysicsConfig, add_humanoid, configure_physics
+from interscene_core.scene.furniture import (PRIMITIVE_BUILDERS, PRIMITIVE_DIMENSIONS,
+                                             FurnitureGeometry)
+
+OBJECT_BODY = "object"
+SPLIT_SEEDS = {"train": 1000, "test": 2000}
+"""Procedural objects of the two splits come from disjoint random streams of dimensions."""
+
+
+@dataclass(frozen=True)
+class PoolObject:
+    """One object of a pool, in its object frame (m)."""
+
+    category: str
+    dimensions: dict[str, float]
+    geometry: FurnitureGeometry
+
+
+@dataclass(frozen=True, eq=False)
+class ObjectPool:
+    """Models and object-frame geometry arrays (M objects) for vectorised world transforms.
+
+    bbox_corners (M, 8, 3) ordered as `FurnitureGeometry.bbox_corners`; sit_target (M, 3), NaN
+    where the object affords no sitting; footprint (M, 4, 2) counter-clockwise.
+    """
+
+    objects: tuple[PoolObject, ...]
+    models: tuple[mujoco.MjModel, ...]
+    bbox_corners: np.ndarray
+    sit_target: np.ndarray
+    footprint: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.objects)
+
+
+def sample_primitive_objects(categories: tuple[str, ...], count: int, split: str) -> list[PoolObject]:
+    """`count` procedural objects, categories in turn, dimensions uniform in their valid ranges.
+
+    The same (categories, count, split) always gives the same objects; "train" and "test" differ.
+    """
+    if split not in SPLIT_SEEDS:
+        raise ValueError(f"split must be one of {sorted(SPLIT_SEEDS)}, got {split!r}")
+    rng = np.random.default_rng(SPLIT_SEEDS[split])
+    objects = []
+    for i in range(count):
+        category = categories[i % len(categories)]
+        specs = PRIMITIVE_DIMENSIONS[category]
+        dims = {k: float(rng.uniform(s.low, s.high)) for k, s in specs.items()}
+        objects.append(PoolObject(category, dims, PRIMITIVE_BUILDERS[category](**dims)))
+    return objects
+
+
+def build_training_model(geometry: FurnitureGeometry | None, max_parts: int,
+                         physics: PhysicsConfig = PhysicsConfig()) -> mujoco.MjModel:
+    """Floor + humanoid + the mocap object body with `max_parts` box slots (None = all unused)."""
+    parts = () if geometry is None else geometry.parts
+    if len(parts) > max_parts:
+        raise ValueError(f"object has {len(parts)} parts, more than max_parts={max_parts}")
+    spec = mujoco.MjSpec()
+    spec.modelname = "interscene_training"
+    configure_physics(spec, physics)
+    floor = spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=(50, 50, 0.1))
+    floor.friction = CONTACT_FRICTION
+    add_humanoid(spec)
+    body = spec.worldbody.add_body(name=OBJECT_BODY, mocap=True)
+    for slot in range(max_parts):
+        geom = body.add_geom(name=f"{OBJECT_BODY}/part{slot}", type=mujoco.mjtGeom.mjGEOM_BOX)
+        geom.friction = CONTACT_FRICTION
+        if slot < len(parts):
+            geom.pos = parts[slot].center
+            geom.size = parts[slot].half_size
+            geom.rgba = (0.6, 0.4, 0.22, 1.0)
+        else:
+            geom.size = (1e-3, 1e-3, 1e-3)
+            geom.contype = 0
+            geom.conaffinity = 0
+            geom.rgba = (0.0, 0.0, 0.0, 0.0)
+    return spec.compile()
+
+
+def build_pool(objects: list[PoolObject], physics: PhysicsConfig = PhysicsConfig()) -> ObjectPool:
+    """Compile one training model per object (all with the same size signature)."""
+    if not objects:
+        raise ValueError("an object pool needs at least one object")
+    max_parts = max(len(o.geometry.parts) for o in objects)
+    models = tuple(build_training_model(o.geometry, max_parts, physics) for o in objects)
+    nan3 = (np.nan, np.nan, np.nan)
+    return ObjectPool(
+        objects=tuple(objects), models=models,
+        bbox_corners=np.stack([o.geometry.bbox_corners() for o in objects]),
+        sit_target=np.array([o.geometry.sit_target or nan3 for o in objects], dtype=float),
+        footprint=np.stack([o.geometry.footprint() for o in objects]),
+    )
+
+
+def empty_pool(physics: PhysicsConfig = PhysicsConfig()) -> ObjectPool:
+    """A pool of one model whose object has no parts (tasks without furniture)."""
+    model = build_training_model(None, 1, physics)
+    return ObjectPool(objects=(), models=(model,), bbox_corners=np.zeros((1, 8, 3)),
+                      sit_target=np.full((1, 3), np.nan), footprint=np.zeros((1, 4, 2)))
+
+
+def yaw_to_quat(yaw: np.ndarray) -> np.ndarray:
+    """(..., 4) w, x, y, z quaternions of rotations by `yaw` rad about +z."""
+    half = 0.5 * np.asarray(yaw, dtype=float)
+    zeros = np.zeros_like(half)
+    return np.stack((np.cos(half), zeros, zeros, np.sin(half)), axis=-1)
+
+
+def object_to_world(points: np.ndarray, position: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """Object-frame points (n, K, 3) or (n, 3) -> world, for objects at `position` (n, 3), `yaw` (n,)."""
+    points = np.asarray(points, dtype=float)
+    c, s = np.cos(yaw), np.sin(yaw)
+    if points.ndim == 3:
+        c, s, position = c[:, None], s[:, None], position[:, None, :]
+    out = np.empty(points.shape)
+    out[..., 0] = c * points[..., 0] - s * points[..., 1]
+    out[..., 1] = s * points[..., 0] + c * points[..., 1]
+    out[..., 2] = points[..., 2]
+    return out + position

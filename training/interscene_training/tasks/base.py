@@ -1,0 +1,114 @@
+"""The small task interface the environment calls, and the task registry.
+
+A task owns its object pool and its per-environment goal (world frame, m; quaternions w, x, y, z)
+and answers five questions for a batch of characters: where episodes start (`sample_starts`),
+what the policy sees of the goal (`goal_features`), what the discriminator sees of the scene
+(`context_features`), the task reward (`reward`) and whether an episode is finished early
+(`finished`, e.g. interaction early termination). Falls and time-outs are generic and live in the
+environment. Every location task also reports `target_distance` (root to target, m), which the
+evaluation protocol turns into success, execution time and error.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from interscene_core.features import Layout
+from interscene_core.humanoid import SPAWN_HEIGHT
+
+from ..object_pool import ObjectPool, yaw_to_quat
+from ..vec_env import NQ, NV, CharacterBatch
+
+
+@dataclass
+class EpisodeStarts:
+    """Initial states of n environments (world frame; qvel in MuJoCo's layout, see vec_env)."""
+
+    model_index: np.ndarray  # (n,) pool model of each env
+    qpos: np.ndarray  # (n, 35)
+    qvel: np.ndarray  # (n, 34)
+    object_pos: np.ndarray  # (n, 3)
+    object_quat: np.ndarray  # (n, 4)
+    disc_history: np.ndarray | None = None  # (n, K, 125) newest first, from a reference clip
+
+
+def standing_starts(xy: np.ndarray, yaw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """qpos (n, 35), qvel (n, 34) of the default pose (all hinges 0) standing at xy (n, 2), yaw (n,)."""
+    n = len(yaw)
+    qpos = np.zeros((n, NQ))
+    qpos[:, 0:2] = xy
+    qpos[:, 2] = SPAWN_HEIGHT
+    qpos[:, 3:7] = yaw_to_quat(yaw)
+    return qpos, np.zeros((n, NV))
+
+
+class Task(ABC):
+    """Base class of a training task for `num_envs` environments (see the module docstring)."""
+
+    name: str = ""
+    goal_layout: Layout = ()
+    context_layout: Layout = ()
+
+    def __init__(self, num_envs: int):
+        self.num_envs = num_envs
+        self.eval_mode = False
+
+    @property
+    @abstractmethod
+    def pool(self) -> ObjectPool:
+        """The models the environments run (one size signature)."""
+
+    @abstractmethod
+    def sample_starts(self, env_ids: np.ndarray, rng: np.random.Generator) -> EpisodeStarts:
+        """New episodes for `env_ids`; the task also draws and keeps their goals."""
+
+    @abstractmethod
+    def goal_features(self, batch: CharacterBatch, env_ids: np.ndarray) -> np.ndarray:
+        """(n, goal size) for the characters `batch` of environments `env_ids`."""
+
+    def context_features(self, batch: CharacterBatch, env_ids: np.ndarray) -> np.ndarray:
+        """(n, context size) scene state for the discriminator; none by default."""
+        return np.zeros((len(env_ids), 0))
+
+    @abstractmethod
+    def reward(self, batch: CharacterBatch, prev_root_pos: np.ndarray, dt: float) -> np.ndarray:
+        """(num_envs,) task reward after a control step of `dt` s from `prev_root_pos` (N, 3)."""
+
+    def finished(self, batch: CharacterBatch) -> np.ndarray:
+        """(num_envs,) episodes that ended successfully early (bootstrapped like time-outs)."""
+        return np.zeros(self.num_envs, dtype=bool)
+
+    @abstractmethod
+    def target_distance(self, batch: CharacterBatch) -> np.ndarray:
+        """(num_envs,) distance (m) from the root to the goal's target point."""
+
+    @property
+    def success_radius(self) -> float:
+        """Root-target distance (m) that counts as success in evaluation."""
+        return 0.2
+
+
+TaskFactory = Callable[..., Task]
+_TASKS: dict[str, TaskFactory] = {}
+
+
+def register_task(name: str, factory: TaskFactory) -> None:
+    """Register `factory(config: TrainConfig, num_envs, split, demos) -> Task` under `name`."""
+    if name in _TASKS:
+        raise ValueError(f"task '{name}' is already registered")
+    _TASKS[name] = factory
+
+
+def available_tasks() -> tuple[str, ...]:
+    return tuple(sorted(_TASKS))
+
+
+def make_task(name: str, config, num_envs: int, split: str = "train", demos=None) -> Task:
+    """The task `name`; ValueError naming the known tasks for an unknown one."""
+    if name not in _TASKS:
+        raise ValueError(f"unknown task '{name}'; known tasks: {', '.join(available_tasks())}")
+    return _TASKS[name](config, num_envs, split, demos)

@@ -1,0 +1,190 @@
+"""The sit task: bring the root onto a target above the centre of a chair, stool or sofa seat.
+
+World frame per environment: the object stands at the origin with a random yaw; the character
+starts 1-5 m away (uniform over the ring's area) at a random bearing and yaw, clear of the
+object's footprint, in the default pose; or, with `rsi_probability`, from a frame of a sit clip
+with its fitted object (reference state init), the whole frame turned by a random yaw.
+Reward (released sit code, see `sit_task_reward`), interaction early termination (IET) with a step
+parameter, off in evaluation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from interscene_core.features import (OBJECT_STATE_LAYOUT, SIT_GOAL_LAYOUT, object_state_features,
+                                      sit_goal_features)
+from interscene_core.rotations import heading_angle
+
+from ..config import SitTaskConfig
+from ..object_pool import (ObjectPool, build_pool, object_to_world, sample_primitive_objects,
+                           yaw_to_quat)
+from ..vec_env import CharacterBatch
+from .base import EpisodeStarts, Task, register_task, standing_starts
+
+
+def sit_task_reward(root_pos, prev_root_pos, root_quat, target, object_xy, dt: float,
+                    target_speed: float = 1.5, near_distance_sq: float = 0.5) -> np.ndarray:
+    """0.7 near + 0.3 far, vectorised over envs (arrays (n, 3), (n, 4), object_xy (n, 2)).
+
+    near = exp(-10 |target - root|^2) (3D). far = 0.5 exp(-0.5 d^2) + 0.4 exp(-2 e^2) + 0.1 f,
+    d = horizontal root-to-object-origin distance, e = max(0, target_speed - v) with v the root's
+    horizontal speed towards the object over the last control step (the velocity term is 0 when
+    v <= 0), f = max(0, heading . direction to object); far = 1 where d^2 < near_distance_sq.
+    """
+    root_pos = np.asarray(root_pos, dtype=np.float64)
+    near = np.exp(-10.0 * np.sum((np.asarray(target) - root_pos) ** 2, axis=-1))
+    delta = np.asarray(object_xy) - root_pos[:, :2]
+    d_sq = np.sum(delta**2, axis=-1)
+    direction = delta / np.maximum(np.sqrt(d_sq), 1e-9)[:, None]
+    speed = np.sum(direction * (root_pos[:, :2] - np.asarray(prev_root_pos)[:, :2]), axis=-1) / dt
+    velocity = np.where(speed <= 0.0, 0.0, np.exp(-2.0 * np.maximum(0.0, target_speed - speed) ** 2))
+    yaw = heading_angle(root_quat)
+    facing = np.maximum(0.0, direction[:, 0] * np.cos(yaw) + direction[:, 1] * np.sin(yaw))
+    far = 0.5 * np.exp(-0.5 * d_sq) + 0.4 * velocity + 0.1 * facing
+    far = np.where(d_sq < near_distance_sq, 1.0, far)
+    return 0.7 * near + 0.3 * far
+
+
+def ring_positions(n: int, rng: np.random.Generator, r_min: float, r_max: float) -> np.ndarray:
+    """(n, 2) points uniform over the area of the ring r_min <= r <= r_max around the origin."""
+    radius = np.sqrt(rng.uniform(r_min**2, r_max**2, n))
+    angle = rng.uniform(-np.pi, np.pi, n)
+    return np.stack((radius * np.cos(angle), radius * np.sin(angle)), axis=-1)
+
+
+class SitTask(Task):
+    name = "sit"
+    goal_layout = SIT_GOAL_LAYOUT
+    context_layout = OBJECT_STATE_LAYOUT
+
+    def __init__(self, config: SitTaskConfig, num_envs: int, split: str = "train", reference=None):
+        super().__init__(num_envs)
+        self.config = config
+        categories = tuple(c.strip() for c in config.categories.split(",") if c.strip())
+        objects = sample_primitive_objects(categories, config.num_objects, split)
+        self.reference = reference  # sit clips with fitted objects (RSI), or None
+        self._reference_offset = len(objects)
+        if reference is not None:
+            objects = objects + list(reference.objects)
+        self._pool = build_pool(objects)
+        self._num_procedural = self._reference_offset
+        n = num_envs
+        self.object_index = np.zeros(n, dtype=np.int64)
+        self.object_pos = np.zeros((n, 3))
+        self.object_yaw = np.zeros(n)
+        self.bbox = np.zeros((n, 8, 3))
+        self.facing = np.zeros((n, 2))
+        self.target = np.zeros((n, 3))
+        self.iet_count = np.zeros(n, dtype=np.int64)
+
+    @property
+    def pool(self) -> ObjectPool:
+        return self._pool
+
+    @property
+    def success_radius(self) -> float:
+        return self.config.iet_radius
+
+    def _set_objects(self, env_ids, index, position, yaw) -> None:
+        self.object_index[env_ids] = index
+        self.object_pos[env_ids] = position
+        self.object_yaw[env_ids] = yaw
+        self.bbox[env_ids] = object_to_world(self._pool.bbox_corners[index], position, yaw)
+        self.facing[env_ids] = np.stack((np.cos(yaw), np.sin(yaw)), axis=-1)
+        self.target[env_ids] = object_to_world(self._pool.sit_target[index], position, yaw)
+        self.iet_count[env_ids] = 0
+
+    def _clear_of_footprint(self, xy: np.ndarray, index: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+        """(n,) whether world points xy (n, 2) keep `clearance` from the footprints (axis-aligned
+        rectangles in the object frame) of objects `index` standing at the origin with `yaw`."""
+        c, s = np.cos(yaw), np.sin(yaw)
+        local = np.stack((c * xy[:, 0] + s * xy[:, 1], -s * xy[:, 0] + c * xy[:, 1]), axis=-1)
+        footprint = self._pool.footprint[index]  # (n, 4, 2)
+        low, high = footprint.min(axis=1), footprint.max(axis=1)
+        gap = np.maximum(np.maximum(low - local, local - high), 0.0)
+        return np.hypot(gap[:, 0], gap[:, 1]) >= self.config.clearance
+
+    def _default_starts(self, env_ids, rng) -> EpisodeStarts:
+        n = len(env_ids)
+        index = rng.integers(0, self._num_procedural, n)
+        yaw = rng.uniform(-np.pi, np.pi, n)
+        position = np.zeros((n, 3))
+        self._set_objects(env_ids, index, position, yaw)
+        xy = ring_positions(n, rng, self.config.min_distance, self.config.max_distance)
+        for _ in range(100):  # rejection sampling, vectorised: redraw the starts too close
+            blocked = ~self._clear_of_footprint(xy, index, yaw)
+            if not blocked.any():
+                break
+            xy[blocked] = ring_positions(int(blocked.sum()), rng, self.config.min_distance,
+                                         self.config.max_distance)
+        qpos, qvel = standing_starts(xy, rng.uniform(-np.pi, np.pi, n))
+        return EpisodeStarts(index, qpos, qvel, position, yaw_to_quat(yaw))
+
+    def _reference_starts(self, env_ids, rng) -> EpisodeStarts:
+        ref = self.reference.sample(len(env_ids), rng)
+        index = ref.object_index + self._reference_offset
+        self._set_objects(env_ids, index, ref.object_pos, ref.object_yaw)
+        return EpisodeStarts(index, ref.qpos, ref.qvel, ref.object_pos, yaw_to_quat(ref.object_yaw),
+                             ref.disc_history)
+
+    def sample_starts(self, env_ids, rng) -> EpisodeStarts:
+        env_ids = np.asarray(env_ids)
+        use_rsi = np.zeros(len(env_ids), dtype=bool)
+        if self.reference is not None and not self.eval_mode:
+            use_rsi = rng.random(len(env_ids)) < self.config.rsi_probability
+        if not use_rsi.any():
+            return self._default_starts(env_ids, rng)
+        parts = [(use_rsi, self._reference_starts(env_ids[use_rsi], rng))]
+        if (~use_rsi).any():
+            parts.append((~use_rsi, self._default_starts(env_ids[~use_rsi], rng)))
+        return _merge_starts(len(env_ids), parts)
+
+    def goal_features(self, batch: CharacterBatch, env_ids) -> np.ndarray:
+        return sit_goal_features(batch.root_pos, batch.root_quat, self.bbox[env_ids],
+                                 self.facing[env_ids], self.target[env_ids])
+
+    def context_features(self, batch: CharacterBatch, env_ids) -> np.ndarray:
+        return object_state_features(batch.root_pos, batch.root_quat, self.object_pos[env_ids],
+                                     yaw_to_quat(self.object_yaw[env_ids]), self.bbox[env_ids],
+                                     self.facing[env_ids])
+
+    def reward(self, batch: CharacterBatch, prev_root_pos, dt: float) -> np.ndarray:
+        return sit_task_reward(batch.root_pos, prev_root_pos, batch.root_quat, self.target,
+                               self.object_pos[:, :2], dt, self.config.target_speed,
+                               self.config.near_distance_sq)
+
+    def target_distance(self, batch: CharacterBatch) -> np.ndarray:
+        return np.linalg.norm(self.target - batch.root_pos, axis=-1)
+
+    def finished(self, batch: CharacterBatch) -> np.ndarray:
+        """Interaction early termination: cumulative steps within iet_radius reach iet_steps."""
+        self.iet_count += self.target_distance(batch) < self.config.iet_radius
+        if self.eval_mode or self.config.iet_steps <= 0:
+            return np.zeros(self.num_envs, dtype=bool)
+        return self.iet_count >= self.config.iet_steps
+
+
+def _merge_starts(n: int, parts) -> EpisodeStarts:
+    """Interleave EpisodeStarts of disjoint masks back into env order."""
+    first = parts[0][1]
+    out = {}
+    for name in ("model_index", "qpos", "qvel", "object_pos", "object_quat"):
+        value = getattr(first, name)
+        out[name] = np.zeros((n,) + value.shape[1:], dtype=value.dtype)
+    histories = [p.disc_history for _, p in parts if p.disc_history is not None]
+    history = None if not histories else np.full((n,) + histories[0].shape[1:], np.nan)
+    for mask, starts in parts:
+        for name in out:
+            out[name][mask] = getattr(starts, name)
+        if history is not None and starts.disc_history is not None:
+            history[mask] = starts.disc_history
+    return EpisodeStarts(**out, disc_history=history)
+
+
+def _make_sit(config, num_envs: int, split: str, demos) -> SitTask:
+    reference = None if demos is None else demos.sit_reference
+    return SitTask(config.sit, num_envs, split, reference)
+
+
+register_task("sit", _make_sit)

@@ -1,0 +1,251 @@
+"""The trainer and the command line: ``python -m interscene_training train|eval|bench|export``.
+
+    train  --run-dir runs/sit [--section.field value ...]   (resumes if runs/sit has a checkpoint)
+    eval   --policy runs/sit/policy.json [--trials 256]     (the paper's sit protocol, test objects)
+    bench  [--env.num-envs 256 --env.num-threads 2 --sweep]  (env overhead vs bare mj_step, steps/s)
+    export --run-dir runs/sit --out path/to/policy           (deployable policy of the newest checkpoint)
+
+Environments always step on CPU worker threads; `--device cuda` puts the learner (and the batched
+policy inference of the rollout) on the GPU. Seeds fix numpy, torch and every environment.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+from interscene_core.features import DISCRIMINATOR_FRAME_SIZE
+from interscene_core.humanoid import NUM_DOF
+
+from . import checkpointing, tasks
+from .config import (RESUME_OVERRIDABLE, TrainConfig, add_config_arguments, apply_overrides,
+                     config_from_dict, config_to_dict, flatten, hidden_sizes, overrides_from_args)
+from .demos import load_demos, pose_demos
+from .env import TaskEnv
+from .learner import Learner
+from .networks import ActorCritic, Discriminator
+from .rollout import RolloutCollector
+from .vec_env import route_mujoco_warnings_to_logging
+
+log = logging.getLogger("interscene_training")
+
+
+def resolve_device(name: str) -> torch.device:
+    device = torch.device(name)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise SystemExit("--device cuda: this torch build sees no CUDA device")
+    return device
+
+
+def build_demos(config: TrainConfig):
+    """Motion-clip demos, or (for the reach task only) kinematic standing poses; None without AMP."""
+    if config.ppo.style_weight <= 0 and not config.motions:
+        return None
+    kinds = tuple(k.strip() for k in config.amp.demo_kinds.split(",") if k.strip())
+    dt = 1.0 / 30.0
+    demos = load_demos(config.motions, kinds, config.env.disc_frames, dt,
+                       config.amp.object_conditioning) if config.motions else None
+    if demos is None and config.ppo.style_weight > 0:
+        if config.task != "reach":
+            raise SystemExit(f"no motion clips in '{config.motions}': run `python -m "
+                             "interscene_core.motion.prepare` or pass --ppo.style-weight 0")
+        demos = pose_demos(config.env.disc_frames, dt)
+    return demos
+
+
+class Trainer:
+    """Owns env, networks, learner and counters of one run (see module docstring)."""
+
+    def __init__(self, config: TrainConfig, run_dir: Path | None = None):
+        self.config, self.run_dir = config, None if run_dir is None else Path(run_dir)
+        torch.manual_seed(config.seed)
+        torch.set_num_threads(config.torch_threads)
+        self.device = resolve_device(config.device)
+        self.demos = build_demos(config)
+        task = tasks.make_task(config.task, config, config.env.num_envs, "train", self.demos)
+        self.env = TaskEnv(task, config.env, seed=config.seed)
+        net = config.net
+        self.model = ActorCritic(self.env.obs_size, NUM_DOF, hidden_sizes(net.actor),
+                                 hidden_sizes(net.critic), net.log_std).to(self.device)
+        self.disc = None
+        if config.ppo.style_weight > 0:
+            context = self.env.context_size if self.demos.with_object else 0
+            self.disc = Discriminator(DISCRIMINATOR_FRAME_SIZE, self.env.frames, context,
+                                      hidden_sizes(net.discriminator)).to(self.device)
+        self.learner = Learner(config, self.model, self.disc, self.demos, self.device, config.seed + 2)
+        self.collector = RolloutCollector(self.env, self.model, config.ppo.horizon, self.device,
+                                          config.seed + 1)
+        self.iteration, self.env_steps, self.wall_seconds = 0, 0, 0.0
+        self.last_stats: dict[str, float] = {}
+        self._writer = None
+        if self.run_dir is not None:
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            (self.run_dir / "config.json").write_text(json.dumps(config_to_dict(config), indent=1))
+            latest = checkpointing.latest_checkpoint(self.run_dir)
+            if latest is not None:
+                checkpointing.load_training_state(latest, self)
+                log.info("resumed from %s (iteration %d, %d env steps)", latest, self.iteration,
+                         self.env_steps)
+
+    # -- counters -------------------------------------------------------------------------------
+
+    def counters(self) -> dict:
+        return {"iteration": self.iteration, "env_steps": self.env_steps,
+                "wall_seconds": self.wall_seconds, "minibatch_count": self.learner.minibatch_count}
+
+    def restore_counters(self, counters: dict) -> None:
+        self.iteration, self.env_steps = counters["iteration"], counters["env_steps"]
+        self.wall_seconds = counters["wall_seconds"]
+        self.learner.minibatch_count = counters["minibatch_count"]
+
+    def training_stats(self) -> dict:
+        return {"iterations": self.iteration, "env_steps": self.env_steps,
+                "wall_hours": round(self.wall_seconds / 3600, 3), "seed": self.config.seed,
+                "last": {k: round(v, 5) for k, v in self.last_stats.items()},
+                "config": flatten(self.config)}
+
+    # -- loop -----------------------------------------------------------------------------------
+
+    def writer(self):
+        if self._writer is None and self.run_dir is not None:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self._writer = SummaryWriter(str(self.run_dir / "tb"), purge_step=self.iteration + 1)
+        return self._writer
+
+    def iterate(self) -> dict[str, float]:
+        """One rollout + one learning update; returns the logged statistics."""
+        if self.iteration == 0 and self.env_steps == 0:
+            self.learner.warm_up(self.collector.collect())
+        start = time.perf_counter()
+        rollout = self.collector.collect()
+        collected = time.perf_counter()
+        stats = self.learner.update(rollout)
+        done = time.perf_counter()
+        self.iteration += 1
+        self.env_steps += rollout.num_samples
+        self.wall_seconds += done - start
+        stats.update(self.collector.stats.summary())
+        stats["perf/env_steps_per_s"] = rollout.num_samples / (done - start)
+        stats["perf/rollout_s"] = collected - start
+        stats["perf/learn_s"] = done - collected
+        self.last_stats = stats
+        writer = self.writer()
+        if writer is not None and self.iteration % self.config.log_every == 0:
+            for k, v in stats.items():
+                writer.add_scalar(k, v, self.env_steps)
+        return stats
+
+    def train(self, progress: bool = True) -> dict[str, float]:
+        """Iterate until a limit (max_env_steps / max_minutes) or SIGTERM/SIGINT; checkpoints every
+        `checkpoint_minutes` and at the end."""
+        from tqdm import tqdm
+
+        cfg = self.config
+        stop = {"now": False}
+
+        def request_stop(signum, frame):  # noqa: ARG001 (signal handler signature)
+            stop["now"] = True
+
+        previous = {s: signal.signal(s, request_stop) for s in (signal.SIGTERM, signal.SIGINT)}
+        began, last_checkpoint = time.monotonic(), time.monotonic()
+        bar = tqdm(total=cfg.max_env_steps or None, initial=self.env_steps, unit="step",
+                   disable=not progress, smoothing=0.05, dynamic_ncols=True)
+        try:
+            while not stop["now"]:
+                if cfg.max_env_steps and self.env_steps >= cfg.max_env_steps:
+                    break
+                if cfg.max_minutes and time.monotonic() - began >= 60 * cfg.max_minutes:
+                    break
+                before = self.env_steps
+                stats = self.iterate()
+                bar.update(self.env_steps - before)
+                summary = {k.split("/")[-1]: f"{stats[k]:.3g}" for k in (
+                    "episode/success", "episode/task_return", "episode/length", "reward/style",
+                    "perf/env_steps_per_s") if k in stats}
+                bar.set_postfix(summary)
+                if not progress and self.iteration % (10 * cfg.log_every) == 0:
+                    log.info("iteration %d, %d env steps: %s", self.iteration, self.env_steps,
+                             ", ".join(f"{k} {v}" for k, v in summary.items()))
+                due = time.monotonic() - last_checkpoint >= 60 * cfg.checkpoint_minutes
+                if self.run_dir is not None and due:
+                    checkpointing.save_training_state(self.run_dir, self)
+                    last_checkpoint = time.monotonic()
+        finally:
+            bar.close()
+            for s, handler in previous.items():
+                signal.signal(s, handler)
+            if self.run_dir is not None and self.iteration > 0:
+                checkpointing.save_training_state(self.run_dir, self)
+            if self._writer is not None:
+                self._writer.close()
+            self.env.close()
+        return self.last_stats
+
+
+def load_run_config(run_dir: Path, overrides: dict) -> TrainConfig:
+    """The saved config of `run_dir` (if any) with allowed overrides, else defaults + overrides."""
+    saved = run_dir / "config.json"
+    if not saved.exists():
+        return apply_overrides(TrainConfig(), overrides)
+    config = config_from_dict(TrainConfig, json.loads(saved.read_text()))
+    current = flatten(config)
+    refused = sorted(k for k, v in overrides.items() if k not in RESUME_OVERRIDABLE and current.get(k) != v)
+    if refused:
+        raise SystemExit(f"{run_dir} holds a run with another configuration; these options cannot "
+                         f"change on resume: {', '.join(refused)} (use a new --run-dir)")
+    return apply_overrides(config, overrides)
+
+
+def _train_command(argv) -> None:
+    parser = argparse.ArgumentParser(prog="python -m interscene_training train",
+                                     description="Train a policy (resumes from the run directory).")
+    parser.add_argument("--run-dir", dest="run_dir", required=True, help="where checkpoints and logs go")
+    parser.add_argument("--no-progress", dest="no_progress", action="store_true", help="no tqdm bar")
+    add_config_arguments(parser, TrainConfig)
+    args = parser.parse_args(argv)
+    config = load_run_config(Path(args.run_dir), overrides_from_args(args))
+    stats = Trainer(config, Path(args.run_dir)).train(progress=not args.no_progress)
+    print(json.dumps({k: round(v, 4) for k, v in stats.items()}, indent=1))
+
+
+def _export_command(argv) -> None:
+    parser = argparse.ArgumentParser(prog="python -m interscene_training export")
+    parser.add_argument("--run-dir", required=True)
+    parser.add_argument("--out", required=True, help="output stem: writes <out>.json + <out>.safetensors")
+    args = parser.parse_args(argv)
+    folder = checkpointing.latest_checkpoint(Path(args.run_dir))
+    if folder is None:
+        raise SystemExit(f"{args.run_dir} has no checkpoint")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    for ext in ("json", "safetensors"):
+        (out.parent / f"{out.name}.{ext}").write_bytes((folder / f"policy.{ext}").read_bytes())
+    print(f"exported {folder.name} -> {out}.json / {out}.safetensors")
+
+
+def main(argv=None) -> None:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+    route_mujoco_warnings_to_logging()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    from .bench import bench_command
+    from .evaluate import eval_command
+
+    commands = {"train": _train_command, "eval": eval_command, "bench": bench_command,
+                "export": _export_command}
+    if not argv or argv[0] not in commands:
+        raise SystemExit(f"usage: python -m interscene_training {{{'|'.join(commands)}}} [options] "
+                         "(each takes --help)")
+    commands[argv[0]](argv[1:])
+
+
+if __name__ == "__main__":
+    main()
+
