@@ -66,7 +66,7 @@ class Responder(Node):
 
 def measure_node(scene: str, mode: str, seconds: float) -> Responder:
     child = subprocess.Popen(["ros2", "run", "interscene_sim", "sim", "--scene", scene, "--mode", mode,
-                              "--target-timeout", "1.0"], start_new_session=True,
+                              "--lockstep-timeout", "1.0"], start_new_session=True,
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     node = Responder()
     node.answer = mode == "lockstep"

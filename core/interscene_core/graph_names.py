@@ -12,7 +12,8 @@ SIM_STATUS = f"{NAMESPACE}/sim_status"             # interscene_msgs/SimStatus, 
 SCENE = f"{NAMESPACE}/scene"                       # interscene_msgs/SceneDescription, latched
 SCENE_MARKERS = f"{NAMESPACE}/scene_markers"       # visualization_msgs/MarkerArray, latched
 SCHEDULER_STATUS = f"{NAMESPACE}/scheduler_status" # interscene_msgs/SchedulerStatus
-INSTRUCTION = f"{NAMESPACE}/instruction"           # interscene_msgs/Instruction
+INSTRUCTION = f"{NAMESPACE}/instruction"           # interscene_msgs/Instruction (queued while one runs)
+POLICY_GOAL = f"{NAMESPACE}/policy_goal"           # interscene_msgs/PolicyGoal, reliable, transient local, depth 10
 PLANNED_PATH = f"{NAMESPACE}/planned_path"         # nav_msgs/Path, latched: the last planned path
 JOINT_STATES = "/joint_states"                     # sensor_msgs/JointState, 30 Hz
 TF = "/tf"                                         # tf2_msgs/TFMessage, 30 Hz
@@ -24,7 +25,16 @@ SIM_STEP = f"{NAMESPACE}/sim/step"                 # interscene_msgs/srv/StepSim
 PLAN_PATH = f"{NAMESPACE}/plan_path"               # interscene_msgs/srv/PlanPath
 EXECUTE_INSTRUCTION = f"{NAMESPACE}/execute"       # interscene_msgs/action/ExecuteInstruction
 
+SCHEDULER_NODE = "interscene_scheduler"
+POLICY_NODE_PREFIX = "interscene_policy_"          # + skill: one lifecycle policy node per skill
+
 WORLD_FRAME = "world"
 
 # Topics that are published once and latched (transient local durability); recorders must match it.
 LATCHED_TOPICS = (SCENE, SCENE_MARKERS, PLANNED_PATH)
+
+
+def policy_node_name(skill: str) -> str:
+    """Name of the policy node of ``skill``; its lifecycle services are /<name>/get_state and
+    /<name>/change_state."""
+    return POLICY_NODE_PREFIX + skill

@@ -1,5 +1,5 @@
 """Multi-process: the simulator node in real time with the stand policy and the recorder, read back from the bag;
-and the `plan` command end to end (bag, video, summary, exit code)."""
+and the `plan` command end to end through the scheduler (bag, video, summary, exit code, --attach)."""
 
 from __future__ import annotations
 
@@ -80,22 +80,43 @@ def test_plan_command_runs_a_short_plan_end_to_end(child_env, tmp_path):
     assert topic_message_counts(episode / "bag")[names.CHARACTER_STATE] >= 90  # 3 s at 30 Hz
 
 
-def test_plan_command_fails_with_a_reason_for_a_skill_without_controller(child_env, tmp_path):
+def test_plan_command_fails_with_a_reason_for_a_skill_without_policy(child_env, tmp_path):
     result = subprocess.run(
-        ["ros2", "run", "interscene_scheduler", "plan", "--plan", "wait 1; sit chair_1; getup chair_1",
-         "--out-root", str(tmp_path), "--no-video"],
+        ["ros2", "run", "interscene_scheduler", "plan", "--plan", "wait 1, then sit on chair_1 and get up",
+         "--out-root", str(tmp_path), "--no-video", "--policies-dir", str(tmp_path / "no_policies")],
         env=child_env, capture_output=True, text=True, timeout=240)
     assert result.returncode == 1, result.stdout + result.stderr
     summary = json.loads(((tmp_path / "latest").resolve() / "summary.json").read_text())
-    outcome = [(s["action"], s["success"], s["not_run"]) for s in summary["steps"]]
-    assert outcome == [("wait", True, False), ("sit", False, False), ("getup", False, True)]
-    assert "no controller for 'sit'" in summary["steps"][1]["reason"]
+    assert summary["skills"] == ["stand"]
+    outcome = [(s["action"], s["target"], s["success"], s["not_run"]) for s in summary["steps"]]
+    # The scheduler inserts the walk to chair_1's approach point; nothing can follow a path yet.
+    assert outcome == [("wait", "1 s", True, False), ("follow", "chair_1", False, False),
+                       ("sit", "chair_1", False, True), ("getup", "chair_1", False, True)]
+    assert summary["steps"][1]["error_name"] == "POLICY_UNAVAILABLE"
+    assert "no policy node for skill 'follow'" in summary["steps"][1]["reason"]
+    assert summary["error_name"] == "POLICY_UNAVAILABLE" and not summary["succeeded"]
+    assert "[2/4] planning" in result.stdout and "POLICY_UNAVAILABLE" in result.stdout
 
 
 def test_plan_command_rejects_an_unknown_object_before_starting_anything(child_env, tmp_path):
-    result = subprocess.run(["ros2", "run", "interscene_scheduler", "plan", "--plan", "sit no_such_chair",
-                             "--out-root", str(tmp_path)], env=child_env, capture_output=True, text=True,
-                            timeout=60)
-    assert result.returncode == 2
-    assert "no_such_chair" in result.stderr and "--plan" in result.stderr
+    for plan, name in (("sit no_such_chair", "no_such_chair"), ("sit on the lamp, then get up", "'the lamp'")):
+        result = subprocess.run(["ros2", "run", "interscene_scheduler", "plan", "--plan", plan,
+                                 "--out-root", str(tmp_path)], env=child_env, capture_output=True, text=True,
+                                timeout=60)
+        assert result.returncode == 2
+        assert name in result.stderr and "--plan" in result.stderr
+        assert "UNKNOWN_OBJECT" in result.stderr
     assert not (tmp_path / "latest").exists()
+
+
+def test_plan_command_attaches_to_a_running_graph(spawn, child_env, tmp_path):
+    spawn("sim", ["ros2", "run", "interscene_sim", "sim", "--scene", "living_room"])
+    spawn("scheduler", ["ros2", "run", "interscene_scheduler", "scheduler"])
+    spawn("policy", ["ros2", "run", "interscene_policies", "policy", "--skill", "stand"])
+    result = subprocess.run(["ros2", "run", "interscene_scheduler", "plan", "--attach", "--plan", "wait 1",
+                             "--out-root", str(tmp_path)], env=child_env, capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stdout + result.stderr
+    summary = json.loads(((tmp_path / "latest").resolve() / "summary.json").read_text())
+    assert summary["attach"] and summary["bag"] is None and summary["process_exit_codes"] == {}
+    assert [(s["action"], s["success"]) for s in summary["steps"]] == [("wait", True)]

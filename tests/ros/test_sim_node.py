@@ -54,7 +54,7 @@ def make_sim(graph, **overrides):
 
 
 def test_lockstep_steps_once_per_answering_target(graph):
-    sim, probe = make_sim(graph, mode="lockstep", target_timeout=5.0)
+    sim, probe = make_sim(graph, mode="lockstep", lockstep_timeout=5.0)
     assert sim.sim.step_count == 0
     for expected_step in range(1, 6):
         probe.send(np.zeros(NUM_DOF), sim.sim.step_count)
@@ -64,7 +64,7 @@ def test_lockstep_steps_once_per_answering_target(graph):
 
 
 def test_lockstep_rejects_stale_nan_and_wrong_size_targets(graph):
-    sim, probe = make_sim(graph, mode="lockstep", target_timeout=5.0)
+    sim, probe = make_sim(graph, mode="lockstep", lockstep_timeout=5.0)
     probe.send(np.zeros(NUM_DOF), 7)  # answers a state that was never published
     assert wait_until(lambda: sim.rejected == 1, 3.0)
     assert "stale" in sim.last_rejection
@@ -81,7 +81,7 @@ def test_lockstep_rejects_stale_nan_and_wrong_size_targets(graph):
 
 
 def test_targets_are_clamped_to_joint_ranges(graph):
-    sim, probe = make_sim(graph, mode="lockstep", target_timeout=5.0)
+    sim, probe = make_sim(graph, mode="lockstep", lockstep_timeout=5.0)
     probe.send(np.full(NUM_DOF, 100.0), 0)
     assert wait_until(lambda: sim.accepted == 1, 3.0)
     np.testing.assert_allclose(sim.sim.pd_targets, DOF_RANGE_HIGH)
@@ -115,7 +115,7 @@ def test_pause_step_and_reset_services(graph):
 
 
 def test_scene_description_is_latched_for_late_subscribers(graph):
-    sim, probe = make_sim(graph, mode="lockstep", target_timeout=5.0)
+    sim, probe = make_sim(graph, mode="lockstep", lockstep_timeout=5.0)
     late = graph.add(Probe(graph.context))
     assert wait_until(lambda: late.scenes, 3.0)
     scene = late.scenes[0]

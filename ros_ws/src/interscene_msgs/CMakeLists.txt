@@ -18,6 +18,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/SceneDescription.msg"
   "msg/SimStatus.msg"
   "msg/PlanStepResult.msg"
+  "msg/PolicyGoal.msg"
   "srv/ResetSim.srv"
   "srv/StepSim.srv"
   "srv/PlanPath.srv"

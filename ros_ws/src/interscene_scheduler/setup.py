@@ -21,6 +21,7 @@ setup(
         'console_scripts': [
             'plan = interscene_scheduler.plan_cli:main',
             'planner = interscene_scheduler.planner_node:main',
+            'scheduler = interscene_scheduler.scheduler_node:main',
         ],
     },
 )

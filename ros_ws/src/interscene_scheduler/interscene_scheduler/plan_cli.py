@@ -1,12 +1,21 @@
-"""`ros2 run interscene_scheduler plan`: run a scene's plan end to end and leave a bag and a video.
+"""`ros2 run interscene_scheduler plan`: run a plan end to end through the scheduler; bag + video out.
 
-Brings up the simulator, the policy node and the recorder as processes, executes the plan's steps while
-watching the character, stops the recorder, renders the bag to MP4 + a top-down PNG, prints a per-step
-summary and exits 0 only when every step succeeded. Everything goes to `<out-root>/<timestamp>/` with a
-`latest` link beside it.
+Brings up, as processes in their own sessions: the recorder, the planner, one policy node per skill
+that can run (stand always; a learned skill only when ``<policies-dir>/<skill>/policy.json`` exists),
+the scheduler and the simulator (started paused). It sends the plan as an ExecuteInstruction goal,
+unpauses the simulator once it reports matched endpoints (every policy node, the recorder, the
+scheduler and this command on its state; a PD-target publisher), prints the scheduler's feedback,
+stops everything, renders the bag to MP4 + a top-down PNG, prints a per-step table (the expanded
+steps: follow steps inserted, a recover step after a fall) and writes summary.json. Everything goes
+to ``<out-root>/<timestamp>/`` with a ``latest`` link beside it.
 
-Skills available so far: `wait N` (hold the standing pose for N s of simulation time). A step whose skill
-has no controller yet fails with that reason, and the remaining steps are reported as not run.
+``--plan``: a plan name of the scene file, or inline text ("sit on chair_1, then get up") or
+';'-separated steps ("wait 2; walk_to 1 0"). It is checked against the scene before anything
+starts. ``--attach``: use a running graph (send the goal and wait; start, pause and record
+nothing; summary.json only). ``--seed``: the planner's RNG seed (reproducible paths).
+
+Exit status: 0 when every step succeeded, 1 when a step failed, 2 for a bad plan or option,
+3 when the graph did not come up.
 """
 
 from __future__ import annotations
@@ -22,42 +31,54 @@ from pathlib import Path
 import rclpy
 
 from interscene_core.config import option, parse_config
-from interscene_core.scene import SceneError, check_plan, load_scene, parse_plan_step, resolve_scene_file
+from interscene_core.scene import Scene, SceneError, load_scene, resolve_scene_file
+from interscene_core.scheduling import (InstructionError, Step, checkpoint_dir, deployable_skills, error_name,
+                                        expand, parse_text_instruction)
 
 from .episode_monitor import EpisodeMonitor
+from .instruction_messages import instruction_from_steps
 from .processes import ManagedProcess, ProcessGroup, ros2_run
-from .step_runner import StepResult, run_steps
+from .step_runner import InstructionClient, InstructionOutcome, StepResult
 
 STARTUP_TIMEOUT_S = 30.0
 
 
 @dataclasses.dataclass(frozen=True)
 class PlanConfig:
-    """Run a scene's plan end to end: simulator, policies and recorder as processes; bag + video out."""
+    """Run a scene's plan end to end through the scheduler: simulator, planner, policies, recorder."""
 
     scene: str = option("living_room", "bundled scene name or scene YAML file")
-    plan: str = option("stand_still", "plan name from the scene file, or inline steps separated by ';'")
+    plan: str = option("stand_still", "plan name from the scene file, or inline text / ';'-separated steps")
     out_root: str = option("runs", "folder for episode folders (<out-root>/<timestamp>, <out-root>/latest)")
     mode: str = option("realtime", "simulator mode", choices=("realtime", "lockstep"))
     video: bool = option(True, "render the bag to MP4 and a top-down PNG after the run")
     video_size: str = option("854x480", "video size WxH in pixels")
+    attach: bool = option(False, "use a running graph: send the goal and wait; start nothing")
+    seed: int = option(1, "planner RNG seed (> 0: reproducible paths; 0: unseeded)")
+    policies_dir: str = option("policies", "folder of learned policies (<dir>/<skill>/policy.json)")
+    timeout: float = option(900.0, "wall s for the whole instruction before it is cancelled")
 
 
-def resolve_plan(config: PlanConfig):
+def resolve_plan(config: PlanConfig) -> tuple[str, Scene, str, list[Step]]:
+    """(scene file, scene, plan name, user steps); SceneError naming --plan for a plan that cannot run."""
     scene_file = resolve_scene_file(config.scene)
     scene = load_scene(scene_file)
     if config.plan in scene.plans:
-        return scene_file, scene, config.plan, list(scene.plans[config.plan])
-    if any(c.isspace() for c in config.plan.strip()):
-        texts = [t.strip() for t in config.plan.split(";") if t.strip()]
+        name, steps = config.plan, [Step.from_plan_step(s) for s in scene.plans[config.plan]]
+    else:
         try:
-            steps = [parse_plan_step(t) for t in texts]
-            check_plan(scene, steps)
-        except ValueError as error:  # PlanError is a ValueError
-            raise SceneError("command line", "--plan", str(error)) from error
-        return scene_file, scene, "inline", steps
-    known = ", ".join(scene.plans) or "none"
-    raise SceneError("command line", "--plan", f"scene '{scene.name}' has no plan '{config.plan}' (plans: {known})")
+            name, steps = "inline", parse_text_instruction(config.plan, scene.object_infos)
+        except InstructionError as error:
+            if not any(c.isspace() for c in config.plan.strip()):
+                known = ", ".join(scene.plans) or "none"
+                raise SceneError("command line", "--plan", f"scene '{scene.name}' has no plan "
+                                 f"'{config.plan}' (plans: {known})") from error
+            raise SceneError("command line", "--plan", f"{error} [{error_name(error.code)}]") from error
+    try:
+        expand(steps, scene.object_infos)
+    except InstructionError as error:
+        raise SceneError("command line", "--plan", f"{error} [{error_name(error.code)}]") from error
+    return scene_file, scene, name, steps
 
 
 def make_episode_dir(out_root: str) -> Path:
@@ -75,34 +96,43 @@ def make_episode_dir(out_root: str) -> Path:
     return episode
 
 
-def start_graph(config: PlanConfig, scene_file: str, episode: Path) -> ProcessGroup:
+def start_graph(config: PlanConfig, scene_file: str, episode: Path, skills: tuple[str, ...]) -> ProcessGroup:
     logs = episode / "logs"
     group = ProcessGroup()
-    group.start(ManagedProcess("record", ros2_run("interscene_sim", "record", "--output", str(episode / "bag")),
-                               logs / "record.log"))
-    group.start(ManagedProcess("policy_stand", ros2_run("interscene_policies", "policy", "--skill", "stand",
-                                                        "--autostart"), logs / "policy_stand.log"))
-    group.start(ManagedProcess("sim", ros2_run("interscene_sim", "sim", "--scene", scene_file,
-                                               "--mode", config.mode, "--start-paused"), logs / "sim.log"))
+
+    def start(name: str, package: str, executable: str, *args: str) -> None:
+        group.start(ManagedProcess(name, ros2_run(package, executable, *args), logs / f"{name}.log"))
+
+    start("record", "interscene_sim", "record", "--output", str(episode / "bag"))
+    start("planner", "interscene_scheduler", "planner", "--scene", scene_file, "--seed", str(config.seed))
+    for skill in skills:
+        checkpoint = () if skill == "stand" else ("--checkpoint", str(checkpoint_dir(skill, config.policies_dir)))
+        start(f"policy_{skill}", "interscene_policies", "policy", "--skill", skill, *checkpoint)
+    start("scheduler", "interscene_scheduler", "scheduler", "--scene", scene_file)
+    start("sim", "interscene_sim", "sim", "--scene", scene_file, "--mode", config.mode, "--start-paused")
     return group
 
 
-def bring_up(monitor: EpisodeMonitor, group: ProcessGroup) -> str:
-    """Wait until the simulator has matched the policy, the recorder and this monitor on its state topic
-    (and the recorder on the other streams) and the policy's PD targets, then unpause it."""
-    def ready() -> bool:
-        return monitor.graph_matched(state_subscribers=3, target_publishers=1)
+def bring_up(monitor: EpisodeMonitor, client: InstructionClient, group: ProcessGroup, skills, instruction) -> str:
+    """Send the goal to the scheduler while the simulator is paused, then unpause it once the
+    simulator has matched every policy node, the recorder, the scheduler and this monitor on its
+    state topic (and the recorder on the other streams) and a PD-target publisher. "" or the reason."""
+    if not client.wait_for_server(STARTUP_TIMEOUT_S):
+        return f"the scheduler's action server did not come up within {STARTUP_TIMEOUT_S:.0f} s"
+    problem = client.send(instruction)
+    if problem:
+        return problem
 
-    if not monitor.spin_until(lambda: ready() or group.dead(), STARTUP_TIMEOUT_S):
+    def ready() -> bool:
+        return monitor.graph_matched(state_subscribers=len(skills) + 3, target_publishers=1)
+
+    if not monitor.spin_until(lambda: ready() or client.done() or group.dead(), STARTUP_TIMEOUT_S):
         return f"the graph did not come up within {STARTUP_TIMEOUT_S:.0f} s"
     if group.dead():
         return f"node(s) exited during start-up: {', '.join(p.name for p in group.dead())}"
-    problem = monitor.set_paused(False)
-    if problem:
-        return problem
-    if not monitor.spin_until(lambda: monitor.states_received > 0, STARTUP_TIMEOUT_S):
-        return "no character state after resuming the simulator"
-    return ""
+    if client.done():
+        return ""  # the instruction ended before it needed the simulator (e.g. no policy for step 0)
+    return monitor.set_paused(False)
 
 
 def render(episode: Path, scene_file: str, size: str) -> list[Path]:
@@ -117,52 +147,77 @@ def render(episode: Path, scene_file: str, size: str) -> list[Path]:
 
 
 def print_summary(results: list[StepResult]) -> None:
-    print("step  action   target        result     time(s)  reason")
+    print("step  action   target          result     time(s)  reason")
     for i, result in enumerate(results):
         verdict = "ok" if result.success else ("not run" if result.not_run else "FAILED")
-        print(f"{i:>4}  {result.step.action:<8} {result.target_text:<13} {verdict:<10} "
+        print(f"{i:>4}  {result.action:<8} {result.target_text:<15} {verdict:<10} "
               f"{result.duration_s:>7.2f}  {result.reason}")
+
+
+def execute(config: PlanConfig, instruction, skills, scene_file: str,
+            episode: Path) -> tuple[InstructionOutcome | None, dict, str]:
+    """Run the instruction (starting the graph unless --attach); (outcome, exit codes, problem)."""
+    group = ProcessGroup() if config.attach else start_graph(config, scene_file, episode, skills)
+    rclpy.init(args=[])
+    monitor = EpisodeMonitor()
+    client = InstructionClient(monitor)
+    outcome, problem = None, ""
+    try:
+        if config.attach:
+            problem = "" if client.wait_for_server(STARTUP_TIMEOUT_S) else "no scheduler is running"
+            problem = problem or client.send(instruction)
+        else:
+            problem = bring_up(monitor, client, group, skills, instruction)
+        if not problem:
+            outcome = client.wait_result(config.timeout)
+    except KeyboardInterrupt:
+        client.cancel()
+        problem = "interrupted"
+    finally:
+        client.destroy()
+        monitor.close()
+        rclpy.try_shutdown()
+        exit_codes = group.stop_all()
+    if problem:
+        for process in group.dead():
+            print(f"--- {process.name} log:\n{process.log_tail()}", file=sys.stderr)
+    return outcome, exit_codes, problem
 
 
 def run(config: PlanConfig) -> int:
     try:
         scene_file, scene, plan_name, steps = resolve_plan(config)
-    except (SceneError, FileNotFoundError) as error:
+    except (SceneError, FileNotFoundError, KeyError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    skills = () if config.attach else deployable_skills(config.policies_dir)
     episode = make_episode_dir(config.out_root)
-    print(f"scene '{scene.name}', plan '{plan_name}' ({len(steps)} steps), mode {config.mode} → {episode}")
-    group = start_graph(config, scene_file, episode)
-    rclpy.init(args=[])
-    monitor = EpisodeMonitor()
-    results: list[StepResult] = []
-    try:
-        # The simulator starts paused; it runs once the policy, the recorder and this monitor listen,
-        # so the bag holds the episode from its first step.
-        problem = bring_up(monitor, group)
-        if problem:
-            print(f"error: {problem}", file=sys.stderr)
-            for process in group.dead():
-                print(f"--- {process.name} log:\n{process.log_tail()}", file=sys.stderr)
-            return 3
-        results = run_steps(monitor, steps, group)
-    finally:
-        monitor.close()
-        rclpy.try_shutdown()
-        exit_codes = group.stop_all()
-    print_summary(results)
-    outputs = render(episode, scene_file, config.video_size) if config.video else []
-    succeeded = bool(results) and all(r.success for r in results)
+    where = ("attached to the running graph" if config.attach
+             else f"mode {config.mode}, policies: {', '.join(skills)}")
+    print(f"scene '{scene.name}', plan '{plan_name}' ({len(steps)} steps), {where} → {episode}")
+    instruction = instruction_from_steps(steps, f"{plan_name}_{datetime.now():%H%M%S}",
+                                         config.plan if plan_name == "inline" else "")
+    outcome, exit_codes, problem = execute(config, instruction, skills, scene_file, episode)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 3
+    print_summary(outcome.steps)
+    if not outcome.success:
+        print(f"failed [{error_name(outcome.error_code)}]: {outcome.error_msg}")
+    outputs = render(episode, scene_file, config.video_size) if config.video and not config.attach else []
     summary = {"scene": scene.name, "scene_file": scene_file, "plan": plan_name, "mode": config.mode,
-               "succeeded": succeeded, "steps": [r.to_json() for r in results],
-               "process_exit_codes": exit_codes, "bag": str(episode / "bag"),
-               "outputs": [str(p) for p in outputs]}
+               "attach": config.attach, "seed": config.seed, "skills": list(skills),
+               "succeeded": outcome.success, "error_code": outcome.error_code,
+               "error_name": error_name(outcome.error_code), "error_msg": outcome.error_msg,
+               "steps": [r.to_json() for r in outcome.steps], "process_exit_codes": exit_codes,
+               "bag": None if config.attach else str(episode / "bag"), "outputs": [str(p) for p in outputs]}
     (episode / "summary.json").write_text(json.dumps(summary, indent=2))
-    print(f"bag:     {episode / 'bag'}")
+    if not config.attach:
+        print(f"bag:     {episode / 'bag'}")
     for path in outputs:
         print(f"{'video:' if path.suffix == '.mp4' else 'picture:':<9}{path}")
     print(f"summary: {episode / 'summary.json'}")
-    return 0 if succeeded else 1
+    return 0 if outcome.success else 1
 
 
 def main(argv: list[str] | None = None) -> int:

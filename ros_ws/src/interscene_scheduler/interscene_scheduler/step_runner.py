@@ -1,96 +1,135 @@
-"""Executes plan steps against a running graph, watching the character through an EpisodeMonitor.
+"""The `plan` command's side of an instruction: send it to the scheduler as an ExecuteInstruction
+goal, print the feedback, and turn the result into per-step rows.
 
-A step runner per action is looked up in a registry. Times are simulation seconds (from the states'
-stamps), so the same plan behaves the same in real-time and lockstep modes.
+Spun by the caller's EpisodeMonitor (single thread, no executor threads). Wall-clock time-outs.
+A step result that never ran is marked by the scheduler with success False, error_code 0 and a
+reason "not run: ...".
 """
 
 from __future__ import annotations
 
+import math
+import sys
 from dataclasses import dataclass
-from typing import Callable
 
-from interscene_core.episode_checks import standing_reason
-from interscene_core.scene import PlanStep
+from interscene_msgs.action import ExecuteInstruction
+from interscene_msgs.msg import Instruction, PlanStepResult, SchedulerStatus
+from rclpy.action import ActionClient
+
+from interscene_core import graph_names as names
+from interscene_core.scheduling import codes, error_name
 
 from .episode_monitor import EpisodeMonitor
-from .processes import ProcessGroup
-
-DEFAULT_WAIT_S = 5.0
-WALL_TIMEOUT_FACTOR = 4.0
-WALL_TIMEOUT_MARGIN_S = 15.0
 
 
 @dataclass
 class StepResult:
-    step: PlanStep
+    """One executed step as the plan command reports it."""
+
+    action: str
+    target_text: str
     success: bool
-    duration_s: float = 0.0
-    reason: str = ""
-    not_run: bool = False
+    duration_s: float
+    error_code: int
+    reason: str
+    final_error: float
 
     @property
-    def target_text(self) -> str:
-        if self.step.target:
-            return self.step.target
-        if self.step.point is not None:
-            return f"({self.step.point[0]:.2f}, {self.step.point[1]:.2f})"
-        if self.step.duration_s is not None:
-            return f"{self.step.duration_s:g} s"
-        return "-"
+    def not_run(self) -> bool:
+        return not self.success and self.error_code == codes.NONE
+
+    @classmethod
+    def from_msg(cls, msg: PlanStepResult) -> "StepResult":
+        step = msg.step
+        if step.target:
+            target = step.target
+        elif step.waypoints:
+            target = f"({step.waypoints[-1].x:.2f}, {step.waypoints[-1].y:.2f})"
+        elif step.duration:
+            target = f"{step.duration:g} s"
+        else:
+            target = "-"
+        return cls(step.action, target, bool(msg.success), float(msg.duration), int(msg.error_code), msg.reason,
+                   float(msg.final_error))
 
     def to_json(self) -> dict:
-        return {"action": self.step.action, "target": self.target_text, "success": self.success,
-                "not_run": self.not_run, "duration_s": round(self.duration_s, 3), "reason": self.reason}
+        error = None if math.isnan(self.final_error) else round(self.final_error, 4)
+        return {"action": self.action, "target": self.target_text, "success": self.success,
+                "not_run": self.not_run, "duration_s": round(self.duration_s, 3), "error_code": self.error_code,
+                "error_name": error_name(self.error_code), "final_error_m": error, "reason": self.reason}
 
 
-StepRunnerFn = Callable[[EpisodeMonitor, PlanStep, ProcessGroup], StepResult]
+@dataclass
+class InstructionOutcome:
+    success: bool
+    error_code: int
+    error_msg: str
+    steps: list[StepResult]
 
 
-def run_wait_step(monitor: EpisodeMonitor, step: PlanStep, group: ProcessGroup) -> StepResult:
-    """Hold the standing pose for the step's duration; fails on a fall, a sag or a dead node."""
-    duration = step.duration_s if step.duration_s is not None else DEFAULT_WAIT_S
-    start = monitor.state
-    start_time, start_height = start.time, float(start.root_pos[2])
-    failure = {"reason": ""}
+class FeedbackPrinter:
+    """Prints one line per change of (state, step, reason) of the scheduler's feedback."""
 
-    def finished() -> bool:
-        dead = group.dead()
-        if dead:
-            failure["reason"] = f"node(s) exited: {', '.join(p.name for p in dead)}"
-            return True
-        reason = standing_reason(monitor.state, start_height)
-        if reason:
-            failure["reason"] = reason
-            return True
-        return monitor.state.time - start_time >= duration - 1e-9
+    def __init__(self, stream=sys.stdout):
+        self.stream, self.last = stream, None
+        self.latest: SchedulerStatus | None = None
 
-    wall_budget = duration * WALL_TIMEOUT_FACTOR + WALL_TIMEOUT_MARGIN_S
-    done = monitor.spin_until(finished, wall_budget)
-    elapsed = monitor.state.time - start_time
-    if not done:
-        return StepResult(step, False, elapsed, f"timed out after {wall_budget:.0f} s of wall time "
-                                                f"({elapsed:.2f} s simulated)")
-    if failure["reason"]:
-        return StepResult(step, False, elapsed, failure["reason"])
-    drop_cm = (start_height - float(monitor.state.root_pos[2])) * 100.0
-    return StepResult(step, True, elapsed, f"stood {elapsed:.2f} s, root moved {-drop_cm:+.1f} cm in height")
+    def __call__(self, feedback_msg) -> None:
+        status: SchedulerStatus = feedback_msg.feedback.status
+        self.latest = status
+        key = (status.state, status.step_index, status.reason)
+        if key == self.last:
+            return
+        self.last = key
+        code = f" [{error_name(status.error_code)}]" if status.error_code else ""
+        print(f"  [{status.step_index + 1}/{status.step_count}] {status.state:<10} {status.active_skill or '-':<8} "
+              f"{status.reason}{code}", file=self.stream, flush=True)
 
 
-STEP_RUNNERS: dict[str, StepRunnerFn] = {"wait": run_wait_step}
+class InstructionClient:
+    """An ExecuteInstruction client on the monitor's node."""
 
+    def __init__(self, monitor: EpisodeMonitor):
+        self.monitor = monitor
+        self.client = ActionClient(monitor, ExecuteInstruction, names.EXECUTE_INSTRUCTION)
+        self.goal_handle = None
+        self.result_future = None
+        self.printer = FeedbackPrinter()
 
-def run_steps(monitor: EpisodeMonitor, steps: list[PlanStep], group: ProcessGroup) -> list[StepResult]:
-    """Run steps in order; after the first failure the rest are reported as not run."""
-    results: list[StepResult] = []
-    for step in steps:
-        if results and not results[-1].success:
-            results.append(StepResult(step, False, reason="not run: an earlier step failed", not_run=True))
-            continue
-        runner = STEP_RUNNERS.get(step.action)
-        if runner is None:
-            known = ", ".join(sorted(STEP_RUNNERS))
-            results.append(StepResult(step, False, reason=f"no controller for '{step.action}' yet "
-                                                          f"(executable now: {known})"))
-            continue
-        results.append(runner(monitor, step, group))
-    return results
+    def wait_for_server(self, timeout_s: float) -> bool:
+        return self.monitor.spin_until(self.client.server_is_ready, timeout_s)
+
+    def send(self, instruction: Instruction, timeout_s: float = 10.0) -> str:
+        """Send the goal; "" once accepted, else the reason."""
+        future = self.client.send_goal_async(ExecuteInstruction.Goal(instruction=instruction),
+                                             feedback_callback=self.printer)
+        if not self.monitor.spin_until(future.done, timeout_s):
+            return f"the scheduler did not answer the goal request within {timeout_s:g} s"
+        self.goal_handle = future.result()
+        if not self.goal_handle.accepted:
+            return "the scheduler rejected the goal"
+        self.result_future = self.goal_handle.get_result_async()
+        return ""
+
+    def done(self) -> bool:
+        return self.result_future is not None and self.result_future.done()
+
+    def cancel(self, timeout_s: float = 5.0) -> None:
+        if self.goal_handle is not None and not self.done():
+            future = self.goal_handle.cancel_goal_async()
+            self.monitor.spin_until(future.done, timeout_s)
+
+    def destroy(self) -> None:
+        """Destroy the action client (before the monitor's node: it would keep the node alive)."""
+        self.client.destroy()
+
+    def wait_result(self, timeout_s: float) -> InstructionOutcome:
+        """The result (cancelling the goal if it does not finish within ``timeout_s`` wall s)."""
+        if not self.monitor.spin_until(self.done, timeout_s):
+            self.cancel()
+            self.monitor.spin_until(self.done, 10.0)
+            if not self.done():
+                return InstructionOutcome(False, codes.UNKNOWN, f"no result within {timeout_s:g} s", [])
+        result = self.result_future.result().result
+        return InstructionOutcome(bool(result.success), int(result.error_code), result.error_msg,
+                                  [StepResult.from_msg(r) for r in result.step_results])

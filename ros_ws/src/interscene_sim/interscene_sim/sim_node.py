@@ -6,7 +6,7 @@ description and scene markers; SimStatus at 2 Hz and on every change.
 
 Modes: `realtime` (a wall-clock timer steps the physics at 30 Hz) and `lockstep` (one control step per
 PD target that answers the latest published state, as fast as the graph goes; if none arrives within
-`target_timeout` of wall time, the simulator steps anyway holding the last valid targets).
+`lockstep_timeout` of wall time, the simulator steps anyway holding the last valid targets).
 Safety: targets are clamped to joint ranges; NaN / wrong-size / stale targets are rejected with a reason;
 with no valid target for `target_timeout` s of simulation time it holds the last valid pose under damped
 PD and reports `holding` on the status topic.
@@ -49,7 +49,9 @@ class SimConfig:
     scene: str = option("living_room", "bundled scene name or path to a scene YAML file")
     mode: str = option("realtime", "realtime: 30 Hz wall clock; lockstep: one step per PD target",
                        choices=("realtime", "lockstep"))
-    target_timeout: float = option(0.1, "s without a valid PD target before holding the last valid pose")
+    target_timeout: float = option(0.05, "simulation s without a valid PD target before the sim reports holding "
+                                         "the last valid pose")
+    lockstep_timeout: float = option(0.5, "lockstep: wall s without an answering target before stepping anyway")
     start_paused: bool = option(False, "start paused (advance with the step service)")
     status_rate: float = option(2.0, "Hz of the periodic SimStatus")
 
@@ -92,7 +94,7 @@ class SimNode(Node):
         self.pub_markers.publish(scene_markers_msg(self.compiled))
         self.create_timer(1.0 / self.config.status_rate, self.publish_status)
         if self.lockstep:
-            self.create_timer(self.config.target_timeout, self.on_lockstep_watchdog)
+            self.create_timer(self.config.lockstep_timeout, self.on_lockstep_watchdog)
         else:
             self.wall_start = time.monotonic()
             self.sim_time_at_start = self.sim.time
@@ -122,7 +124,7 @@ class SimNode(Node):
         self.advance(steps)
 
     def on_lockstep_watchdog(self) -> None:
-        if not self.paused and time.monotonic() - self.last_target_wall > self.config.target_timeout:
+        if not self.paused and time.monotonic() - self.last_target_wall > self.config.lockstep_timeout:
             self.last_target_wall = time.monotonic()
             self.advance(1)
 

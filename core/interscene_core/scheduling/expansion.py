@@ -1,0 +1,210 @@
+"""Instruction steps -> executable steps: the paper's {(k_s, w1), (k_g, w1), (k_f, h1), (k_s, w2), ...}.
+
+World frame, metres. Rules, applied in order while tracking where the character is (standing, or a
+:class:`Seat` on one object):
+
+* ``sit X`` / ``lie X``: X must exist and afford the action. If the character is on another object,
+  a getup from it is inserted; then a follow step to X's approach point (ObjectInfo.approach_point,
+  in front of the object) is inserted unless the previous step already ends there; then the sit /
+  lie step with the root target X.sit_target / X.lie_target.
+* ``getup [X]``: the character must be on X (or on anything, when X is omitted). Its root target is
+  a standing point in front of the seat (:func:`standing_point`); the skill depends on the posture
+  (skills.GETUP_SKILL_OF_POSTURE).
+* ``walk_to p``: [getup] + a follow step whose path to ``p`` is planned at run time.
+* ``follow waypoints``: [getup] + a follow step along the user's path (timed, not planned).
+* ``wait d``: standing: the stand skill; seated or lying: the skill that holds that posture.
+
+A fall (machine.py) interrupts a step: :func:`resume_after_fall` inserts a recover step and
+re-expands the rest of the instruction from a standing character.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from ..humanoid import SPAWN_HEIGHT
+from ..scene import ObjectInfo
+from . import codes
+from .codes import InstructionError
+from .skills import skill_for
+from .steps import DEFAULT_WAIT_S, USER_ACTIONS, ExecStep, Seat, Step, finite_xy
+
+STANDING_ROOT_HEIGHT = SPAWN_HEIGHT
+"""m: root height of the standing targets (the stand controller settles ~1 cm lower)."""
+
+GETUP_STEP_OUT = 0.25
+"""m from the object's front face (the bounding-box side its facing points to) to the getup target."""
+
+SAME_POINT_RADIUS = 0.2
+"""m: a follow step that already ends this close to an approach point makes another one unneeded."""
+
+
+def front_distance(info: ObjectInfo) -> float:
+    """m from the object origin to its front face, along its facing (bounding box, world frame)."""
+    corners = np.asarray(info.bbox_corners)[:, :2] - np.asarray(info.position)[:2]
+    return float(np.max(corners @ np.asarray(info.facing)))
+
+
+def standing_point(info: ObjectInfo, seat_target) -> np.ndarray:
+    """(3,) getup target: GETUP_STEP_OUT in front of the front face, level with ``seat_target``
+    sideways (the sofa end the character sat on), at STANDING_ROOT_HEIGHT."""
+    facing = np.asarray(info.facing, dtype=float)
+    left = np.array([-facing[1], facing[0]])
+    origin = np.asarray(info.position, dtype=float)[:2]
+    lateral = float((np.asarray(seat_target, dtype=float)[:2] - origin) @ left)
+    xy = origin + facing * (front_distance(info) + GETUP_STEP_OUT) + left * lateral
+    return np.array([xy[0], xy[1], STANDING_ROOT_HEIGHT])
+
+
+def recover_step(root_xy, source_index: int = -1) -> ExecStep:
+    """Get up after a fall where the character lies: target = standing height above ``root_xy``."""
+    x, y = (float(v) for v in np.asarray(root_xy)[:2])
+    return ExecStep("recover", skill_for("recover", None), source_index, inserted=True,
+                    target=np.array([x, y, STANDING_ROOT_HEIGHT]))
+
+
+def _seat_target(info: ObjectInfo, posture: str) -> np.ndarray:
+    return np.asarray(info.sit_target if posture == "sit" else info.lie_target, dtype=float)
+
+
+class _Expander:
+    def __init__(self, objects: Mapping[str, ObjectInfo], seat: Seat | None, first_index: int):
+        self.objects, self.seat, self.first_index = objects, seat, first_index
+        self.out: list[ExecStep] = []
+
+    def object(self, name: str | None, index: int) -> ObjectInfo:
+        info = self.objects.get(name or "")
+        if info is None:
+            known = ", ".join(self.objects) or "none"
+            raise InstructionError(codes.UNKNOWN_OBJECT, f"unknown object {name!r} (objects: {known})", index)
+        return info
+
+    def getup(self, index: int, inserted: bool) -> None:
+        info = self.objects[self.seat.object_name]
+        target = standing_point(info, _seat_target(info, self.seat.posture))
+        self.out.append(ExecStep("getup", skill_for("getup", self.seat), index, inserted,
+                                 object_name=info.name, target=target))
+        self.seat = None
+
+    def stand_up_first(self, index: int) -> None:
+        if self.seat is not None:
+            self.getup(index, inserted=True)
+
+    def follow_to(self, goal_xy, index: int, inserted: bool, object_name: str | None = None) -> None:
+        goal = np.asarray(goal_xy, dtype=float)
+        previous = self.out[-1] if self.out else None
+        if inserted and previous is not None and previous.action == "follow":
+            end = previous.goal_xy if previous.goal_xy is not None else previous.waypoints[-1]
+            if math.dist(end, goal) <= SAME_POINT_RADIUS:
+                return
+        self.out.append(ExecStep("follow", "follow", index, inserted, object_name=object_name,
+                                 goal_xy=goal, target=np.append(goal, 0.0)))
+
+    def interact(self, step: Step, index: int) -> None:
+        info = self.object(step.target, index)
+        if step.action not in info.affordances:
+            affords = ", ".join(sorted(info.affordances)) or "nothing"
+            raise InstructionError(codes.ACTION_NOT_AFFORDED, f"{info.name!r} ({info.category}) does not "
+                                   f"afford {step.action!r} (it affords: {affords})", index)
+        self.stand_up_first(index)
+        self.follow_to(info.approach_point, index, inserted=True, object_name=info.name)
+        self.out.append(ExecStep(step.action, skill_for(step.action, None), index, object_name=info.name,
+                                 target=_seat_target(info, step.action)))
+        self.seat = Seat(info.name, step.action)
+
+    def user_getup(self, step: Step, index: int) -> None:
+        if self.seat is None:
+            raise InstructionError(codes.MALFORMED_INSTRUCTION, "cannot get up: the character is standing", index)
+        if step.target and step.target != self.seat.object_name:
+            self.object(step.target, index)
+            raise InstructionError(codes.MALFORMED_INSTRUCTION, f"cannot get up from {step.target!r}: the "
+                                   f"character is on {self.seat.object_name!r}", index)
+        self.getup(index, inserted=False)
+
+    def walk_to(self, step: Step, index: int) -> None:
+        try:
+            point = finite_xy(step.point if step.point is not None else (), "walk_to point")
+        except ValueError as error:
+            raise InstructionError(codes.MALFORMED_INSTRUCTION, str(error), index) from None
+        self.stand_up_first(index)
+        self.follow_to(point, index, inserted=False)
+
+    def follow(self, step: Step, index: int) -> None:
+        if not step.waypoints:
+            raise InstructionError(codes.MALFORMED_INSTRUCTION, "follow needs at least one waypoint", index)
+        try:
+            points = np.array([finite_xy(p, f"waypoint {k}") for k, p in enumerate(step.waypoints)])
+        except ValueError as error:
+            raise InstructionError(codes.MALFORMED_INSTRUCTION, str(error), index) from None
+        self.stand_up_first(index)
+        self.out.append(ExecStep("follow", "follow", index, waypoints=points, target=np.append(points[-1], 0.0)))
+
+    def wait(self, step: Step, index: int) -> None:
+        duration = DEFAULT_WAIT_S if step.duration_s in (None, 0) else float(step.duration_s)
+        if not (math.isfinite(duration) and duration > 0):
+            raise InstructionError(codes.MALFORMED_INSTRUCTION,
+                                   f"wait needs a positive finite duration (s), got {step.duration_s}", index)
+        target, name = None, None
+        if self.seat is not None:
+            name = self.seat.object_name
+            target = _seat_target(self.objects[name], self.seat.posture)
+        self.out.append(ExecStep("wait", skill_for("wait", self.seat), index, object_name=name,
+                                 target=target, duration_s=duration))
+
+
+_RULES = {"sit": _Expander.interact, "lie": _Expander.interact, "getup": _Expander.user_getup,
+          "walk_to": _Expander.walk_to, "follow": _Expander.follow, "wait": _Expander.wait}
+assert set(_RULES) == set(USER_ACTIONS)
+
+
+def expand(steps: Sequence[Step], objects: Mapping[str, ObjectInfo], seat: Seat | None = None,
+           first_index: int = 0) -> list[ExecStep]:
+    """The executable steps of ``steps`` for a character at ``seat`` (None = standing).
+
+    ``objects``: the scene's ObjectInfo by name. ``first_index`` is added to source indices (used
+    when re-expanding the tail of an instruction). Raises :class:`InstructionError` (code, reason,
+    instruction step index) for the first step that cannot run; walk_to points are not checked
+    against the furniture here: the planner answers that with its own code.
+    """
+    if not steps:
+        raise InstructionError(codes.MALFORMED_INSTRUCTION, "the instruction has no steps")
+    expander = _Expander(objects, seat, first_index)
+    for offset, step in enumerate(steps):
+        rule = _RULES.get(step.action)
+        if rule is None:
+            raise InstructionError(codes.UNKNOWN_ACTION, f"unknown action {step.action!r} "
+                                   f"(known: {', '.join(USER_ACTIONS)})", first_index + offset)
+        rule(expander, step, first_index + offset)
+    return expander.out
+
+
+def seat_after(exec_steps: Sequence[ExecStep], seat: Seat | None = None) -> Seat | None:
+    """Where a character that starts at ``seat`` is once ``exec_steps`` have all succeeded
+    (None = standing)."""
+    for step in exec_steps:
+        if step.action in ("sit", "lie"):
+            seat = Seat(step.object_name, step.action)
+        elif step.action in ("getup", "recover", "follow"):
+            seat = None
+    return seat
+
+
+def resume_after_fall(steps: Sequence[Step], objects: Mapping[str, ObjectInfo],
+                      exec_steps: Sequence[ExecStep], index: int, root_xy) -> list[ExecStep]:
+    """The step list after ``exec_steps[index]`` ended in a fall at ``root_xy``.
+
+    Keeps the steps up to and including the interrupted one, inserts a recover step, then
+    re-expands the instruction from the interrupted step's instruction step for a standing
+    character (so a sit gets its follow step, re-planned from where the character got up). Getup
+    steps at the start of that tail are dropped: recovering already stood the character up.
+    """
+    source = exec_steps[index].source_index
+    tail = list(steps[source:])
+    while tail and tail[0].action == "getup":
+        tail.pop(0)
+        source += 1
+    resumed = expand(tail, objects, None, source) if tail else []
+    return list(exec_steps[:index + 1]) + [recover_step(root_xy, exec_steps[index].source_index)] + resumed

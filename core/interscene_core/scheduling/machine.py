@@ -1,0 +1,195 @@
+"""The per-step rules of the scheduler: a pure function of (step, progress, state, time) -> decision.
+
+Times are simulation seconds (CharacterState.time), distances world-frame metres. For the step
+being executed, :func:`evaluate` applies, in this order:
+
+1. **fall** (every action but ``recover``): the fall rule of episode_checks -> FELL;
+2. **completion**: the root stays within ``success_radius`` (0.2 m, the paper's threshold) of the
+   step's target for the action's dwell time (the paper: "an action ends when the overlap time of
+   root and target exceeds a fixed time") -> SUCCEEDED; a wait succeeds after its duration;
+3. **time-out**: the action's time limit passed -> TIMED_OUT;
+4. **drift** (follow): the root is more than ``drift_radius`` from where its timed path says it
+   should be now -> REPLAN (closed loop: the caller plans again from the current root position).
+
+How the distance is measured, the dwell and the time limit are per action (:data:`ACTION_RULES`).
+:func:`policy_silence_reason` is the separate check that the active policy still answers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..episode_checks import fall_reason
+from ..state import CharacterState
+from . import codes
+from .steps import ExecStep
+
+CONTINUE, SUCCEEDED, TIMED_OUT, REPLAN, FELL = "continue", "succeeded", "timed_out", "replan", "fell"
+
+
+@dataclass(frozen=True)
+class StepRules:
+    """Thresholds shared by all actions (m, s)."""
+
+    success_radius: float = 0.2        # the paper's success threshold
+    drift_radius: float = 0.6          # follow: distance from the timed path that triggers a re-plan
+    min_replan_interval_s: float = 1.0  # follow: a new path gets this long before it can be replaced
+    policy_silence_s: float = 0.5      # the active policy published no PD targets this long -> lost
+    policy_start_s: float = 3.0        # ... or none at all this long after it was activated (discovery)
+    max_recoveries: int = 2            # falls recovered per instruction; the next one fails it
+    follow_time_factor: float = 2.0    # follow time limit = factor x path duration + margin
+    follow_time_margin_s: float = 10.0
+    wait_time_margin_s: float = 5.0
+
+
+@dataclass(frozen=True)
+class StepProgress:
+    """What the rules remember about the running step (sim s, m)."""
+
+    started_at: float
+    path_start_time: float | None = None   # sim time at which the current path's t = 0 is due
+    inside_since: float | None = None      # when the root last entered the success radius
+    best_distance: float = math.inf
+    replans: int = 0
+
+    def replanned(self, now: float) -> "StepProgress":
+        return dataclasses.replace(self, path_start_time=now, replans=self.replans + 1)
+
+
+@dataclass(frozen=True)
+class Decision:
+    verdict: str                 # CONTINUE, SUCCEEDED, TIMED_OUT, REPLAN or FELL
+    progress: StepProgress
+    distance: float              # m from the root to the step's target now (nan: no target)
+    code: int = codes.NONE       # codes.* for TIMED_OUT / FELL
+    reason: str = ""
+
+
+def _distance_xyz(step: ExecStep, state: CharacterState) -> float:
+    return float(np.linalg.norm(np.asarray(state.root_pos) - step.target))
+
+
+def _distance_xy(step: ExecStep, state: CharacterState) -> float:
+    return float(np.linalg.norm(np.asarray(state.root_pos)[:2] - step.target[:2]))
+
+
+def _distance_height(step: ExecStep, state: CharacterState) -> float:
+    return abs(float(state.root_pos[2]) - float(step.target[2]))
+
+
+def _distance_none(step: ExecStep, state: CharacterState) -> float:
+    return math.nan
+
+
+@dataclass(frozen=True)
+class ActionRule:
+    """How one action is judged: distance to its target (m, nan = none), dwell (s), time limit (s)."""
+
+    distance: Callable[[ExecStep, CharacterState], float]
+    dwell_s: float
+    time_limit_s: Callable[[ExecStep, StepRules], float]
+    checks_fall: bool = True
+    tracks_path: bool = False
+
+
+def _fixed(seconds: float) -> Callable[[ExecStep, StepRules], float]:
+    return lambda step, rules: seconds
+
+
+def _follow_limit(step: ExecStep, rules: StepRules) -> float:
+    duration = step.path.duration if step.path is not None else 0.0
+    return rules.follow_time_factor * duration + rules.follow_time_margin_s
+
+
+def _wait_limit(step: ExecStep, rules: StepRules) -> float:
+    return step.duration_s + rules.wait_time_margin_s
+
+
+ACTION_RULES: dict[str, ActionRule] = {
+    "sit": ActionRule(_distance_xyz, dwell_s=1.0, time_limit_s=_fixed(20.0)),
+    "lie": ActionRule(_distance_xyz, dwell_s=1.0, time_limit_s=_fixed(20.0)),
+    "getup": ActionRule(_distance_xyz, dwell_s=1.0, time_limit_s=_fixed(15.0)),
+    "follow": ActionRule(_distance_xy, dwell_s=0.3, time_limit_s=_follow_limit, tracks_path=True),
+    "wait": ActionRule(_distance_none, dwell_s=0.0, time_limit_s=_wait_limit),
+    "recover": ActionRule(_distance_height, dwell_s=1.0, time_limit_s=_fixed(15.0), checks_fall=False),
+}
+"""Action -> rule. sit / lie / getup: 3D root distance; follow: xy distance to the path end;
+recover: root height vs standing height; wait: no target (done after its duration)."""
+
+
+def start_progress(step: ExecStep, now: float) -> StepProgress:
+    """Progress of ``step`` starting at sim time ``now`` (its path, if any, starts now too)."""
+    return StepProgress(started_at=now, path_start_time=now if step.path is not None else None)
+
+
+def time_limit(step: ExecStep, rules: StepRules = StepRules()) -> float:
+    return ACTION_RULES[step.action].time_limit_s(step, rules)
+
+
+def path_deviation(step: ExecStep, progress: StepProgress, state: CharacterState, now: float) -> float:
+    """m between the root (xy) and the path's position due at ``now``; nan without a path."""
+    if step.path is None or progress.path_start_time is None:
+        return math.nan
+    due = step.path.position_at(now - progress.path_start_time)
+    return float(np.linalg.norm(np.asarray(state.root_pos)[:2] - due))
+
+
+def evaluate(step: ExecStep, progress: StepProgress, state: CharacterState, now: float,
+             rules: StepRules = StepRules()) -> Decision:
+    """The verdict on ``step`` at sim time ``now`` given the character ``state`` (see module doc)."""
+    rule = ACTION_RULES[step.action]
+    if rule.checks_fall:
+        reason = fall_reason(state)
+        if reason:
+            return Decision(FELL, progress, rule.distance(step, state), codes.FELL, f"{step.describe()}: {reason}")
+    distance = rule.distance(step, state)
+    inside_since = progress.inside_since
+    if not math.isnan(distance):
+        inside = distance <= rules.success_radius
+        inside_since = (inside_since if inside_since is not None else now) if inside else None
+        progress = dataclasses.replace(progress, inside_since=inside_since,
+                                       best_distance=min(progress.best_distance, distance))
+    elapsed = now - progress.started_at
+    if math.isnan(distance):
+        if elapsed >= step.duration_s - 1e-9:
+            return Decision(SUCCEEDED, progress, distance, reason=f"{step.describe()}: held for {elapsed:.2f} s")
+    elif inside_since is not None and now - inside_since >= rule.dwell_s - 1e-9:
+        return Decision(SUCCEEDED, progress, distance, reason=f"{step.describe()}: within "
+                        f"{rules.success_radius:g} m of the target for {now - inside_since:.2f} s "
+                        f"after {elapsed:.2f} s (error {distance:.3f} m)")
+    limit = rule.time_limit_s(step, rules)
+    if elapsed > limit:
+        closest = "" if math.isnan(distance) else f" (closest {progress.best_distance:.2f} m, now {distance:.2f} m)"
+        return Decision(TIMED_OUT, progress, distance, codes.STEP_TIMEOUT,
+                        f"{step.describe()}: not done after {limit:.1f} s{closest}")
+    if rule.tracks_path and step.path is not None:
+        deviation = path_deviation(step, progress, state, now)
+        settled = now - progress.path_start_time >= rules.min_replan_interval_s - 1e-9
+        if deviation > rules.drift_radius and settled:
+            return Decision(REPLAN, progress, distance, reason=f"{step.describe()}: root {deviation:.2f} m from "
+                            f"its timed path (> {rules.drift_radius:g} m): re-planning")
+    return Decision(CONTINUE, progress, distance)
+
+
+def policy_silence_reason(skill: str, last_target_time: float | None, active_since: float, now: float,
+                          rules: StepRules = StepRules()) -> str:
+    """"" while the active ``skill`` answers, else why it counts as lost: no PD target from it for
+    more than ``policy_silence_s`` of sim time since its last one, or none at all for
+    ``policy_start_s`` since it was activated (a restarted node's publisher must be discovered first).
+    Times are sim s; targets stamped before ``active_since`` do not count."""
+    started = last_target_time is not None and last_target_time >= active_since
+    if started:
+        reference, limit = last_target_time, rules.policy_silence_s
+    else:
+        reference, limit = active_since, rules.policy_start_s
+    silent = now - reference
+    if silent > limit:
+        since = "since its last one" if started else "since it was activated"
+        return (f"policy '{skill}' published no PD targets for {silent:.2f} s of simulation time {since} "
+                f"(> {limit:g} s)")
+    return ""

@@ -1,0 +1,287 @@
+"""Executes one instruction: the paper's state machine (sit -> get up -> follow -> sit ...) with
+re-planning, fall recovery and policy loss, as a coroutine awaited inside the scheduler node.
+
+The rules (completion, time-outs, drift, falls) are interscene_core.scheduling.machine; this
+module only sequences them with the graph: PlanPath for follow steps, the lifecycle services of the
+policy nodes, goals on POLICY_GOAL and a status report on every change. Time is simulation time
+from the character states; service time-outs are wall time.
+
+* A step whose planning fails ends the instruction with the planner's code (3xx) or
+  PLANNING_FAILED when the planner does not answer.
+* A step whose skill has no usable policy node fails with POLICY_UNAVAILABLE.
+* The active policy falls silent (no PD targets for ``policy_silence`` s): the status reports
+  POLICY_UNAVAILABLE (state recovering) and the scheduler waits up to ``policy_restart_timeout``
+  wall s for the node to answer again; then it configures and activates it and restarts the step
+  (a follow step is re-planned from where the character is). Otherwise the step fails.
+* A fall: a recover step (skill getup_floor) is inserted and the rest of the instruction is
+  re-expanded for a standing character (expansion.resume_after_fall), at most ``max_recoveries``
+  times per instruction.
+"""
+
+from __future__ import annotations
+
+import math
+import traceback
+from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+import numpy as np
+from interscene_msgs.msg import Instruction, PlanStepResult, SchedulerStatus
+from interscene_msgs.srv import PlanPath
+
+from interscene_core.planning import time_path
+from interscene_core.scene import Scene
+from interscene_core.scheduling import (ALL_SKILLS, CONTINUE, FELL, REPLAN, SUCCEEDED, ExecStep, InstructionError,
+                                        Seat, Step, StepRules, codes, error_name, evaluate, expand,
+                                        policy_silence_reason, resume_after_fall, seat_after, start_progress)
+from interscene_core.state import CharacterState
+
+from .async_tools import call, wait_until
+from .instruction_messages import policy_goal_msg, step_result_msg, steps_from_instruction, trajectory_from_path
+from .skill_switcher import SkillSwitcher
+
+
+class Graph(Protocol):
+    """What a run needs from the scheduler node."""
+
+    rules: StepRules
+    switcher: SkillSwitcher
+    plan_client: object
+
+    def latest_state(self) -> CharacterState | None: ...
+    async def current_state(self, stop: Callable[[], bool]) -> tuple[CharacterState | None, str]: ...
+    async def next_state(self, stop: Callable[[], bool]) -> tuple[CharacterState | None, str]: ...
+    async def wait_scene(self, stop: Callable[[], bool]) -> tuple[Scene | None, str]: ...
+    def last_target_time(self, skill: str) -> float | None: ...
+    def publish_goal(self, msg) -> None: ...
+    def report(self, run: "InstructionRun") -> None: ...
+    def timing(self, name: str) -> float: ...
+    def plan_settings(self) -> tuple[str, float]: ...
+    def log(self, text: str, error: bool = False) -> None: ...
+
+
+@dataclass
+class StepOutcome:
+    success: bool
+    code: int = codes.NONE
+    reason: str = ""
+    duration_s: float = 0.0
+    final_error: float = math.nan
+    root_xy: np.ndarray | None = None
+
+
+_RESTART = StepOutcome(False, reason="restart")
+
+
+@dataclass
+class Outcome:
+    """How an instruction ended; ``seat``: where the character is afterwards (None = standing)."""
+
+    success: bool
+    code: int
+    reason: str
+    results: list[PlanStepResult] = field(default_factory=list)
+    seat: Seat | None = None
+
+
+class InstructionRun:
+    """One instruction for a character at ``seat`` (None = standing); ``stop()`` is true once a
+    cancel was requested; ``feedback(status_msg)`` receives every status change."""
+
+    def __init__(self, graph: Graph, instruction: Instruction, instruction_id: str, seat: Seat | None,
+                 stop: Callable[[], bool] = lambda: False,
+                 feedback: Callable[[SchedulerStatus], None] | None = None):
+        self.graph, self.instruction, self.id, self.seat = graph, instruction, instruction_id, seat
+        self.stop, self.feedback = stop, feedback
+        self.steps: list[Step] = []
+        self.exec_steps: list[ExecStep] = []
+        self.index = 0
+        self.results: list[PlanStepResult] = []
+        self.state, self.code, self.reason = SchedulerStatus.STATE_PLANNING, codes.NONE, ""
+        self._reported_index = -1
+        self.fall_reason = ""
+
+    # --- reporting ------------------------------------------------------------------------------
+    def set_status(self, state: str, code: int = codes.NONE, reason: str = "") -> None:
+        """Report a change of state, code, reason or step (nothing when all are as reported)."""
+        if (state, code, reason, self.index) != (self.state, self.code, self.reason, self._reported_index):
+            self.state, self.code, self.reason, self._reported_index = state, code, reason, self.index
+            self.graph.report(self)
+
+    def _finish(self, success: bool, code: int, reason: str) -> Outcome:
+        done = [s for s, r in zip(self.exec_steps, self.results) if r.success]
+        for step in self.exec_steps[len(self.results):]:
+            self.results.append(step_result_msg(step, False, 0.0, math.nan, codes.NONE,
+                                                "not run: an earlier step failed"))
+        canceled = code == codes.CANCELED
+        state = SchedulerStatus.STATE_SUCCEEDED if success else (
+            SchedulerStatus.STATE_CANCELED if canceled else SchedulerStatus.STATE_FAILED)
+        self.set_status(state, code, reason)
+        self.graph.log(f"instruction '{self.id}': {reason}", error=not success and not canceled)
+        seat = seat_after(done, self.seat)
+        return Outcome(success, code, reason, self.results, seat)
+
+    # --- the instruction ------------------------------------------------------------------------
+    async def execute(self) -> Outcome:
+        try:
+            return await self._execute()
+        except Exception as error:  # noqa: BLE001 (an internal error fails the instruction, never the node)
+            self.graph.log(traceback.format_exc(), error=True)
+            return self._finish(False, codes.UNKNOWN, f"internal error: {type(error).__name__}: {error}")
+
+    async def _execute(self) -> Outcome:
+        scene, problem = await self.graph.wait_scene(self.stop)
+        if scene is None:
+            return self._finish(False, codes.SIMULATOR_UNAVAILABLE, problem)
+        state, problem = await self.graph.current_state(self.stop)
+        if state is None:
+            return self._finish(False, codes.CANCELED if self.stop() else codes.SIMULATOR_UNAVAILABLE,
+                                "canceled by the client" if self.stop() else problem)
+        try:
+            self.steps = steps_from_instruction(self.instruction, scene.object_infos)
+            self.exec_steps = expand(self.steps, scene.object_infos, self.seat)
+        except InstructionError as error:
+            return self._finish(False, error.code, str(error))
+        self.graph.report(self)
+        await self.graph.switcher.refresh(sorted(set(ALL_SKILLS) | {s.skill for s in self.exec_steps}), self.stop)
+        recoveries = 0
+        while self.index < len(self.exec_steps):
+            step = self.exec_steps[self.index]
+            outcome = await self._run_step(step)
+            step = self.exec_steps[self.index]
+            self.results.append(step_result_msg(step, outcome.success, outcome.duration_s, outcome.final_error,
+                                                outcome.code, outcome.reason))
+            if outcome.success:
+                self.index += 1
+                continue
+            recoverable = outcome.code == codes.FELL and step.action != "recover"
+            if recoverable and recoveries < self.graph.rules.max_recoveries:
+                recoveries += 1
+                self.fall_reason = outcome.reason
+                self.exec_steps = resume_after_fall(self.steps, scene.object_infos, self.exec_steps,
+                                                    self.index, outcome.root_xy)
+                self.index += 1
+                self.set_status(SchedulerStatus.STATE_RECOVERING, codes.FELL, f"{outcome.reason}: recovering")
+                continue
+            if step.action == "recover" and outcome.code != codes.CANCELED:
+                return self._finish(False, codes.FELL, f"{self.fall_reason}; could not recover: {outcome.reason}")
+            return self._finish(False, outcome.code, outcome.reason)
+        return self._finish(True, codes.NONE, f"all {len(self.exec_steps)} steps succeeded")
+
+    # --- one step -------------------------------------------------------------------------------
+    async def _run_step(self, step: ExecStep) -> StepOutcome:
+        while True:
+            if self.stop():
+                return StepOutcome(False, codes.CANCELED, "canceled by the client")
+            if step.needs_path:
+                step, failure = await self._plan(step)
+                if failure is not None:
+                    return failure
+                self.exec_steps[self.index] = step
+            failure, start = await self._engage(step)
+            if failure is not None:
+                return failure
+            outcome = await self._monitor(step, start)
+            if outcome is not _RESTART:
+                return outcome
+            step = self.exec_steps[self.index]
+
+    async def _plan(self, step: ExecStep) -> tuple[ExecStep, StepOutcome | None]:
+        """The step with a timed path from the current root position."""
+        self.set_status(SchedulerStatus.STATE_PLANNING, reason=f"planning: {step.describe()}")
+        start = np.asarray(self.graph.latest_state().root_pos[:2], dtype=float)
+        planner, speed = self.graph.plan_settings()
+        if step.waypoints is not None:
+            return step.with_path(time_path(np.vstack([start, step.waypoints]), speed or 1.0)), None
+        client = self.graph.plan_client
+        if not await wait_until(client.service_is_ready, self.graph.timing("plan_discovery"), self.stop):
+            return step, self._stopped_or(codes.PLANNING_FAILED, f"planning {step.describe()}: the planner "
+                                          f"service {client.srv_name} is not available")
+        request = PlanPath.Request(planner_id=planner, speed=float(speed))
+        request.start.x, request.start.y = float(start[0]), float(start[1])
+        request.goal.x, request.goal.y = (float(v) for v in step.goal_xy)
+        answer = await call(client, request, self.graph.timing("plan"), self.stop)
+        if answer is None:
+            return step, self._stopped_or(codes.PLANNING_FAILED, f"planning {step.describe()}: no answer "
+                                          f"from {client.srv_name} within {self.graph.timing('plan'):g} s")
+        if answer.error_code:
+            return step, StepOutcome(False, int(answer.error_code), f"planning {step.describe()} from "
+                                     f"({start[0]:.2f}, {start[1]:.2f}) failed ({error_name(answer.error_code)}): "
+                                     f"{answer.error_msg}")
+        return step.with_path(trajectory_from_path(answer.path)), None
+
+    def _stopped_or(self, code: int, reason: str) -> StepOutcome:
+        return StepOutcome(False, codes.CANCELED, "canceled by the client") if self.stop() \
+            else StepOutcome(False, code, reason)
+
+    async def _engage(self, step: ExecStep) -> tuple[StepOutcome | None, float]:
+        """Configure the step's skill, deactivate the others, publish the goal, activate; returns
+        (failure or None, the sim time the goal's path starts at)."""
+        switcher = self.graph.switcher
+        reason = await switcher.ensure_configured(step.skill, self.stop)
+        if not reason:
+            await switcher.deactivate_others(step.skill, self.stop)
+        now = self.graph.latest_state().time
+        if not reason:
+            self.graph.publish_goal(policy_goal_msg(step, self.id, self.index, now, now))
+            reason = await switcher.activate(step.skill, self.stop)
+        if reason:
+            return self._stopped_or(codes.POLICY_UNAVAILABLE, f"{step.describe()}: {reason}"), now
+        return None, now
+
+    async def _monitor(self, step: ExecStep, start: float) -> StepOutcome:
+        rules = self.graph.rules
+        progress = start_progress(step, start)
+        active_since = start
+        self.set_status(SchedulerStatus.STATE_EXECUTING, reason=step.describe())
+        while True:
+            state, problem = await self.graph.next_state(self.stop)
+            if state is None:
+                return self._stopped_or(codes.SIMULATOR_UNAVAILABLE, problem)
+            now = state.time
+            if now < progress.started_at - 1e-6:
+                self.graph.log(f"simulation time went back ({progress.started_at:.2f} -> {now:.2f} s): "
+                               "restarting the step")
+                return _RESTART
+            silence = policy_silence_reason(step.skill, self.graph.last_target_time(step.skill), active_since,
+                                            now, rules)
+            if silence:
+                failure = await self._await_policy_return(step, silence)
+                return _RESTART if failure is None else failure
+            decision = evaluate(step, progress, state, now, rules)
+            progress = decision.progress
+            if decision.verdict == CONTINUE:
+                continue
+            elapsed = now - start
+            if decision.verdict == SUCCEEDED:
+                return StepOutcome(True, codes.NONE, decision.reason, elapsed, decision.distance)
+            if decision.verdict == REPLAN:
+                self.graph.log(decision.reason)
+                step, failure = await self._plan(step)
+                if failure is not None:
+                    return failure
+                self.exec_steps[self.index] = step
+                now = self.graph.latest_state().time
+                progress = progress.replanned(now)
+                self.graph.publish_goal(policy_goal_msg(step, self.id, self.index, now, now))
+                self.set_status(SchedulerStatus.STATE_EXECUTING, reason=f"{step.describe()} (re-planned "
+                                f"{progress.replans}x)")
+                continue
+            root_xy = np.asarray(state.root_pos[:2], dtype=float) if decision.verdict == FELL else None
+            return StepOutcome(False, decision.code, decision.reason, elapsed, decision.distance, root_xy)
+
+    async def _await_policy_return(self, step: ExecStep, silence: str) -> StepOutcome | None:
+        """None once the lost policy node answers again (the step restarts), else the failure."""
+        switcher, wait_s = self.graph.switcher, self.graph.timing("policy_restart")
+        node = switcher.node_name(step.skill)
+        self.set_status(SchedulerStatus.STATE_RECOVERING, codes.POLICY_UNAVAILABLE,
+                        f"{step.describe()}: {silence}; waiting up to {wait_s:g} s for {node} to come back")
+        if await switcher.query(step.skill, timeout_s=1.0, stop=self.stop) == "active":
+            return self._stopped_or(codes.POLICY_UNAVAILABLE, f"{step.describe()}: {silence}, although {node} "
+                                    "is active (no goal? an error? see its log)")
+        label = await switcher.wait_for_restart(step.skill, wait_s, self.stop)
+        if label is None:
+            return self._stopped_or(codes.POLICY_UNAVAILABLE, f"{step.describe()}: {silence}; {node} did not "
+                                    f"come back within {wait_s:g} s")
+        self.graph.log(f"{node} is back ({label}): restarting {step.describe()}")
+        return None

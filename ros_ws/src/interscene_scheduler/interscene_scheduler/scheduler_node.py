@@ -1,0 +1,321 @@
+"""`ros2 run interscene_scheduler scheduler`: the rule-based action scheduler node.
+
+Instructions arrive on INSTRUCTION (interscene_msgs/Instruction) or as ExecuteInstruction action
+goals (feedback = SchedulerStatus, cancel, coded errors). One instruction runs at a time:
+
+* a topic instruction that arrives while another runs is **queued** (FIFO, ``queue_size``; when the
+  queue is full it is dropped with BUSY on the status topic);
+* an action goal that arrives while another instruction runs is **refused with BUSY** (accepted,
+  then aborted at once with error_code BUSY and the running instruction's id in error_msg), so an
+  action client always learns why; cancel the running goal first.
+
+Each instruction is expanded (interscene_core.scheduling) and executed by instruction_runner:
+follow steps planned through PlanPath (async client), policies switched through their lifecycle
+services, goals on POLICY_GOAL, the rules of scheduling.machine on every CharacterState. Status
+on SCHEDULER_STATUS on every change and at ``status_rate`` Hz; every failure carries a code and a
+reason. After an instruction the skill of its last step stays active (the character keeps sitting
+or standing). The character is assumed to stand when the scheduler starts.
+
+Single-threaded: callbacks and the instruction coroutine interleave on one executor; a 20 Hz timer
+keeps it waking so that time-outs fire without traffic. The action server has its own reentrant
+callback group so that goal and cancel requests are never held up.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import sys
+import time
+
+import numpy as np
+from interscene_msgs.action import ExecuteInstruction
+from interscene_msgs.msg import CharacterState as CharacterStateMsg
+from interscene_msgs.msg import Instruction, PDTargets, PolicyGoal, SceneDescription, SchedulerStatus, SimStatus
+from interscene_msgs.srv import PlanPath
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.node import Node
+
+from interscene_core import graph_names as names
+from interscene_policies.policy_node import POLICY_GOAL_QOS
+from interscene_core.config import option
+from interscene_core.scene import Scene, SceneError, load_scene, resolve_scene_file
+from interscene_core.scheduling import Seat, StepRules, codes
+from interscene_core.state import CharacterState
+from interscene_sim.conversions import msg_to_state, sim_time_msg, time_msg_seconds
+from interscene_sim.ros_common import (CHARACTER_STATE_QOS, LATCHED_QOS, STATE_QOS, apply_ros_parameters,
+                                       config_from_cli, run_node)
+
+from .async_tools import wait_until
+from .instruction_messages import exec_step_to_msg
+from .instruction_runner import InstructionRun, Outcome
+from .skill_switcher import SkillSwitcher, SwitchTimeouts
+
+WAKE_PERIOD_S = 0.05
+PAUSED_STATUS_MAX_AGE_S = 2.0
+
+
+@dataclasses.dataclass(frozen=True)
+class SchedulerConfig:
+    """Rule-based action scheduler of InterScene: instructions in, policies switched."""
+
+    scene: str = option("", "scene (bundled name or YAML); empty: the one the simulator publishes")
+    planner: str = option("", "planner id of PlanPath requests (empty: the planner's default)")
+    walk_speed: float = option(0.0, "m/s of planned paths (0: the planner's default)")
+    success_radius: float = option(0.2, "m: root-target distance that counts as reached")
+    drift_radius: float = option(0.6, "m from the timed path before a follow step is re-planned")
+    policy_silence: float = option(0.5, "simulation s without PD targets from the active policy: lost")
+    policy_start: float = option(3.0, "simulation s an activated policy may take to send its first PD target")
+    policy_restart_timeout: float = option(20.0, "wall s to wait for a lost policy node to come back")
+    max_recoveries: int = option(2, "falls recovered per instruction")
+    plan_timeout: float = option(10.0, "wall s for a PlanPath answer")
+    sim_timeout: float = option(10.0, "wall s without character states (simulator not paused): failure")
+    discovery_timeout: float = option(3.0, "wall s for a policy node's services to appear")
+    queue_size: int = option(8, "topic instructions that may wait while one runs")
+    status_rate: float = option(2.0, "Hz of the periodic SchedulerStatus")
+
+
+class SchedulerNode(Node):
+    def __init__(self, config: SchedulerConfig, explicit: set[str] = frozenset(), context=None):
+        super().__init__(names.SCHEDULER_NODE, context=context)
+        self.config = apply_ros_parameters(self, config, explicit)
+        self.rules = StepRules(success_radius=self.config.success_radius, drift_radius=self.config.drift_radius,
+                               policy_silence_s=self.config.policy_silence, policy_start_s=self.config.policy_start,
+                               max_recoveries=self.config.max_recoveries)
+        self.switcher = SkillSwitcher(self, SwitchTimeouts(discovery_s=self.config.discovery_timeout))
+        self.scene: Scene | None = None
+        self.scene_problem = ""
+        if self.config.scene:
+            self.scene = load_scene(resolve_scene_file(self.config.scene))
+        self._state: CharacterState | None = None
+        self._state_count = 0
+        self._sim_status: SimStatus | None = None
+        self._sim_status_wall = 0.0
+        self._target_times: dict[str, float] = {}
+        self.current: InstructionRun | None = None
+        self.last_run: InstructionRun | None = None
+        self.queue: collections.deque[Instruction] = collections.deque()
+        self.seat: Seat | None = None
+        self._instruction_count = 0
+        self._last_status_wall = 0.0
+
+        self.create_subscription(CharacterStateMsg, names.CHARACTER_STATE, self._on_state, CHARACTER_STATE_QOS)
+        self.create_subscription(PDTargets, names.PD_TARGETS, self._on_targets, STATE_QOS)
+        self.create_subscription(SimStatus, names.SIM_STATUS, self._on_sim_status, STATE_QOS)
+        self.create_subscription(SceneDescription, names.SCENE, self._on_scene, LATCHED_QOS)
+        self.create_subscription(Instruction, names.INSTRUCTION, self._on_instruction, STATE_QOS)
+        self.pub_status = self.create_publisher(SchedulerStatus, names.SCHEDULER_STATUS, STATE_QOS)
+        self.pub_goal = self.create_publisher(PolicyGoal, names.POLICY_GOAL, POLICY_GOAL_QOS)
+        self.plan_client = self.create_client(PlanPath, names.PLAN_PATH)
+        self.action_server = ActionServer(
+            self, ExecuteInstruction, names.EXECUTE_INSTRUCTION, execute_callback=self._execute_goal,
+            goal_callback=lambda goal: GoalResponse.ACCEPT, cancel_callback=self._on_cancel,
+            callback_group=ReentrantCallbackGroup())
+        self.create_timer(WAKE_PERIOD_S, self._on_wake)
+        self.get_logger().info("scheduler ready: instructions on "
+                               f"{names.INSTRUCTION} (queued) and {names.EXECUTE_INSTRUCTION} (BUSY while one runs)")
+
+    # --- inputs ---------------------------------------------------------------------------------
+    def _on_state(self, msg: CharacterStateMsg) -> None:
+        self._state = msg_to_state(msg)
+        self._state_count += 1
+
+    def _on_targets(self, msg: PDTargets) -> None:
+        positions = np.asarray(msg.positions, dtype=float)
+        if positions.shape == (28,) and np.all(np.isfinite(positions)):
+            self._target_times[msg.source] = time_msg_seconds(msg.header.stamp)
+
+    def _on_sim_status(self, msg: SimStatus) -> None:
+        self._sim_status, self._sim_status_wall = msg, time.monotonic()
+
+    def _on_scene(self, msg: SceneDescription) -> None:
+        if self.config.scene or (self.scene is not None and self.scene.source == msg.source_file):
+            return
+        try:
+            self.scene, self.scene_problem = load_scene(resolve_scene_file(msg.source_file)), ""
+            self.get_logger().info(f"scene '{self.scene.name}' ({msg.source_file})")
+        except (SceneError, KeyError, OSError) as error:
+            self.scene_problem = f"cannot load the simulator's scene {msg.source_file!r}: {error}"
+            self.get_logger().error(self.scene_problem)
+
+    def _on_instruction(self, msg: Instruction) -> None:
+        if self.current is None and not self.queue:
+            self._start(msg)
+            return
+        instruction_id = msg.id or "(no id)"
+        if len(self.queue) >= self.config.queue_size:
+            self._publish_one_off(instruction_id, SchedulerStatus.STATE_FAILED, codes.BUSY,
+                                  f"dropped: {len(self.queue)} instructions are already queued")
+            return
+        self.queue.append(msg)
+        running = self.current.id if self.current else "?"
+        self._publish_one_off(instruction_id, SchedulerStatus.STATE_IDLE, codes.NONE,
+                              f"queued behind '{running}' (position {len(self.queue)})")
+
+    def _on_wake(self) -> None:
+        if time.monotonic() - self._last_status_wall >= 1.0 / self.config.status_rate:
+            self.publish_status()
+
+    # --- instructions ---------------------------------------------------------------------------
+    def _next_id(self, given: str) -> str:
+        self._instruction_count += 1
+        return given or f"instruction_{self._instruction_count}"
+
+    def _start(self, msg: Instruction) -> None:
+        run = InstructionRun(self, msg, self._next_id(msg.id), self.seat)
+        self.current = run
+        self.executor.create_task(self._run, run)
+
+    async def _run(self, run: InstructionRun) -> Outcome:
+        self.current = run
+        try:
+            outcome = await run.execute()
+        finally:
+            self.current, self.last_run = None, run
+        self.seat = outcome.seat
+        if self.queue:
+            self._start(self.queue.popleft())
+        return outcome
+
+    async def _execute_goal(self, goal_handle) -> ExecuteInstruction.Result:
+        instruction = goal_handle.request.instruction
+        if self.current is not None:
+            goal_handle.abort()
+            running = self.current
+            return ExecuteInstruction.Result(
+                success=False, error_code=codes.BUSY,
+                error_msg=f"busy: instruction '{running.id}' is running (step {running.index + 1} of "
+                          f"{len(running.exec_steps)}); cancel it first, or publish on {names.INSTRUCTION} to queue")
+        run = InstructionRun(self, instruction, self._next_id(instruction.id), self.seat,
+                             stop=lambda: goal_handle.is_cancel_requested,
+                             feedback=lambda status: goal_handle.publish_feedback(
+                                 ExecuteInstruction.Feedback(status=status)))
+        outcome = await self._run(run)
+        if outcome.success:
+            goal_handle.succeed()
+        elif outcome.code == codes.CANCELED and goal_handle.is_cancel_requested:
+            goal_handle.canceled()
+        else:
+            goal_handle.abort()
+        return ExecuteInstruction.Result(success=outcome.success, error_code=outcome.code,
+                                         error_msg=outcome.reason, step_results=outcome.results)
+
+    def _on_cancel(self, goal_handle) -> CancelResponse:
+        return CancelResponse.ACCEPT
+
+    # --- what a run uses (instruction_runner.Graph) ----------------------------------------------
+    def latest_state(self) -> CharacterState | None:
+        return self._state
+
+    def _sim_paused(self) -> bool:
+        status = self._sim_status
+        return (status is not None and status.state == SimStatus.STATE_PAUSED
+                and time.monotonic() - self._sim_status_wall < PAUSED_STATUS_MAX_AGE_S)
+
+    async def _wait_for_state(self, have, stop) -> tuple[CharacterState | None, str]:
+        waited_since = time.monotonic()
+        while True:
+            if await wait_until(have, 0.25, stop):
+                return self._state, ""
+            if stop():
+                return None, "canceled by the client"
+            if self._sim_paused():
+                waited_since = time.monotonic()
+            elif time.monotonic() - waited_since > self.config.sim_timeout:
+                return None, (f"no character state on {names.CHARACTER_STATE} for {self.config.sim_timeout:g} s "
+                              "(is the simulator running?)")
+
+    async def current_state(self, stop) -> tuple[CharacterState | None, str]:
+        """The latest character state (waiting for the first one)."""
+        return await self._wait_for_state(lambda: self._state is not None, stop)
+
+    async def next_state(self, stop) -> tuple[CharacterState | None, str]:
+        """The next character state after the latest one seen (no time-out while the sim is paused)."""
+        seen = self._state_count
+        return await self._wait_for_state(lambda: self._state_count > seen, stop)
+
+    async def wait_scene(self, stop) -> tuple[Scene | None, str]:
+        await wait_until(lambda: self.scene is not None or bool(self.scene_problem), self.config.sim_timeout, stop)
+        if self.scene is not None:
+            return self.scene, ""
+        return None, self.scene_problem or (f"no scene description on {names.SCENE} within "
+                                            f"{self.config.sim_timeout:g} s (is the simulator running?)")
+
+    def last_target_time(self, skill: str) -> float | None:
+        return self._target_times.get(skill)
+
+    def publish_goal(self, msg: PolicyGoal) -> None:
+        self.pub_goal.publish(msg)
+
+    def timing(self, name: str) -> float:
+        return {"plan": self.config.plan_timeout, "plan_discovery": max(self.config.discovery_timeout, 5.0),
+                "policy_restart": self.config.policy_restart_timeout}[name]
+
+    def plan_settings(self) -> tuple[str, float]:
+        return self.config.planner, self.config.walk_speed
+
+    def log(self, text: str, error: bool = False) -> None:
+        if error:  # rclpy wants one severity per logging call site
+            self.get_logger().error(text)
+        else:
+            self.get_logger().info(text)
+
+    def report(self, run: InstructionRun) -> None:
+        msg = self.publish_status(run)
+        if run.feedback is not None:
+            run.feedback(msg)
+
+    def destroy_node(self) -> None:
+        """Destroy the action server first: Node.destroy_node leaves waitables alone, and one that
+        still holds the node keeps it (and its endpoints) alive in the graph."""
+        self.action_server.destroy()
+        super().destroy_node()
+
+    # --- status ---------------------------------------------------------------------------------
+    def _stamp(self, msg) -> None:
+        msg.header.stamp = sim_time_msg(self._state.time if self._state is not None else 0.0)
+        msg.header.frame_id = names.WORLD_FRAME
+
+    def status_msg(self, run: InstructionRun | None) -> SchedulerStatus:
+        msg = SchedulerStatus(active_skill=self.switcher.active_skill)
+        self._stamp(msg)
+        if run is None:
+            msg.state, msg.reason = SchedulerStatus.STATE_IDLE, "waiting for an instruction"
+            return msg
+        msg.instruction_id, msg.state, msg.error_code, msg.reason = run.id, run.state, run.code, run.reason
+        msg.step_count = len(run.exec_steps)
+        if run.exec_steps:
+            msg.step_index = min(run.index, len(run.exec_steps) - 1)
+            msg.current_step = exec_step_to_msg(run.exec_steps[msg.step_index])
+        return msg
+
+    def publish_status(self, run: InstructionRun | None = None) -> SchedulerStatus:
+        msg = self.status_msg(run or self.current or self.last_run)
+        self.pub_status.publish(msg)
+        self._last_status_wall = time.monotonic()
+        return msg
+
+    def _publish_one_off(self, instruction_id: str, state: str, code: int, reason: str) -> None:
+        msg = SchedulerStatus(instruction_id=instruction_id, state=state, error_code=code, reason=reason,
+                              active_skill=self.switcher.active_skill)
+        self._stamp(msg)
+        self.pub_status.publish(msg)
+        self.get_logger().info(f"instruction '{instruction_id}': {reason}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv if argv is None else argv)
+    config, explicit = config_from_cli(SchedulerConfig, argv, prog="ros2 run interscene_scheduler scheduler")
+
+    def make() -> SchedulerNode:
+        try:
+            return SchedulerNode(config, explicit)
+        except (SceneError, FileNotFoundError, KeyError) as error:
+            raise ValueError(f"cannot load scene '{config.scene}': {error}") from error
+
+    return run_node(make, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,324 @@
+"""The ROS-free scheduler: text instructions, expansion into executable steps, per-step rules.
+
+Hand-derived values use the living_room scene: chair_1 stands at (1.6, 2.4) facing -y, its bounding
+box's front face at y = 2.17, its approach point (1.6, 1.57), its sit target (1.6, 2.38, 0.55).
+"""
+
+import math
+import pathlib
+import re
+
+import numpy as np
+import pytest
+
+from interscene_core.humanoid import BODY_NAMES, NUM_BODIES, NUM_DOF
+from interscene_core.planning import time_path
+from interscene_core.scene import load_scene, scene_path
+from interscene_core.scheduling import (ACTION_RULES, CONTINUE, FELL, REPLAN, SUCCEEDED, TIMED_OUT,
+                                        ExecStep, InstructionError, Seat, Step, StepRules, codes, evaluate,
+                                        expand, parse_text_instruction, policy_silence_reason,
+                                        resume_after_fall, seat_after, skill_for, standing_point,
+                                        start_progress)
+from interscene_core.scheduling.skills import (ALL_SKILLS, SKILL_OF_ACTION, checkpoint_dir,
+                                               deployable_skills, has_checkpoint)
+from interscene_core.state import CharacterState
+
+REPO = pathlib.Path(__file__).resolve().parents[2]
+ACTION_FILE = REPO / "ros_ws/src/interscene_msgs/action/ExecuteInstruction.action"
+DT = 1.0 / 30.0
+
+
+@pytest.fixture(scope="module")
+def living():
+    return load_scene(scene_path("living_room")).object_infos
+
+
+@pytest.fixture(scope="module")
+def office():
+    return load_scene(scene_path("office")).object_infos
+
+
+def state_at(root, t: float = 0.0, head_height: float = 1.34) -> CharacterState:
+    """A standing-like state: root at ``root`` (3,), other bodies 0.5 m up, feet on the floor."""
+    root = np.asarray(root, dtype=float)
+    body_pos = np.tile(root, (NUM_BODIES, 1))
+    body_pos[:, 2] = 0.5
+    body_pos[0] = root
+    body_pos[BODY_NAMES.index("head"), 2] = head_height
+    for foot in ("right_foot", "left_foot"):
+        body_pos[BODY_NAMES.index(foot), 2] = 0.05
+    quat = np.tile([1.0, 0, 0, 0], (NUM_BODIES, 1))
+    zeros3 = np.zeros((NUM_BODIES, 3))
+    return CharacterState(t, int(round(t * 30)), root, np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3),
+                          np.zeros(NUM_DOF), np.zeros(NUM_DOF), body_pos, quat, zeros3, zeros3.copy())
+
+
+def run_rules(step, positions, t0=0.0, rules=StepRules()):
+    """Evaluate ``step`` on one state per control step at ``positions`` (callable t -> root xyz)
+    until a verdict other than CONTINUE or 60 s; returns (decision, sim time)."""
+    progress = start_progress(step, t0)
+    t = t0
+    while t < t0 + 60.0:
+        t += DT
+        decision = evaluate(step, progress, state_at(positions(t), t), t, rules)
+        progress = decision.progress
+        if decision.verdict != CONTINUE:
+            return decision, t
+    return decision, t
+
+
+def summary(exec_steps):
+    return [(s.action, s.skill, s.object_name, s.inserted, s.source_index) for s in exec_steps]
+
+
+# --- error codes -----------------------------------------------------------------------------------
+def test_codes_are_the_action_file_codes():
+    declared = dict(re.findall(r"^uint16 (\w+) = (\d+)$", ACTION_FILE.read_text(), flags=re.M))
+    assert declared, "no constants found in the .action file"
+    for name, value in declared.items():
+        assert getattr(codes, name) == int(value), name
+    assert set(codes.SCHEDULER_ERROR_NAMES.values()) == set(declared)
+    assert codes.error_name(304) == "GOAL_OCCUPIED" and codes.error_name(codes.FELL) == "FELL"
+
+
+# --- text instructions -----------------------------------------------------------------------------
+@pytest.mark.parametrize("text, expected", [
+    ("sit on chair_1, then lie on the first sofa", ["sit chair_1", "lie sofa_1"]),
+    ("walk to 2.0 1.5 and wait 3 s", ["walk_to 2 1.5", "wait 3"]),
+    ("get up", ["getup"]),
+    ("wait 2; wait 1", ["wait 2", "wait 1"]),
+    ("sit chair_1; getup chair_1; walk_to -0.5 -1.5", ["sit chair_1", "getup chair_1", "walk_to -0.5 -1.5"]),
+    ("walk to (1.5, -0.5)", ["walk_to 1.5 -0.5"]),
+    ("First sit on the 2nd chair. Then stand up, and finally rest on sofa_2",
+     ["sit chair_2", "getup", "lie sofa_2"]),
+    ("go to chair 1", ["walk_to 1.6 1.57"]),
+    ("sit down on the last stool, then get up from stool_2", ["sit stool_2", "getup stool_2"]),
+    ("wait", ["wait 5"]),
+    ("walk to 0.5 .25", ["walk_to 0.5 0.25"]),
+])
+def test_text_is_parsed_into_steps(living, text, expected):
+    assert [str(s) for s in parse_text_instruction(text, living)] == expected
+
+
+def test_a_category_resolves_to_its_unique_object(office):
+    assert parse_text_instruction("lie on the sofa, then get up", office) == [Step("lie", "sofa_1"),
+                                                                            Step("getup")]
+    assert parse_text_instruction("sit on the couch", office) == [Step("sit", "sofa_1")]
+
+
+@pytest.mark.parametrize("text, code, clause, words", [
+    ("dance wildly", codes.UNKNOWN_ACTION, 0, ["'dance wildly'", "unknown action 'dance'"]),
+    ("sit on chair_1, then fly to the moon", codes.UNKNOWN_ACTION, 1, ["'fly to the moon'"]),
+    ("sit on the lamp", codes.UNKNOWN_OBJECT, 0, ["'the lamp'", "sofa_1"]),
+    ("sit on the chair", codes.UNKNOWN_OBJECT, 0, ["ambiguous", "chair_1, chair_2"]),
+    ("sit on the third chair", codes.UNKNOWN_OBJECT, 0, ["only 2 chair"]),
+    ("wait 1, sit", codes.MALFORMED_INSTRUCTION, 1, ["needs an object"]),
+    ("walk to 1", codes.MALFORMED_INSTRUCTION, 0, ["two numbers"]),
+    ("wait -3 s", codes.MALFORMED_INSTRUCTION, 0, ["> 0 s"]),
+    ("   ", codes.MALFORMED_INSTRUCTION, None, ["empty"]),
+])
+def test_text_errors_name_what_cannot_be_parsed(living, text, code, clause, words):
+    with pytest.raises(InstructionError) as caught:
+        parse_text_instruction(text, living)
+    assert caught.value.code == code and caught.value.step_index == clause
+    for word in words:
+        assert word in str(caught.value)
+
+
+# --- expansion -------------------------------------------------------------------------------------
+def test_paper_instruction_gets_follow_steps_and_getup_targets(living):
+    steps = [Step("sit", "chair_1"), Step("getup", "chair_1"), Step("sit", "sofa_1")]
+    out = expand(steps, living)
+    assert summary(out) == [("follow", "follow", "chair_1", True, 0), ("sit", "sit", "chair_1", False, 0),
+                            ("getup", "getup", "chair_1", False, 1), ("follow", "follow", "sofa_1", True, 2),
+                            ("sit", "sit", "sofa_1", False, 2)]
+    np.testing.assert_allclose(out[0].goal_xy, [1.6, 1.57], atol=1e-9)
+    np.testing.assert_allclose(out[1].target, [1.6, 2.38, 0.55], atol=1e-9)
+    # Standing point: 0.25 m in front of the front face (y = 2.17), at the standing root height.
+    np.testing.assert_allclose(out[2].target, [1.6, 2.17 - 0.25, 0.89], atol=1e-9)
+    np.testing.assert_allclose(out[3].goal_xy, living["sofa_1"].approach_point)
+    assert all(s.path is None for s in out)
+
+
+def test_getup_point_keeps_the_side_of_the_seat(living):
+    sofa = living["sofa_1"]                                      # faces -y, front face at y = 2.05
+    point = standing_point(sofa, np.array([-1.9, 2.4, 0.5]))     # the left end of the sofa
+    np.testing.assert_allclose(point, [-1.9, 2.05 - 0.25, 0.89], atol=1e-9)
+
+
+def test_sitting_elsewhere_first_gets_up_and_lying_uses_its_own_getup(living):
+    out = expand([Step("sit", "chair_1"), Step("lie", "sofa_2"), Step("getup")], living)
+    assert summary(out) == [("follow", "follow", "chair_1", True, 0), ("sit", "sit", "chair_1", False, 0),
+                            ("getup", "getup", "chair_1", True, 1), ("follow", "follow", "sofa_2", True, 1),
+                            ("lie", "lie", "sofa_2", False, 1), ("getup", "getup_lying", "sofa_2", False, 2)]
+    assert seat_after(out) is None and seat_after(out[:5]) == Seat("sofa_2", "lie")
+
+
+def test_waits_use_stand_or_hold_the_posture(living):
+    out = expand([Step("wait", duration_s=2.0), Step("sit", "chair_1"), Step("wait")], living)
+    assert [(s.action, s.skill, s.duration_s) for s in out] == [
+        ("wait", "stand", 2.0), ("follow", "follow", None), ("sit", "sit", None), ("wait", "sit", 5.0)]
+    np.testing.assert_allclose(out[-1].target, living["chair_1"].sit_target)
+    assert seat_after(out[-1:], Seat("chair_1", "sit")) == Seat("chair_1", "sit")
+
+
+def test_a_walk_to_the_approach_point_makes_the_inserted_follow_unneeded(living):
+    approach = tuple(living["chair_1"].approach_point)
+    out = expand([Step("walk_to", point=approach), Step("sit", "chair_1")], living)
+    assert [(s.action, s.inserted) for s in out] == [("follow", False), ("sit", False)]
+    user_path = expand([Step("follow", waypoints=((0.0, 0.0), (1.0, 0.5)))], living, Seat("chair_1", "sit"))
+    assert [(s.action, s.inserted) for s in user_path] == [("getup", True), ("follow", False)]
+    np.testing.assert_allclose(user_path[1].waypoints, [[0.0, 0.0], [1.0, 0.5]])
+
+
+@pytest.mark.parametrize("steps, seat, code, index, words", [
+    ([Step("getup")], None, codes.MALFORMED_INSTRUCTION, 0, ["standing"]),
+    ([Step("sit", "chair_1"), Step("getup", "chair_2")], None, codes.MALFORMED_INSTRUCTION, 1, ["on 'chair_1'"]),
+    ([Step("getup", "chair_9")], Seat("chair_1", "sit"), codes.UNKNOWN_OBJECT, 0, ["chair_9"]),
+    ([Step("sit", "coffee_table")], None, codes.ACTION_NOT_AFFORDED, 0, ["table", "'sit'"]),
+    ([Step("lie", "chair_1")], None, codes.ACTION_NOT_AFFORDED, 0, ["affords: sit"]),
+    ([Step("sit", "no_such_chair")], None, codes.UNKNOWN_OBJECT, 0, ["no_such_chair"]),
+    ([Step("wait", duration_s=1.0), Step("dance")], None, codes.UNKNOWN_ACTION, 1, ["'dance'"]),
+    ([Step("walk_to", point=(math.nan, 1.0))], None, codes.MALFORMED_INSTRUCTION, 0, ["finite"]),
+    ([Step("follow")], None, codes.MALFORMED_INSTRUCTION, 0, ["waypoint"]),
+    ([Step("follow", waypoints=((0, 0), (1, math.inf)))], None, codes.MALFORMED_INSTRUCTION, 0, ["waypoint 1"]),
+    ([Step("wait", duration_s=-1.0)], None, codes.MALFORMED_INSTRUCTION, 0, ["positive"]),
+    ([Step("wait", duration_s=math.nan)], None, codes.MALFORMED_INSTRUCTION, 0, ["positive"]),
+    ([], None, codes.MALFORMED_INSTRUCTION, None, ["no steps"]),
+])
+def test_expansion_errors_have_codes_and_reasons(living, steps, seat, code, index, words):
+    with pytest.raises(InstructionError) as caught:
+        expand(steps, living, seat)
+    assert caught.value.code == code and caught.value.step_index == index
+    for word in words:
+        assert word in str(caught.value)
+
+
+def test_a_fall_inserts_a_recovery_and_resumes_from_a_standing_character(living):
+    steps = [Step("sit", "chair_1"), Step("getup"), Step("sit", "stool_1")]
+    out = expand(steps, living)
+    fell_while_sitting = resume_after_fall(steps, living, out, 1, (1.5, 2.0))
+    assert summary(fell_while_sitting)[:3] == summary(out)[:2] + [("recover", "getup_floor", None, True, 0)]
+    np.testing.assert_allclose(fell_while_sitting[2].target, [1.5, 2.0, 0.89])
+    assert summary(fell_while_sitting)[3:] == [
+        ("follow", "follow", "chair_1", True, 0), ("sit", "sit", "chair_1", False, 0),
+        ("getup", "getup", "chair_1", False, 1), ("follow", "follow", "stool_1", True, 2),
+        ("sit", "sit", "stool_1", False, 2)]
+    fell_while_getting_up = resume_after_fall(steps, living, out, 2, (1.6, 2.0))
+    assert summary(fell_while_getting_up)[3:] == [("recover", "getup_floor", None, True, 1),
+                                                  ("follow", "follow", "stool_1", True, 2),
+                                                  ("sit", "sit", "stool_1", False, 2)]
+
+
+# --- skills ----------------------------------------------------------------------------------------
+@pytest.mark.parametrize("action", sorted(ACTION_RULES))
+def test_every_executable_action_has_a_rule_and_a_skill(action):
+    seat = Seat("chair_1", "sit") if action == "getup" else None
+    assert skill_for(action, seat) in ALL_SKILLS
+    assert set(SKILL_OF_ACTION) == set(ACTION_RULES)
+
+
+def test_checkpoints_are_found_by_skill_folder(tmp_path):
+    assert deployable_skills(tmp_path) == ("stand",)
+    folder = checkpoint_dir("sit", tmp_path)
+    folder.mkdir()
+    (folder / "policy.json").write_text("{}")
+    assert not has_checkpoint("sit", tmp_path)
+    (folder / "policy.safetensors").write_bytes(b"")
+    assert has_checkpoint("sit", tmp_path) and deployable_skills(tmp_path) == ("stand", "sit")
+
+
+# --- per-step rules --------------------------------------------------------------------------------
+def sit_step(living):
+    return expand([Step("sit", "chair_1")], living)[1]
+
+
+def test_completion_needs_the_dwell_inside_the_success_radius(living):
+    step = sit_step(living)
+    target = step.target
+    # Outside (0.3 m) until t = 2 s, inside (0.15 m) from then on: done 1 s after entering.
+    decision, t = run_rules(step, lambda t: target + ([0, 0.3, 0] if t < 2.0 else [0, 0.15, 0]))
+    assert decision.verdict == SUCCEEDED and decision.code == codes.NONE
+    assert t == pytest.approx(3.0, abs=1.5 * DT)
+    assert decision.distance == pytest.approx(0.15)
+
+
+def test_leaving_the_radius_restarts_the_dwell(living):
+    step = sit_step(living)
+    target = step.target
+    # Inside for 0.8 s, out for 0.2 s, back in: the dwell starts again at t = 1.0 s.
+    def root(t):
+        return target + ([0, 0.1, 0] if t < 0.8 or t >= 1.0 else [0, 0.5, 0])
+    decision, t = run_rules(step, root)
+    assert decision.verdict == SUCCEEDED and t == pytest.approx(2.0, abs=1.5 * DT)
+
+
+def test_a_step_that_never_arrives_times_out_with_its_closest_distance(living):
+    step = sit_step(living)
+    decision, t = run_rules(step, lambda t: step.target + [0.0, 0.5, 0.0])
+    assert decision.verdict == TIMED_OUT and decision.code == codes.STEP_TIMEOUT
+    assert t == pytest.approx(20.0, abs=1.5 * DT)
+    assert "closest 0.50 m" in decision.reason and "20.0 s" in decision.reason
+
+
+def test_a_fall_is_detected_except_while_recovering(living):
+    step = sit_step(living)
+    fallen = state_at(step.target, 1.0, head_height=0.2)
+    decision = evaluate(step, start_progress(step, 0.0), fallen, 1.0)
+    assert decision.verdict == FELL and decision.code == codes.FELL and "head at 0.20 m" in decision.reason
+    recover = ExecStep("recover", "getup_floor", -1, True, target=np.array([0.0, 0.0, 0.89]))
+    lying = state_at([0.0, 0.0, 0.15], 1.0, head_height=0.2)
+    assert evaluate(recover, start_progress(recover, 0.0), lying, 1.0).verdict == CONTINUE
+    decision, t = run_rules(recover, lambda t: [0.3, 0.0, 0.15 if t < 2.0 else 0.85])
+    assert decision.verdict == SUCCEEDED and t == pytest.approx(3.0, abs=1.5 * DT)
+
+
+def test_a_wait_succeeds_after_its_duration():
+    wait = ExecStep("wait", "stand", 0, duration_s=2.5)
+    decision, t = run_rules(wait, lambda t: [0.0, 0.0, 0.88])
+    assert decision.verdict == SUCCEEDED and t == pytest.approx(2.5, abs=1.5 * DT)
+
+
+def straight_follow(length=3.0, speed=1.0):
+    path = time_path(np.array([[0.0, 0.0], [length, 0.0]]), speed=speed, dt=0.1)
+    return ExecStep("follow", "follow", 0, goal_xy=np.array([length, 0.0])).with_path(path)
+
+
+def test_a_tracked_path_completes_at_its_end():
+    step = straight_follow()                                      # 3 s at 1 m/s
+    decision, t = run_rules(step, lambda t: [min(t, 3.0) - 0.1, 0.05, 0.88])
+    assert decision.verdict == SUCCEEDED
+    # Within 0.2 m of the end from t = 2.9 s, then 0.3 s of dwell.
+    assert t == pytest.approx(3.2, abs=1.5 * DT)
+
+
+def test_drifting_from_the_timed_path_asks_for_a_replan():
+    step = straight_follow()
+    # The character does not move: the due position runs away at 1 m/s; the 0.6 m drift is reached
+    # at 0.6 s but a new path gets min_replan_interval_s = 1 s first.
+    decision, t = run_rules(step, lambda t: [0.0, 0.0, 0.88])
+    assert decision.verdict == REPLAN and t == pytest.approx(1.0, abs=1.5 * DT)
+    assert "root 1.00 m from its timed path (> 0.6 m)" in decision.reason
+    # After a re-plan at t = 5 s (the path starts again there), the same root is on time.
+    progress = decision.progress.replanned(5.0)
+    assert progress.replans == 1
+    assert evaluate(step, progress, state_at([0.0, 0.0, 0.88], 5.2), 5.2).verdict == CONTINUE
+
+
+def test_follow_time_limit_scales_with_the_path():
+    step = straight_follow(length=2.0, speed=0.5)                 # 4 s path: limit 2 x 4 + 10 s
+    rules = StepRules(drift_radius=100.0)
+    decision, t = run_rules(step, lambda t: [0.0, 1.0, 0.88], rules=rules)
+    assert decision.verdict == TIMED_OUT and t == pytest.approx(18.0, abs=1.5 * DT)
+
+
+def test_policy_silence():
+    # Activated at 10 s: a first target may take policy_start_s = 3 s (discovery of a new publisher).
+    assert policy_silence_reason("sit", None, 10.0, 12.9) == ""
+    assert "3.10 s of simulation time since it was activated" in policy_silence_reason("sit", None, 10.0, 13.1)
+    # Once it publishes, 0.5 s of silence counts as lost.
+    assert policy_silence_reason("sit", 12.0, 10.0, 12.4) == ""
+    assert "0.70 s of simulation time since its last one" in policy_silence_reason("sit", 12.0, 10.0, 12.7)
+    # Targets from before the activation do not count.
+    assert policy_silence_reason("sit", 3.0, 10.0, 12.0) == ""
+    assert policy_silence_reason("sit", 3.0, 10.0, 13.2) != ""

@@ -1,0 +1,276 @@
+"""The scheduler node in-process, with the simulator (lockstep: faster than real time), the planner
+and policy nodes on one executor: steps, goals, feedback, re-planning, time-outs, falls, cancel;
+and the policy node's goal handling with a learned (randomly initialised) sit checkpoint."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from graph_harness import InProcessGraph, call_service, rclpy, wait_until  # noqa: F401 (skips without ROS)
+
+from interscene_msgs.action import ExecuteInstruction  # noqa: E402
+from geometry_msgs.msg import Point  # noqa: E402
+from interscene_msgs.msg import (CharacterState, Instruction, InstructionStep, PDTargets,  # noqa: E402
+                                 PolicyGoal, SceneDescription, SchedulerStatus)
+from interscene_msgs.srv import ResetSim  # noqa: E402
+from rclpy.action import ActionClient  # noqa: E402
+from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+
+from interscene_core import graph_names as names  # noqa: E402
+from interscene_core.checkpoint import build_contract, save_policy  # noqa: E402
+from interscene_core.controllers import StandController, available_skills, register_controller  # noqa: E402
+from interscene_core.scene import compile_scene, load_scene, scene_path  # noqa: E402
+from interscene_core.scheduling import codes  # noqa: E402
+from interscene_core.simulator import Simulator  # noqa: E402
+from interscene_policies.policy_node import (POLICY_GOAL_QOS, PolicyConfig, PolicyNode,  # noqa: E402
+                                             goal_from_msg, scene_objects)
+from interscene_scheduler.planner_node import PlannerConfig, PlannerNode, path_msg  # noqa: E402
+from interscene_scheduler.scheduler_node import SchedulerConfig, SchedulerNode  # noqa: E402
+from interscene_sim.conversions import state_to_msg  # noqa: E402
+from interscene_sim.ros_common import CHARACTER_STATE_QOS, LATCHED_QOS, STATE_QOS  # noqa: E402
+from interscene_sim.scene_messages import scene_description_msg  # noqa: E402
+from interscene_sim.sim_node import SimConfig, SimNode  # noqa: E402
+
+pytestmark = [pytest.mark.ros]
+
+
+class StandingFollower(StandController):
+    """Stands where it is: a 'follow' policy that never follows, so the scheduler must re-plan."""
+
+    skill = "follow"
+
+
+if "follow" not in available_skills():
+    register_controller("follow", lambda checkpoint: StandingFollower())
+
+
+class Probe(Node):
+    """Action client + everything the scheduler publishes."""
+
+    def __init__(self, context):
+        super().__init__("scheduler_probe", context=context)
+        self.statuses: list[SchedulerStatus] = []
+        self.goals: list[PolicyGoal] = []
+        self.targets: list[PDTargets] = []
+        self.create_subscription(SchedulerStatus, names.SCHEDULER_STATUS, self.statuses.append, STATE_QOS)
+        self.create_subscription(PolicyGoal, names.POLICY_GOAL, self.goals.append, POLICY_GOAL_QOS)
+        self.create_subscription(PDTargets, names.PD_TARGETS, self.targets.append, STATE_QOS)
+        self.action = ActionClient(self, ExecuteInstruction, names.EXECUTE_INSTRUCTION)
+        self.reset = self.create_client(ResetSim, names.SIM_RESET)
+        self.feedback: list[SchedulerStatus] = []
+
+    def destroy_node(self):
+        self.action.destroy()  # Node.destroy_node leaves waitables, which would keep the node in the graph
+        super().destroy_node()
+
+    def send(self, text: str = "", steps=(), instruction_id: str = ""):
+        goal = ExecuteInstruction.Goal(instruction=Instruction(id=instruction_id, text=text, steps=list(steps)))
+        future = self.action.send_goal_async(
+            goal, feedback_callback=lambda m: self.feedback.append(m.feedback.status))
+        assert wait_until(future.done, 10.0), "goal not answered"
+        handle = future.result()
+        assert handle.accepted
+        return handle
+
+    def result(self, handle, timeout_s: float = 60.0):
+        future = handle.get_result_async()
+        assert wait_until(future.done, timeout_s), "no result in time"
+        return future.result()
+
+
+@pytest.fixture
+def graph():
+    graph = InProcessGraph()
+    context = graph.context
+    sim = graph.add(SimNode(SimConfig(scene="living_room", mode="lockstep"), {"scene", "mode"}, context=context))
+    graph.add(PlannerNode(PlannerConfig(scene="living_room", max_iterations=300), {"scene", "max_iterations"},
+                          context=context))
+    stand = graph.add(PolicyNode(PolicyConfig(skill="stand"), {"skill"}, context=context))
+    follow = graph.add(PolicyNode(PolicyConfig(skill="follow"), {"skill"}, context=context))
+    scheduler = graph.add(SchedulerNode(SchedulerConfig(discovery_timeout=1.0), {"discovery_timeout"},
+                                        context=context))
+    probe = graph.add(Probe(context))
+    assert probe.action.wait_for_server(timeout_sec=10.0)
+    graph.sim, graph.stand, graph.follow, graph.scheduler, graph.probe = sim, stand, follow, scheduler, probe
+    yield graph
+    graph.close()
+
+
+@pytest.fixture
+def probe(graph):
+    return graph.probe
+
+
+def test_wait_steps_succeed_with_goals_feedback_and_status(graph, probe):
+    handle = probe.send("wait 1, then wait 0.5", instruction_id="two_waits")
+    answer = probe.result(handle)
+    result = answer.result
+    assert answer.status == 4 and result.success and result.error_code == codes.NONE, result.error_msg
+    assert [(r.step.action, r.success) for r in result.step_results] == [("wait", True), ("wait", True)]
+    assert [round(r.duration, 2) for r in result.step_results] == [1.0, 0.5]
+    states = [s.state for s in probe.feedback]
+    assert states[0] == "planning" and "executing" in states and states[-1] == "succeeded"
+    assert all(s.instruction_id == "two_waits" for s in probe.feedback)
+    assert probe.feedback[-1].active_skill == "stand" and probe.feedback[-1].step_count == 2
+    goals = [g for g in probe.goals if g.instruction_id == "two_waits"]
+    assert [(g.skill, g.step_index) for g in goals] == [("stand", 0), ("stand", 1)]
+    assert wait_until(lambda: probe.statuses and probe.statuses[-1].state == "succeeded", 3.0)
+    assert graph.stand.active and not graph.follow.active
+
+
+def test_follow_steps_are_planned_replanned_and_time_out(graph, probe):
+    handle = probe.send(steps=[InstructionStep(action="walk_to", waypoints=[_point(1.0, -0.5)])],
+                        instruction_id="walk")
+    assert wait_until(lambda: graph.follow.active, 20.0), "the follow policy was not activated"
+    assert not graph.stand.active, "the other skills must be deactivated"
+    result = probe.result(handle).result
+    assert result.error_code == codes.STEP_TIMEOUT and "not done after" in result.error_msg, result.error_msg
+    goals = [g for g in probe.goals if g.instruction_id == "walk"]
+    assert len(goals) >= 3, "the character stood still: the path must have been re-planned"
+    for goal in goals:
+        assert goal.skill == "follow" and goal.has_target
+        xy = np.array([[p.pose.position.x, p.pose.position.y] for p in goal.path.poses])
+        stamps = np.array([p.header.stamp.sec + 1e-9 * p.header.stamp.nanosec for p in goal.path.poses])
+        np.testing.assert_allclose(xy[-1], [1.0, -0.5], atol=1e-6)
+        np.testing.assert_allclose([goal.target.x, goal.target.y], [1.0, -0.5], atol=1e-6)
+        assert stamps[0] == 0.0 and np.all(np.diff(stamps) > 0)
+        assert math.dist(xy[0], (0.0, -1.02)) < 0.15, "paths start at the character's root"
+    starts = [g.path_start_time for g in goals]
+    assert np.all(np.diff(starts) >= 1.0 - 1e-6), "re-plans at least min_replan_interval apart"
+    assert any("re-planned" in s.reason for s in probe.feedback)
+    assert any(t.source == "follow" for t in probe.targets)
+
+
+def test_a_fall_inserts_a_recovery_that_fails_without_its_policy(graph, probe):
+    handle = probe.send("wait 20", instruction_id="fall")
+    assert wait_until(lambda: any(s.state == "executing" for s in probe.feedback), 10.0)
+    qpos = np.zeros(35)
+    qpos[:3] = (0.0, -1.0, 0.25)
+    qpos[3:7] = (math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0)   # lying on its back
+    assert call_service(probe, probe.reset, ResetSim.Request(qpos=qpos.tolist())).success
+    result = probe.result(handle).result
+    assert result.error_code == codes.FELL, result.error_msg
+    assert "fell:" in result.error_msg and "could not recover" in result.error_msg
+    assert "getup_floor" in result.error_msg
+    rows = [(r.step.action, r.success, r.error_code) for r in result.step_results]
+    assert rows == [("wait", False, codes.FELL), ("recover", False, codes.POLICY_UNAVAILABLE),
+                    ("wait", False, codes.NONE)]
+    assert any(s.state == "recovering" and s.error_code == codes.FELL for s in probe.feedback)
+
+
+def test_cancel_ends_the_instruction(graph, probe):
+    handle = probe.send("wait 30", instruction_id="cancel_me")
+    assert wait_until(lambda: any(s.state == "executing" for s in probe.feedback), 10.0)
+    cancel = handle.cancel_goal_async()
+    assert wait_until(cancel.done, 5.0)
+    answer = probe.result(handle)
+    assert answer.status == 5  # GoalStatus.STATUS_CANCELED
+    assert answer.result.error_code == codes.CANCELED and not answer.result.success
+    assert wait_until(lambda: probe.statuses and probe.statuses[-1].state == "canceled", 3.0)
+
+
+def test_a_node_that_refuses_to_configure_makes_its_skill_unavailable(graph, tmp_path):
+    bad = graph.add(PolicyNode(PolicyConfig(skill="sit", checkpoint=str(tmp_path / "missing")),
+                               {"skill", "checkpoint"}, context=graph.context))
+    task = graph.executor.create_task(graph.scheduler.switcher.ensure_configured, "sit")
+    assert wait_until(task.done, 20.0)
+    assert "interscene_policy_sit refused to configure" in task.result()
+    assert not bad.active and bad.controller is None
+    task = graph.executor.create_task(graph.scheduler.switcher.ensure_configured, "lie")
+    assert wait_until(task.done, 20.0)
+    assert "no policy node for skill 'lie'" in task.result()
+
+
+# --- the policy node's goals ---------------------------------------------------------------------
+def _point(x, y, z=0.0):
+    return Point(x=float(x), y=float(y), z=float(z))
+
+
+def random_sit_checkpoint(folder, reverse_joints=False):
+    """A deployable sit policy with random weights (its contract is this build's)."""
+    rng = np.random.default_rng(0)
+    sizes, weights, layers = [252, 16, 28], {}, []
+    for k, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:])):
+        weights[f"w{k}"], weights[f"b{k}"] = rng.normal(0, 0.01, (n_out, n_in)), np.zeros(n_out)
+        layers.append((f"w{k}", f"b{k}"))
+    weights["mean"], weights["var"] = np.zeros(252), np.ones(252)
+    contract = build_contract("sit", layers, weights, -2.9, {"mean": "mean", "var": "var", "eps": 1e-5, "clip": 5.0})
+    if reverse_joints:
+        contract["joint_order"] = contract["joint_order"][::-1]
+    return save_policy(folder / "policy", weights, contract)
+
+
+class PolicyProbe(Node):
+    def __init__(self, context, scene_msg):
+        super().__init__("policy_probe", context=context)
+        self.targets: list[PDTargets] = []
+        self.state_pub = self.create_publisher(CharacterState, names.CHARACTER_STATE, CHARACTER_STATE_QOS)
+        self.goal_pub = self.create_publisher(PolicyGoal, names.POLICY_GOAL, POLICY_GOAL_QOS)
+        self.scene_pub = self.create_publisher(SceneDescription, names.SCENE, LATCHED_QOS)
+        self.scene_pub.publish(scene_msg)
+        self.create_subscription(PDTargets, names.PD_TARGETS, self.targets.append, STATE_QOS)
+
+
+@pytest.fixture(scope="module")
+def living_room():
+    compiled = compile_scene(load_scene(scene_path("living_room")))
+    return compiled, Simulator(compiled.model).state()
+
+
+def test_goal_messages_become_controller_goals(living_room):
+    compiled, _ = living_room
+    chair = compiled.scene.object_infos["chair_1"]
+    objects = scene_objects(scene_description_msg(compiled))
+    msg = PolicyGoal(skill="sit", object_name="chair_1", has_target=True, target=_point(*chair.sit_target))
+    goal = goal_from_msg(msg, objects)
+    np.testing.assert_allclose(goal.target, chair.sit_target)
+    np.testing.assert_allclose(goal.extra["bbox_corners"], chair.bbox_corners)
+    np.testing.assert_allclose(goal.extra["facing"], chair.facing)
+    assert goal.object_name == "chair_1" and goal.path_xy is None
+    msg = PolicyGoal(skill="follow", has_target=True, target=_point(1.0, 0.0), path_start_time=12.5)
+    msg.path = path_msg(np.array([0.0, 0.1, 0.2]), np.array([[0.0, 0.0], [0.1, 0.0], [0.2, 0.0]]), np.zeros(3))
+    goal = goal_from_msg(msg, objects)
+    np.testing.assert_allclose(goal.path_xy, [[0.0, 0.0], [0.1, 0.0], [0.2, 0.0]])
+    assert goal.path_dt == pytest.approx(0.1) and goal.extra["path_start_time"] == 12.5
+    assert goal.object_name is None and "bbox_corners" not in goal.extra
+
+
+def test_a_learned_policy_publishes_only_with_a_goal(tmp_path, living_room):
+    compiled, state = living_room
+    random_sit_checkpoint(tmp_path / "good")
+    random_sit_checkpoint(tmp_path / "bad", reverse_joints=True)
+    graph = InProcessGraph()
+    try:
+        refused = graph.add(PolicyNode(PolicyConfig(skill="sit", checkpoint=str(tmp_path / "bad"),
+                                                    node_name="refusing_sit"), {"skill", "checkpoint", "node_name"},
+                                       context=graph.context))
+        assert refused.trigger_configure() == TransitionCallbackReturn.FAILURE, "a mismatching contract is refused"
+        assert refused.controller is None
+        node = graph.add(PolicyNode(PolicyConfig(skill="sit", checkpoint=str(tmp_path / "good")),
+                                    {"skill", "checkpoint"}, context=graph.context))
+        probe = graph.add(PolicyProbe(graph.context, scene_description_msg(compiled)))
+        assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS and node.active
+        assert wait_until(lambda: probe.state_pub.get_subscription_count() > 0, 5.0)
+        fingerprint = node.fingerprint
+        for step in range(5):
+            probe.state_pub.publish(state_to_msg(state, fingerprint))
+        assert not wait_until(lambda: probe.targets, 0.5), "no goal: no PD targets"
+        chair = compiled.scene.object_infos["chair_1"]
+        probe.goal_pub.publish(PolicyGoal(skill="lie", object_name="sofa_1"))   # another skill's goal
+        probe.goal_pub.publish(PolicyGoal(skill="sit", object_name="chair_1", has_target=True,
+                                          target=_point(*chair.sit_target)))
+        assert wait_until(lambda: node.goal is not None and "bbox_corners" in node.goal.extra, 5.0)
+        assert node.goal.object_name == "chair_1"
+        probe.state_pub.publish(state_to_msg(state, fingerprint))
+        assert wait_until(lambda: probe.targets, 5.0)
+        assert probe.targets[-1].source == "sit" and len(probe.targets[-1].positions) == 28
+        assert np.all(np.isfinite(probe.targets[-1].positions))
+        assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
+        assert not node.active and node.goal is None
+    finally:
+        graph.close()
