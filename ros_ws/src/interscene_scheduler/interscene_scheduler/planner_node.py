@@ -32,7 +32,7 @@ from interscene_core.config import option
 from interscene_core.planning import (INVALID_PLANNER, PLANNERS, UNKNOWN, UNKNOWN_SCENE, FreeSpace,
                                       PlannerSettings, PlanResult, plan_path, time_path)
 from interscene_core.scene import SceneError, bundled_scene_names, load_scene, resolve_scene_file, scene_path
-from interscene_sim.ros_common import LATCHED_QOS, apply_ros_parameters, config_from_cli, run_node
+from interscene_sim.ros_common import LATCHED_QOS, apply_ros_parameters, run_scene_node
 
 SPEED_RANGE = (0.05, 5.0)                          # m/s a request may ask for
 
@@ -175,16 +175,7 @@ class PlannerNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv if argv is None else argv)
-    config, explicit = config_from_cli(PlannerConfig, argv, prog="ros2 run interscene_scheduler planner")
-
-    def make() -> PlannerNode:
-        try:
-            return PlannerNode(config, explicit)
-        except (SceneError, FileNotFoundError, KeyError) as error:
-            raise ValueError(f"cannot load scene '{config.scene}': {error}") from error
-
-    return run_node(make, argv)
+    return run_scene_node(PlannerNode, PlannerConfig, "ros2 run interscene_scheduler planner", argv)
 
 
 if __name__ == "__main__":

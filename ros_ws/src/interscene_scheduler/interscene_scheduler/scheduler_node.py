@@ -45,7 +45,7 @@ from interscene_core.scheduling import Seat, StepRules, codes
 from interscene_core.state import CharacterState
 from interscene_sim.conversions import msg_to_state, sim_time_msg, time_msg_seconds
 from interscene_sim.ros_common import (CHARACTER_STATE_QOS, LATCHED_QOS, STATE_QOS, apply_ros_parameters,
-                                       config_from_cli, run_node)
+                                       run_scene_node)
 
 from .async_tools import wait_until
 from .instruction_messages import exec_step_to_msg
@@ -305,16 +305,7 @@ class SchedulerNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv if argv is None else argv)
-    config, explicit = config_from_cli(SchedulerConfig, argv, prog="ros2 run interscene_scheduler scheduler")
-
-    def make() -> SchedulerNode:
-        try:
-            return SchedulerNode(config, explicit)
-        except (SceneError, FileNotFoundError, KeyError) as error:
-            raise ValueError(f"cannot load scene '{config.scene}': {error}") from error
-
-    return run_node(make, argv)
+    return run_scene_node(SchedulerNode, SchedulerConfig, "ros2 run interscene_scheduler scheduler", argv)
 
 
 if __name__ == "__main__":

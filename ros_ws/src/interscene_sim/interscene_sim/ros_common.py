@@ -18,6 +18,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.utilities import remove_ros_args
 
 from interscene_core.config import explicit_fields, parse_config, validate_choices
+from interscene_core.scene import SceneError
 
 T = TypeVar("T")
 
@@ -77,3 +78,18 @@ def run_node(make_node: Callable[[], Node], argv: Sequence[str] | None = None) -
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def run_scene_node(node_class: type, config_class: type, prog: str, argv: Sequence[str] | None = None) -> int:
+    """`main()` of a node built as `node_class(config, explicit)` whose config names a `scene`:
+    a scene that cannot be loaded exits with code 2 and the reason on stderr."""
+    argv = list(sys.argv if argv is None else argv)
+    config, explicit = config_from_cli(config_class, argv, prog=prog)
+
+    def make() -> Node:
+        try:
+            return node_class(config, explicit)
+        except (SceneError, FileNotFoundError, KeyError) as error:
+            raise ValueError(f"cannot load scene '{config.scene}': {error}") from error
+
+    return run_node(make, argv)

@@ -32,11 +32,11 @@ from visualization_msgs.msg import MarkerArray
 from interscene_core import graph_names as names
 from interscene_core.config import option
 from interscene_core.humanoid import BODY_NAMES, humanoid_fingerprint
-from interscene_core.scene import SceneError, compile_scene, load_scene, resolve_scene_file
+from interscene_core.scene import compile_scene, load_scene, resolve_scene_file
 from interscene_core.simulator import Simulator
 
 from .conversions import body_tf_msg, joint_state_msg, sim_time_msg, state_to_msg
-from .ros_common import CHARACTER_STATE_QOS, LATCHED_QOS, STATE_QOS, apply_ros_parameters, config_from_cli, run_node
+from .ros_common import CHARACTER_STATE_QOS, LATCHED_QOS, STATE_QOS, apply_ros_parameters, run_scene_node
 from .scene_messages import scene_description_msg, scene_markers_msg
 
 MAX_CATCH_UP_STEPS = 3
@@ -240,16 +240,7 @@ def _body_parent_index(model) -> np.ndarray:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv if argv is None else argv)
-    config, explicit = config_from_cli(SimConfig, argv, prog="ros2 run interscene_sim sim")
-
-    def make() -> SimNode:
-        try:
-            return SimNode(config, explicit)
-        except (SceneError, FileNotFoundError, KeyError) as error:
-            raise ValueError(f"cannot load scene '{config.scene}': {error}") from error
-
-    return run_node(make, argv)
+    return run_scene_node(SimNode, SimConfig, "ros2 run interscene_sim sim", argv)
 
 
 if __name__ == "__main__":
