@@ -184,6 +184,9 @@ def _add_furniture(spec: mujoco.MjSpec, scene: Scene) -> None:
             geom = body.add_geom(name=f"{obj.name}/{part.name}", type=mujoco.mjtGeom.mjGEOM_BOX,
                                  pos=part.center, size=part.half_size, rgba=rgba)
             geom.friction = CONTACT_FRICTION
+        add_meshes = getattr(info.geometry, "add_mujoco_geoms", None)  # mesh furniture (library items)
+        if add_meshes is not None:
+            add_meshes(spec, body, obj.name, friction=CONTACT_FRICTION)
 
 
 def _add_lights_and_cameras(spec: mujoco.MjSpec, scene: Scene) -> None:
