@@ -33,7 +33,7 @@ OBSTACLE_COACD_PARAMS = {**COACD_PARAMS, "threshold": 0.1, "max_convex_hull": 8,
                          "preprocess_resolution": 30, "mcts_iterations": 30, "resolution": 500}
 """Cheaper settings for obstacles (tables): nobody sits on them, a coarser shape will do."""
 REFINED_COACD_PARAMS = {**COACD_PARAMS, "threshold": 0.04, "max_convex_hull": 32, "preprocess_resolution": 60}
-"""Finer settings, tried when the first hulls fail :func:`needs_refinement` (5-20x slower)."""
+"""Finer settings, tried when the first hulls fail :func:`needs_refinement` (up to ~4x slower)."""
 REFINE_SEAT_TOP_ERROR = 0.03
 REFINE_SEAT_OVERFILL = 0.4
 HULL_TOLERANCE = 0.03

@@ -31,6 +31,7 @@ import numpy as np
 
 from ..scene.furniture import CATEGORIES, DimensionSpec, FurnitureGeometry, register_asset_resolver
 from .mesh_geometry import MeshFurnitureGeometry, MeshPart
+from .procedural import build_procedural
 
 MANIFEST_NAME = "manifest.json"
 MANIFEST_VERSION = 1
@@ -128,9 +129,11 @@ class FurnitureLibrary:
 
     def item(self, item_id: str) -> dict:
         if item_id not in self._items:
-            known = ", ".join(self.ids()[:8])
+            if not self._items:
+                raise ValueError(f"no library item {item_id!r}: {self.library_dir / MANIFEST_NAME} has no items "
+                                 "(build it with python -m interscene_core.furniture_lib.prepare)")
             raise ValueError(f"no library item {item_id!r} in {self.library_dir / MANIFEST_NAME} "
-                             f"({len(self._items)} items, e.g. {known})")
+                             f"({len(self._items)} items, e.g. {', '.join(self.ids()[:8])})")
         return self._items[item_id]
 
     def geometry(self, item_id: str) -> FurnitureGeometry:
@@ -142,7 +145,6 @@ class FurnitureLibrary:
 
     def _load_geometry(self, item: dict) -> FurnitureGeometry:
         if item["kind"] == "procedural":
-            from .procedural import build_procedural
             return build_procedural(item["category"], item["procedural"])
         files = item["files"]
         target = lambda key: None if item.get(key) is None else tuple(item[key])  # noqa: E731
