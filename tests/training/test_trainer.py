@@ -22,6 +22,7 @@ def small_config(**ppo) -> TrainConfig:
     c.reach.min_offset, c.reach.max_offset, c.reach.min_height, c.reach.max_height = 0.0, 0.1, 0.8, 0.9
     c.net.actor = c.net.critic = c.net.discriminator = "64,64"
     c.net.log_std = -1.2
+    c.net.standing_init = False  # learn to stand from the falling init: a task with room to improve
     c.ppo.horizon, c.ppo.minibatch, c.ppo.epochs, c.ppo.learning_rate = 32, 256, 4, 1e-3
     c.ppo.task_weight, c.ppo.style_weight = 1.0, 0.0
     c.amp.minibatch = 128
@@ -39,6 +40,30 @@ def test_does_it_learn():
     trainer.env.close()
     first, last = np.nanmean(returns[:3]), np.nanmean(returns[-5:])
     assert last > 1.3 * first, f"return {first:.2f} -> {last:.2f}"
+
+
+def test_standing_init_makes_the_untrained_policy_stand():
+    """With `net.standing_init` the fresh actor's mean is the standing pose's action, so its
+    deterministic rollout stands for 2 s; the zero init (knees at 80 deg) falls within ~1 s."""
+    lengths = {}
+    for standing in (True, False):
+        config = small_config()
+        config.net.standing_init = standing
+        trainer = Trainer(config, None)
+        obs, fell_at = trainer.env.reset(), np.full(config.env.num_envs, -1)
+        for step in range(60):
+            with torch.no_grad():
+                mean = trainer.model.action_mean(torch.as_tensor(obs)).numpy()
+            result = trainer.env.step(mean)
+            fell_at[(fell_at < 0) & result.fell] = step
+            obs = result.obs
+        trainer.env.close()
+        lengths[standing] = fell_at
+        if standing:
+            np.testing.assert_allclose(trainer.model.actor.output_layer.bias.detach().numpy(),
+                                       pd_target_to_action(np.zeros(28)), atol=1e-6)
+    assert (lengths[True] < 0).all(), f"standing init fell at steps {lengths[True]}"
+    assert (lengths[False] >= 0).all() and lengths[False].max() < 45
 
 
 @pytest.mark.slow

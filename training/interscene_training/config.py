@@ -70,6 +70,8 @@ class NetworkConfig:
     critic: str = option("512,256", "critic hidden layer sizes")
     discriminator: str = option("512,256", "discriminator hidden layer sizes")
     log_std: float = option(-2.9, "fixed log standard deviation of the Gaussian policy (std 0.055)")
+    standing_init: bool = option(True, "start the actor's mean at the standing pose's action (its output "
+                                       "bias) instead of 0, which targets 80 deg knees and falls in ~1 s")
 
 
 @dataclass

@@ -87,11 +87,17 @@ class ActorCritic(nn.Module):
     """Gaussian policy with a fixed log-std, a critic predicting normalised values, and their
     shared observation normaliser."""
 
-    def __init__(self, obs_size: int, action_size: int, actor_hidden, critic_hidden, log_std: float):
+    def __init__(self, obs_size: int, action_size: int, actor_hidden, critic_hidden, log_std: float,
+                 initial_action=None):
+        """`initial_action` (action_size,), if given, is the actor's output bias at init, so the
+        untrained policy's mean is that action (e.g. the standing pose) instead of 0."""
         super().__init__()
         self.obs_norm = RunningNormalizer(obs_size)
         self.value_norm = RunningNormalizer(1, clip=math.inf)
         self.actor = MLP(obs_size, actor_hidden, action_size, output_gain=0.01)
+        if initial_action is not None:
+            with torch.no_grad():
+                self.actor.output_layer.bias.copy_(torch.as_tensor(initial_action, dtype=torch.float32))
         self.critic = MLP(obs_size, critic_hidden, 1)
         self.register_buffer("log_std", torch.full((action_size,), float(log_std)))
 

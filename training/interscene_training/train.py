@@ -22,6 +22,7 @@ from pathlib import Path
 import torch
 
 from interscene_core.features import DISCRIMINATOR_FRAME_SIZE
+from interscene_core.actions import STANDING_POSE_TARGETS, pd_target_to_action
 from interscene_core.humanoid import NUM_DOF
 
 from . import checkpointing, tasks
@@ -72,8 +73,9 @@ class Trainer:
         task = tasks.make_task(config.task, config, config.env.num_envs, "train", self.demos)
         self.env = TaskEnv(task, config.env, seed=config.seed)
         net = config.net
+        initial_action = pd_target_to_action(STANDING_POSE_TARGETS) if net.standing_init else None
         self.model = ActorCritic(self.env.obs_size, NUM_DOF, hidden_sizes(net.actor),
-                                 hidden_sizes(net.critic), net.log_std).to(self.device)
+                                 hidden_sizes(net.critic), net.log_std, initial_action).to(self.device)
         self.disc = None
         if config.ppo.style_weight > 0:
             context = self.env.context_size if self.demos.with_object else 0
