@@ -39,7 +39,10 @@ class SitTaskConfig:
     """The sit task: move the root onto a target above the seat centre."""
 
     categories: str = option("chair,stool,sofa", "comma-separated furniture categories to sit on")
-    num_objects: int = option(64, "procedural objects in the training pool (train split)")
+    num_objects: int = option(64, "procedural objects per 'procedural' entry of --sit.furniture")
+    furniture: str = option("procedural", "furniture to train / evaluate on: comma-separated 'procedural', "
+                                          "'library' (the library's items of the split), 'lib:<item id>', "
+                                          "'<category>:<mesh file>' (see furniture_sets.py)")
     min_distance: float = option(1.0, "closest character start to the object origin (m)")
     max_distance: float = option(5.0, "farthest character start to the object origin (m)")
     clearance: float = option(0.3, "minimum start distance (m) from the object's footprint")

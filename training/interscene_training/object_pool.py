@@ -3,8 +3,9 @@
 Every model of a pool has the same size signature (same bodies, geoms, DoF), so one `MjData` per
 environment works with any of them and an environment can switch objects at reset for free. The
 object is a mocap body named ``object`` (its pose is ``data.mocap_pos[0]`` / ``mocap_quat[0]``,
-world frame, quaternion w, x, y, z) with `max_parts` box geoms; parts an object does not use are
-zero-size, invisible and collide with nothing.
+world frame, quaternion w, x, y, z) with `max_parts` geom slots: the boxes of box furniture or the
+convex collision hulls of mesh furniture (`MeshFurnitureGeometry`; its visual meshes are left out);
+slots an object does not use are zero-size, invisible boxes that collide with nothing.
 
 Object frame (furniture.py): origin on the floor at the footprint centre, +x the facing direction.
 The humanoid is the first body tree: bodies 1..15 in BODY_NAMES order, qpos[0:35], qvel[0:34].
@@ -18,6 +19,7 @@ import mujoco
 import numpy as np
 
 from interscene_core.humanoid import CONTACT_FRICTION, PhysicsConfig, add_humanoid, configure_physics
+from interscene_core.furniture_lib.mesh_geometry import MeshPart
 from interscene_core.scene.furniture import (PRIMITIVE_BUILDERS, PRIMITIVE_DIMENSIONS,
                                              FurnitureGeometry)
 
@@ -70,10 +72,17 @@ def sample_primitive_objects(categories: tuple[str, ...], count: int, split: str
     return objects
 
 
+def collision_parts(geometry: FurnitureGeometry | None) -> tuple:
+    """The colliding parts of `geometry`: its boxes, or a mesh furniture's convex hulls."""
+    if geometry is None:
+        return ()
+    return tuple(geometry.parts) or tuple(getattr(geometry, "hulls", ()))
+
+
 def build_training_model(geometry: FurnitureGeometry | None, max_parts: int,
                          physics: PhysicsConfig = PhysicsConfig()) -> mujoco.MjModel:
-    """Floor + humanoid + the mocap object body with `max_parts` box slots (None = all unused)."""
-    parts = () if geometry is None else geometry.parts
+    """Floor + humanoid + the mocap object body with `max_parts` slots (None = all unused)."""
+    parts = collision_parts(geometry)
     if len(parts) > max_parts:
         raise ValueError(f"object has {len(parts)} parts, more than max_parts={max_parts}")
     spec = mujoco.MjSpec()
@@ -84,7 +93,17 @@ def build_training_model(geometry: FurnitureGeometry | None, max_parts: int,
     add_humanoid(spec)
     body = spec.worldbody.add_body(name=OBJECT_BODY, mocap=True)
     for slot in range(max_parts):
-        geom = body.add_geom(name=f"{OBJECT_BODY}/part{slot}", type=mujoco.mjtGeom.mjGEOM_BOX)
+        name = f"{OBJECT_BODY}/part{slot}"
+        if slot < len(parts) and isinstance(parts[slot], MeshPart):
+            hull = parts[slot]
+            mesh = spec.add_mesh(name=name, uservert=np.asarray(hull.vertices, dtype=float).ravel().tolist(),
+                                 userface=np.asarray(hull.faces, dtype=np.int64).ravel().tolist())
+            mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
+            geom = body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name)
+            geom.friction = CONTACT_FRICTION
+            geom.rgba = (0.6, 0.4, 0.22, 1.0)
+            continue
+        geom = body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX)
         geom.friction = CONTACT_FRICTION
         if slot < len(parts):
             geom.pos = parts[slot].center
@@ -102,7 +121,7 @@ def build_pool(objects: list[PoolObject], physics: PhysicsConfig = PhysicsConfig
     """Compile one training model per object (all with the same size signature)."""
     if not objects:
         raise ValueError("an object pool needs at least one object")
-    max_parts = max(len(o.geometry.parts) for o in objects)
+    max_parts = max(len(collision_parts(o.geometry)) for o in objects)
     models = tuple(build_training_model(o.geometry, max_parts, physics) for o in objects)
     nan3 = (np.nan, np.nan, np.nan)
     return ObjectPool(

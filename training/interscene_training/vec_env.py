@@ -1,7 +1,9 @@
 """N MuJoCo simulations stepped in lockstep on worker threads (mj_step releases the GIL).
 
 Each environment owns one `MjData`; all models of the pool share one size signature, so an
-environment switches objects by switching which model it is stepped with. A control step holds
+environment switches objects by switching which model it is stepped with. Models whose data
+buffers differ anyway (mesh furniture: MjData's BVH arrays follow the meshes) get a fresh
+`MjData` when an environment switches to them (~1 ms; box furniture never needs one). A control step holds
 the PD targets for `physics.substeps` mj_step calls, then brings the derived quantities (xpos,
 xquat, cvel, subtree_com) up to the new qpos/qvel, so observations are never one substep stale.
 
@@ -83,6 +85,8 @@ class VecPhysics:
         self.physics = physics
         self.num_envs = num_envs
         self.datas = [mujoco.MjData(models[0]) for _ in range(num_envs)]
+        self._data_signatures = [_data_signature(m) for m in models]
+        self._env_data_signature = [self._data_signatures[0]] * num_envs
         self._views = [_DataViews(d) for d in self.datas]
         self.model_index = np.zeros(num_envs, dtype=np.int64)
         self.ctrl = np.zeros((num_envs, NUM_DOF))
@@ -154,7 +158,13 @@ class VecPhysics:
         (n, 3), object_quat (n, 4); PD targets start at the reset joint angles."""
         for k, i in enumerate(np.asarray(env_ids)):
             self.model_index[i] = model_index[k]
-            model, data = self.models[model_index[k]], self.datas[i]
+            model = self.models[model_index[k]]
+            signature = self._data_signatures[model_index[k]]
+            if signature != self._env_data_signature[i]:
+                self.datas[i] = mujoco.MjData(model)
+                self._views[i] = _DataViews(self.datas[i])
+                self._env_data_signature[i] = signature
+            data = self.datas[i]
             mujoco.mj_resetData(model, data)
             data.qpos[:] = qpos[k]
             data.qvel[:] = qvel[k]
@@ -195,6 +205,12 @@ class _DataViews:
         self.cvel = data.cvel[_BODIES]
         self.com = data.subtree_com[1]
         self.bad_state = [data.warning[w] for w in _BAD_STATE_WARNINGS]
+
+
+def _data_signature(model: mujoco.MjModel) -> tuple[int, ...]:
+    """Every size of the model (n*): two models with equal signatures can share one MjData."""
+    return tuple(getattr(model, name) for name in sorted(dir(model))
+                 if name.startswith("n") and isinstance(getattr(model, name), int))
 
 
 def _size_signature(model: mujoco.MjModel) -> tuple[int, ...]:

@@ -17,8 +17,8 @@ from interscene_core.features import (OBJECT_STATE_LAYOUT, SIT_GOAL_LAYOUT, obje
 from interscene_core.rotations import heading_angle
 
 from ..config import SitTaskConfig
-from ..object_pool import (ObjectPool, build_pool, object_to_world, sample_primitive_objects,
-                           yaw_to_quat)
+from ..furniture_sets import furniture_objects
+from ..object_pool import ObjectPool, build_pool, object_to_world, yaw_to_quat
 from ..vec_env import CharacterBatch
 from .base import EpisodeStarts, Task, register_task, standing_starts
 
@@ -62,7 +62,10 @@ class SitTask(Task):
         super().__init__(num_envs)
         self.config = config
         categories = tuple(c.strip() for c in config.categories.split(",") if c.strip())
-        objects = sample_primitive_objects(categories, config.num_objects, split)
+        objects = furniture_objects(config.furniture, categories, config.num_objects, split)
+        unseated = sorted({f"{o.category}" for o in objects if o.geometry.sit_target is None})
+        if unseated:
+            raise ValueError(f"sit task: furniture without a sit target ({', '.join(unseated)})")
         self.reference = reference  # sit clips with fitted objects (RSI), or None
         self._reference_offset = len(objects)
         if reference is not None:
