@@ -5,7 +5,10 @@ default starts; no reference-state init), deterministic actions (the policy mean
 20 s episodes. Per trial: success = the root came within the task's success radius (0.2 m for
 sit) of the target at any step; execution time = time of the first such step; error = the
 minimum root-target distance while inside the radius. Reported: success rate, mean execution time
-over successes (s), mean error over successes (mm), and the share of trials that fell.
+over successes (s), mean error over successes (mm), the share of trials that fell, and the
+plausibility of the motion (`plausibility.py`: deepest penetration into the furniture, foot
+sliding). ``--furniture`` evaluates on any furniture list (`furniture_sets.py`: library ids, mesh
+files, the library's test split); ``--video`` renders the first trials to an MP4.
 """
 
 from __future__ import annotations
@@ -23,6 +26,8 @@ from interscene_core.checkpoint import load_policy
 from . import tasks
 from .config import TrainConfig
 from .env import TaskEnv
+from .eval_video import TrialTrack, render_trials
+from .plausibility import PlausibilityMeter
 
 
 @dataclass
@@ -32,15 +37,28 @@ class EvalResult:
     mean_time_s: float  # NaN without successes
     mean_error_mm: float  # NaN without successes
     fall_rate: float
+    mean_max_penetration_mm: float = float("nan")  # per trial: deepest overlap with the furniture
+    max_penetration_mm: float = float("nan")  # over all trials
+    penetration_over_2cm_rate: float = float("nan")  # trials that ever overlapped > 2 cm
+    mean_foot_sliding_mm_s: float = float("nan")  # per second of foot-floor contact
 
 
 def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trials: int, seed: int,
-             episode_seconds: float = 20.0, split: str = "test") -> EvalResult:
-    """Run `trials` episodes of `config.task` with `act(obs (n, O)) -> actions (n, 28)`."""
+             episode_seconds: float = 20.0, split: str = "test", video_trials: int = 0,
+             video_path: str | Path | None = None) -> EvalResult:
+    """Run `trials` episodes of `config.task` with `act(obs (n, O)) -> actions (n, 28)`; with
+    `video_trials` and `video_path`, the first trials are also rendered to that MP4."""
     task = tasks.make_task(config.task, config, trials, split, None)
     env = TaskEnv(task, config.env, seed=seed, eval_mode=True, episode_seconds=episode_seconds)
+    tracks: list[TrialTrack] = []
     try:
         obs = env.reset()
+        meter = PlausibilityMeter(env.physics, env.dt)
+        for i in range(min(video_trials, trials) if video_path else 0):
+            data = env.physics.datas[i]
+            tracks.append(TrialTrack(env.physics.models[env.physics.model_index[i]],
+                                     data.mocap_pos[0].copy(), data.mocap_quat[0].copy(),
+                                     [data.qpos.copy()]))
         radius = task.success_radius
         active = np.ones(trials, dtype=bool)
         success = np.zeros(trials, dtype=bool)
@@ -49,6 +67,10 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
         min_error = np.full(trials, np.inf)
         for step in range(env.episode_steps):
             result = env.step(act(obs))
+            meter.update(env.physics.character_batch().body_pos, active & ~result.done)
+            for i, track in enumerate(tracks):
+                if active[i] and not result.done[i]:
+                    track.qpos.append(env.physics.datas[i].qpos.copy())
             inside = active & (result.target_distance < radius)
             first_time[inside & ~success] = (step + 1) * env.dt
             success |= inside
@@ -63,29 +85,89 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
     def mean(x: np.ndarray) -> float:
         return float(np.mean(x)) if len(x) else float("nan")
 
+    if tracks:
+        render_trials(tracks, video_path, fps=1.0 / env.dt)
+    depth = meter.penetration
     return EvalResult(trials, float(success.mean()), mean(first_time[success]),
-                      mean(min_error[success]) * 1000.0, float(fell.mean()))
+                      mean(min_error[success]) * 1000.0, float(fell.mean()),
+                      float(depth.mean() * 1000.0), float(depth.max() * 1000.0),
+                      float((depth > 0.02).mean()), float(meter.foot_sliding().mean() * 1000.0))
+
+
+METRICS = (("success_rate", "success", "{:.1%}"), ("mean_time_s", "time (s)", "{:.2f}"),
+           ("mean_error_mm", "error (mm)", "{:.1f}"), ("fall_rate", "falls", "{:.1%}"),
+           ("mean_max_penetration_mm", "max penetration (mm, mean)", "{:.1f}"),
+           ("penetration_over_2cm_rate", "penetration > 2 cm", "{:.1%}"),
+           ("mean_foot_sliding_mm_s", "foot sliding (mm/s)", "{:.1f}"))
+
+
+def combine(results: list[dict]) -> dict:
+    """Trial-weighted means of seeds' results (time and error weighted by their successes)."""
+    trials = np.array([r["trials"] for r in results], dtype=float)
+    out = {"trials": int(trials.sum())}
+    for key, _, _ in METRICS:
+        values = np.array([np.nan if r.get(key) is None else r[key] for r in results], dtype=float)
+        weights = trials * (np.array([r["success_rate"] for r in results]) if key in ("mean_time_s", "mean_error_mm")
+                            else 1.0)
+        keep = np.isfinite(values) & (weights > 0)
+        out[key] = float(np.average(values[keep], weights=weights[keep])) if keep.any() else None
+    out["max_penetration_mm"] = max((r["max_penetration_mm"] for r in results
+                                     if r.get("max_penetration_mm") is not None), default=None)
+    return out
+
+
+def markdown_table(results: list[dict], total: dict, title: str) -> str:
+    def cell(value, fmt):
+        return "n/a" if value is None else fmt.format(value)
+
+    lines = [f"### {title}", "", "| seed | trials | " + " | ".join(h for _, h, _ in METRICS) + " |",
+             "|---|---:|" + "---:|" * len(METRICS)]
+    for row in results + [dict(total, seed="all")]:
+        lines.append(f"| {row['seed']} | {row['trials']} | "
+                     + " | ".join(cell(row.get(k), f) for k, _, f in METRICS) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def eval_command(argv) -> None:
     parser = argparse.ArgumentParser(prog="python -m interscene_training eval",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--policy", required=True, help="policy checkpoint (.json / .safetensors / stem)")
-    parser.add_argument("--trials", type=int, default=256, help="episodes (one per environment)")
+    parser.add_argument("--trials", type=int, default=256, help="episodes per seed (one per environment)")
     parser.add_argument("--seeds", type=str, default="0", help="comma-separated seeds (paper: 3)")
     parser.add_argument("--num-threads", type=int, default=2, help="environment worker threads")
     parser.add_argument("--episode-seconds", type=float, default=20.0)
     parser.add_argument("--split", default="test", choices=("train", "test"), help="object split")
+    parser.add_argument("--furniture", default="procedural",
+                        help="furniture list (furniture_sets.py): 'procedural', 'library', 'lib:<id>', "
+                             "'<category>:<mesh file>', comma-separated")
     parser.add_argument("--json", default="", help="also write the results to this file")
+    parser.add_argument("--md", default="", help="also write a markdown table to this file")
+    parser.add_argument("--video", default="", help="render the first trials of the first seed to this MP4")
+    parser.add_argument("--video-trials", type=int, default=4, help="trials in the video")
     args = parser.parse_args(argv)
     policy = load_policy(args.policy)
     config = TrainConfig()
     config.task, config.env.num_threads = policy.skill, args.num_threads
+    section = getattr(config, policy.skill, None)
+    if section is not None and hasattr(section, "furniture"):
+        section.furniture = args.furniture
     results = []
-    for seed in (int(s) for s in args.seeds.split(",")):
-        result = evaluate(policy.action_mean, config, args.trials, seed, args.episode_seconds, args.split)
+    for k, seed in enumerate(int(s) for s in args.seeds.split(",")):
+        video = args.video if (args.video and k == 0) else None
+        result = evaluate(policy.action_mean, config, args.trials, seed, args.episode_seconds, args.split,
+                          video_trials=args.video_trials, video_path=video)
         row = {k: (None if isinstance(v, float) and np.isnan(v) else v) for k, v in asdict(result).items()}
         results.append(row | {"seed": seed})
         print(json.dumps(results[-1]))  # no successes: time and error are null
+    total = combine(results)
+    training = policy.contract.get("training", {})
+    report = {"policy": str(args.policy), "skill": policy.skill, "furniture": args.furniture,
+              "split": args.split, "episode_seconds": args.episode_seconds, "summary": total,
+              "results": results, "training": {k: training.get(k) for k in
+                                               ("env_steps", "iterations", "wall_hours", "cpu_hours", "seed")}}
+    print(json.dumps({"summary": total}))
     if args.json:
-        Path(args.json).write_text(json.dumps({"policy": str(args.policy), "results": results}, indent=1))
+        Path(args.json).write_text(json.dumps(report, indent=1))
+    if args.md:
+        title = f"{policy.skill}: {args.furniture} furniture, {args.split} split, {total['trials']} trials"
+        Path(args.md).write_text(markdown_table(results, total, title))

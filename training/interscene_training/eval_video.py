@@ -1,0 +1,66 @@
+"""A sample video of evaluation trials, rendered offscreen from the training models.
+
+Trials are recorded as MuJoCo qpos rows (root position m, root quaternion w, x, y, z, 28 DoF rad)
+at the control rate plus the object's pose, and rendered one after another into one H.264 MP4
+with a camera aimed between the character and the object from a distance that keeps both in view
+(a brightened headlight, no shadows, so a CPU renders a frame in tens of ms). Needs ``MUJOCO_GL=egl`` or
+``osmesa`` on a machine without a display.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import copy
+
+import imageio_ffmpeg
+import mujoco
+import numpy as np
+
+
+@dataclass
+class TrialTrack:
+    """One trial: the pool model it ran in, the object pose and the character's qpos per step."""
+
+    model: mujoco.MjModel
+    object_pos: np.ndarray
+    object_quat: np.ndarray
+    qpos: list = field(default_factory=list)
+    label: str = ""
+
+
+def render_trials(tracks: list[TrialTrack], out_mp4: str | Path, fps: float = 30.0,
+                  width: int = 640, height: int = 360, distance: float = 3.2) -> int:
+    """Render `tracks` in order into `out_mp4`; returns the number of frames."""
+    frames = 0
+    writer = imageio_ffmpeg.write_frames(str(out_mp4), (width, height), fps=fps, codec="libx264",
+                                         macro_block_size=2, quality=6)
+    writer.send(None)
+    try:
+        for track in tracks:
+            model = copy.copy(track.model)  # the pool's model stays as it is
+            model.geom_rgba[0] = (0.55, 0.57, 0.6, 1.0)  # the floor plane
+            model.vis.headlight.ambient[:] = 0.45
+            model.vis.headlight.diffuse[:] = 0.55
+            model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+            model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+            data = mujoco.MjData(model)
+            camera = mujoco.MjvCamera()
+            camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+            camera.distance, camera.elevation, camera.azimuth = distance, -20.0, 135.0
+            with mujoco.Renderer(model, height=height, width=width) as renderer:
+                for row in track.qpos:
+                    data.qpos[:] = row
+                    data.mocap_pos[0], data.mocap_quat[0] = track.object_pos, track.object_quat
+                    mujoco.mj_forward(model, data)
+                    middle = 0.5 * (np.asarray(row[:2]) + np.asarray(track.object_pos[:2]))
+                    separation = float(np.linalg.norm(np.asarray(row[:2]) - track.object_pos[:2]))
+                    camera.lookat[:] = (middle[0], middle[1], 0.6)
+                    camera.distance = max(distance, 1.2 * separation + 1.5)
+                    renderer.update_scene(data, camera=camera)
+                    writer.send(np.ascontiguousarray(renderer.render()))
+                    frames += 1
+    finally:
+        writer.close()
+    return frames
