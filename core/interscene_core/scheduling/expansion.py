@@ -25,38 +25,22 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from ..humanoid import SPAWN_HEIGHT
 from ..scene import ObjectInfo
+from ..standing_targets import GETUP_STEP_OUT, STANDING_ROOT_HEIGHT, standing_points
 from . import codes
 from .codes import InstructionError
 from .skills import skill_for
 from .steps import DEFAULT_WAIT_S, USER_ACTIONS, ExecStep, Seat, Step, finite_xy
 
-STANDING_ROOT_HEIGHT = SPAWN_HEIGHT
-"""m: root height of the standing targets (the stand controller settles ~1 cm lower)."""
-
-GETUP_STEP_OUT = 0.25
-"""m from the object's front face (the bounding-box side its facing points to) to the getup target."""
-
 SAME_POINT_RADIUS = 0.2
 """m: a follow step that already ends this close to an approach point makes another one unneeded."""
 
 
-def front_distance(info: ObjectInfo) -> float:
-    """m from the object origin to its front face, along its facing (bounding box, world frame)."""
-    corners = np.asarray(info.bbox_corners)[:, :2] - np.asarray(info.position)[:2]
-    return float(np.max(corners @ np.asarray(info.facing)))
-
-
 def standing_point(info: ObjectInfo, seat_target) -> np.ndarray:
-    """(3,) getup target: GETUP_STEP_OUT in front of the front face, level with ``seat_target``
-    sideways (the sofa end the character sat on), at STANDING_ROOT_HEIGHT."""
-    facing = np.asarray(info.facing, dtype=float)
-    left = np.array([-facing[1], facing[0]])
-    origin = np.asarray(info.position, dtype=float)[:2]
-    lateral = float((np.asarray(seat_target, dtype=float)[:2] - origin) @ left)
-    xy = origin + facing * (front_distance(info) + GETUP_STEP_OUT) + left * lateral
-    return np.array([xy[0], xy[1], STANDING_ROOT_HEIGHT])
+    """(3,) getup target of `info` for a character that sat at ``seat_target``
+    (:func:`interscene_core.standing_targets.standing_points`)."""
+    return standing_points(np.asarray(info.bbox_corners)[None], np.asarray(info.facing)[None],
+                           np.asarray(info.position)[None], np.asarray(seat_target)[None])[0]
 
 
 def recover_step(root_xy, source_index: int = -1) -> ExecStep:

@@ -1,0 +1,32 @@
+"""Where a character that gets up from a seat should stand: the get-up target, shared by the
+get-up training task and the scheduler (world frame, metres, vectorised over n objects).
+
+The target lies GETUP_STEP_OUT in front of the object's front face (the bounding-box side its
+facing points to), level sideways with the seat point the character sat on (the sofa end it
+used), at STANDING_ROOT_HEIGHT: the root height of the standing pose.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .humanoid import SPAWN_HEIGHT
+
+STANDING_ROOT_HEIGHT = SPAWN_HEIGHT
+"""m: root height of the standing targets (the stand controller settles ~1 cm lower)."""
+
+GETUP_STEP_OUT = 0.25
+"""m from the object's front face to the get-up target."""
+
+
+def standing_points(bbox_corners, facing, origin, seat_xy) -> np.ndarray:
+    """(n, 3) get-up targets for objects with world bbox corners (n, 8, 3), unit facing (n, 2),
+    origin (n, 2+) and the seat points (n, 2+) the characters sat on (only xy is used)."""
+    corners = np.asarray(bbox_corners, dtype=float)[..., :2]
+    facing = np.asarray(facing, dtype=float)
+    origin = np.asarray(origin, dtype=float)[..., :2]
+    left = np.stack((-facing[..., 1], facing[..., 0]), axis=-1)
+    front = np.max(np.einsum("nkj,nj->nk", corners - origin[:, None, :], facing), axis=1)
+    lateral = np.einsum("nj,nj->n", np.asarray(seat_xy, dtype=float)[..., :2] - origin, left)
+    xy = origin + facing * (front + GETUP_STEP_OUT)[:, None] + left * lateral[:, None]
+    return np.concatenate((xy, np.full((len(xy), 1), STANDING_ROOT_HEIGHT)), axis=1)
