@@ -44,6 +44,14 @@ Discriminator frame, 125 (`discriminator_frame`; stacked over several frames by 
   key_body_pos            12  hands and feet (KEY_BODY_NAMES order) minus the root, heading frame
   ====================  ====  ==========================================================
 
+Follow goal, 20 (`follow_goal_features`; the trajectory-following policy, paper Sec. 3.4):
+  ====================  ====  ==========================================================
+  trajectory              20  the root xy targets of the next 1.0 s, FOLLOW_TARGETS (10) points
+                              FOLLOW_TARGET_DT (0.1 s) apart, the first at the current time
+                              (the paper's p_t .. p_t+9), minus the root xy, heading frame,
+                              point-major (point k: x, y)
+  ====================  ====  ==========================================================
+
 Object state, 35 (`object_state_features`; the discriminator's object conditioning, paper Sec. 3.3):
   ====================  ====  ==========================================================
   object_pos               3  object origin minus the root, heading frame
@@ -85,6 +93,14 @@ SIT_GOAL_LAYOUT: Layout = (
     FeatureSlice("object_facing", 2, "object facing direction xy, heading frame"),
     FeatureSlice("sit_target", 3, "sit target minus root, heading frame (m)"),
 )
+FOLLOW_TARGETS = 10
+"""Future root targets of the follow goal (the paper's p_t .. p_t+9)."""
+FOLLOW_TARGET_DT = 0.1
+"""s between the follow goal's targets; the first is at the current time."""
+FOLLOW_GOAL_LAYOUT: Layout = (
+    FeatureSlice("trajectory", 2 * FOLLOW_TARGETS,
+                 "root xy targets at t, t+0.1, ..., t+0.9 s minus root xy, heading frame (m)"),
+)
 DISCRIMINATOR_FRAME_LAYOUT: Layout = (
     FeatureSlice("root_height", 1, "root z above the floor (m)"),
     FeatureSlice("root_rot", 6, "root rotation as 6D, heading frame"),
@@ -121,6 +137,7 @@ def layout_to_json(layout: Layout) -> list[dict]:
 
 POLICY_CHARACTER_SIZE = layout_size(POLICY_CHARACTER_LAYOUT)  # 223
 SIT_GOAL_SIZE = layout_size(SIT_GOAL_LAYOUT)  # 29
+FOLLOW_GOAL_SIZE = layout_size(FOLLOW_GOAL_LAYOUT)  # 20
 DISCRIMINATOR_FRAME_SIZE = layout_size(DISCRIMINATOR_FRAME_LAYOUT)  # 125
 OBJECT_STATE_SIZE = layout_size(OBJECT_STATE_LAYOUT)  # 35
 
@@ -222,6 +239,15 @@ def sit_goal_features(root_pos, root_quat, bbox_corners, facing_xy, target) -> n
     ), axis=-1)
 
 
+def follow_goal_features(root_pos, root_quat, future_xy) -> np.ndarray:
+    """The 20 follow-goal features: future_xy (..., FOLLOW_TARGETS, 2) world root xy targets
+    (e.g. `planning.future_targets` of the timed path at the state's time) minus the root xy, in
+    the heading frame, flattened point-major."""
+    root_pos = np.asarray(root_pos, dtype=np.float64)
+    offsets = np.asarray(future_xy, dtype=np.float64) - root_pos[..., None, :2]
+    return _flat(HeadingFrame(root_quat).vectors(offsets, extra_dims=1), 2)
+
+
 def joint_rotations_6d(dof_pos: np.ndarray) -> np.ndarray:
     """(..., 12, 6) joint rotations from hinge angles (..., 28): the first and third columns of
     Rx(a) Ry(b) Rz(c), i.e. the child body's x and z axes in its parent's frame."""
@@ -285,8 +311,10 @@ def policy_features_from_state(state) -> np.ndarray:
 
 OBSERVATION_LAYOUTS: dict[str, Layout] = {
     "sit": POLICY_CHARACTER_LAYOUT + SIT_GOAL_LAYOUT,
+    "follow": POLICY_CHARACTER_LAYOUT + FOLLOW_GOAL_LAYOUT,
 }
-"""Skill -> the policy's full observation layout (character state then goal), 252 for sit."""
+"""Skill -> the policy's full observation layout (character state then goal), 252 for sit, 243 for
+follow."""
 
 
 def register_observation_layout(skill: str, layout: Layout) -> None:

@@ -9,6 +9,12 @@ The sit controller reads, from `controllers.Goal` (world frame, m):
   * ``target`` (3,): the sit target (e.g. ObjectInfo.sit_target);
   * ``extra["object"]``: the target's `scene.ObjectInfo` (its bbox_corners and facing), or
     ``extra["bbox_corners"]`` (8, 3) and ``extra["facing"]`` (2,) directly.
+The follow controller reads ``path_xy`` (N, 2) (the timed root path, world m) with its sample
+times: ``extra["path_times"]`` (N,) s from the path's start (the policy node fills them from the
+PolicyGoal's pose stamps), else ``k * path_dt``; and ``extra["path_start_time"]`` (simulation s at
+which the first sample is due; 0 if absent). Its goal is `features.follow_goal_features` of
+`planning.future_targets(path, state.time - path_start_time)`: the 10 root xy targets of the next
+1.0 s, as the follow training task computes them.
 Inference is numpy, batch 1: features -> normalise -> MLP -> action mean -> PD targets (28, rad).
 """
 
@@ -20,7 +26,8 @@ import numpy as np
 
 from .checkpoint import Policy, load_policy
 from .controllers import Goal, available_skills, register_controller
-from .features import policy_features_from_state, sit_goal_features
+from .features import (FOLLOW_TARGET_DT, FOLLOW_TARGETS, follow_goal_features,
+                       policy_features_from_state, sit_goal_features)
 from .state import CharacterState
 
 
@@ -38,8 +45,43 @@ def sit_goal(state: CharacterState, goal: Goal | None) -> np.ndarray:
                              np.asarray(facing, dtype=float)[:2], np.asarray(goal.target, dtype=float))
 
 
+def goal_trajectory(goal: Goal):
+    """The timed path of a follow `goal` (a `planning.TimedTrajectory`) and the simulation time (s)
+    its first sample is due."""
+    # Imported here: the planning package pulls in scipy, MuJoCo and the scene compiler (~1 s),
+    # which every importer of the controller registry would otherwise pay.
+    from .planning.trajectory import TimedTrajectory
+
+    if goal.path_xy is None or len(goal.path_xy) == 0:
+        raise ValueError("the follow controller needs a goal with path_xy (the timed root path, world m)")
+    xy = np.asarray(goal.path_xy, dtype=float).reshape(-1, 2)
+    times = goal.extra.get("path_times")
+    if times is None:
+        if len(xy) > 1 and not goal.path_dt:
+            raise ValueError("the follow goal needs extra['path_times'] or path_dt for its path samples")
+        times = np.arange(len(xy)) * (goal.path_dt or 0.0)
+    times = np.asarray(times, dtype=float)
+    if times.shape != (len(xy),) or not (np.all(np.isfinite(xy)) and np.all(np.diff(times) > 0)):
+        raise ValueError("the follow path needs finite points with one strictly increasing time each")
+    zeros = np.zeros(len(xy))
+    dt = float(np.median(np.diff(times))) if len(xy) > 1 else FOLLOW_TARGET_DT
+    return (TimedTrajectory(times, xy, zeros, zeros, dt),
+            float(goal.extra.get("path_start_time", 0.0) or 0.0))
+
+
+def follow_goal(state: CharacterState, goal: Goal | None) -> np.ndarray:
+    """The 20 follow-goal features of `goal` for `state` (see module docstring for the goal fields)."""
+    if goal is None:
+        raise ValueError("the follow controller needs a goal with path_xy (the timed root path, world m)")
+    from .planning.trajectory import future_targets
+
+    path, start = goal_trajectory(goal)
+    targets = future_targets(path, state.time - start, FOLLOW_TARGETS, FOLLOW_TARGET_DT)
+    return follow_goal_features(state.root_pos, state.root_quat, targets)
+
+
 GoalBuilder = Callable[[CharacterState, Goal | None], np.ndarray]
-GOAL_BUILDERS: dict[str, GoalBuilder] = {"sit": sit_goal}
+GOAL_BUILDERS: dict[str, GoalBuilder] = {"sit": sit_goal, "follow": follow_goal}
 """Skill -> goal features of a learned policy (its observation is character features + these)."""
 
 

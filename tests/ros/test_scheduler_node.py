@@ -22,7 +22,8 @@ from rclpy.node import Node  # noqa: E402
 
 from interscene_core import graph_names as names  # noqa: E402
 from interscene_core.checkpoint import build_contract, save_policy  # noqa: E402
-from interscene_core.controllers import StandController, available_skills, register_controller  # noqa: E402
+from interscene_core import controllers  # noqa: E402
+from interscene_core.controllers import StandController  # noqa: E402
 from interscene_core.scene import compile_scene, load_scene, scene_path  # noqa: E402
 from interscene_core.scheduling import codes  # noqa: E402
 from interscene_core.simulator import Simulator  # noqa: E402
@@ -42,10 +43,6 @@ class StandingFollower(StandController):
     """Stands where it is: a 'follow' policy that never follows, so the scheduler must re-plan."""
 
     skill = "follow"
-
-
-if "follow" not in available_skills():
-    register_controller("follow", lambda checkpoint: StandingFollower())
 
 
 class Probe(Node):
@@ -83,7 +80,9 @@ class Probe(Node):
 
 
 @pytest.fixture
-def graph():
+def graph(monkeypatch):
+    # The learned follow controller needs a checkpoint; here the follow node only stands.
+    monkeypatch.setitem(controllers._REGISTRY, "follow", lambda checkpoint: StandingFollower())
     graph = InProcessGraph()
     context = graph.context
     sim = graph.add(SimNode(SimConfig(scene="living_room", mode="lockstep"), {"scene", "mode"}, context=context))

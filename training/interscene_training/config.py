@@ -66,6 +66,44 @@ class ReachTaskConfig:
 
 
 @dataclass
+class FollowTaskConfig:
+    """The trajectory-following task: keep the root on a timed xy path (no furniture)."""
+
+    rsi_probability: float = option(0.5, "share of resets from a locomotion clip frame (needs locomotion "
+                                          "clips; the rest stand in the default pose)")
+    rsi_max_speed: float = option(2.0, "locomotion clips whose mean root speed (m/s) is above this are no "
+                                       "start states (they stay demos)")
+    min_speed: float = option(0.5, "slowest walking speed of a generated trajectory (m/s)")
+    max_speed: float = option(1.5, "fastest walking speed of a generated trajectory (m/s)")
+    acceleration: float = option(1.5, "speed changes ramp at this rate (m/s^2; shortened to fit a segment)")
+    min_segment: float = option(1.0, "shortest piece of a generated trajectory (s)")
+    max_segment: float = option(3.0, "longest piece of a generated trajectory (s)")
+    max_turn_rate: float = option(2.0, "largest smooth heading change within a piece (rad/s)")
+    straight_probability: float = option(0.3, "share of pieces without smooth turning")
+    speed_change_probability: float = option(0.3, "share of pieces (after the first) with a new speed")
+    stop_probability: float = option(0.1, "share of pieces standing still (speed 0)")
+    sharp_turn_probability: float = option(0.05, "share of pieces (after the first) starting with a sharp "
+                                                 "turn (a heading jump)")
+    min_sharp_turn: float = option(0.8, "smallest sharp turn (rad)")
+    max_sharp_turn: float = option(2.4, "largest sharp turn (rad)")
+    polyline_probability: float = option(0.25, "share of trajectories that are planner-like polylines "
+                                               "(straight segments, corners, corner slow-down)")
+    polyline_max_corners: int = option(3, "most corners of a polyline trajectory")
+    polyline_min_length: float = option(1.0, "shortest polyline segment (m)")
+    polyline_max_length: float = option(4.0, "longest polyline segment (m)")
+    polyline_max_corner: float = option(2.4, "largest heading change at a polyline corner (rad)")
+    max_distance: float = option(1.0, "end the episode like a fall (no bootstrap) when the root is farther "
+                                      "than this (m, xy) from the trajectory's current point (off in eval)")
+    success_radius: float = option(0.3, "xy distance (m) to the final point that counts as arrived (eval)")
+    eval_settle_seconds: float = option(2.0, "evaluation: the trajectory holds its final point for the last "
+                                             "this many seconds of the episode")
+    demo_kinds: str = option("locomotion,idle", "clip kinds used as demonstrations for this task (replaces "
+                                                "--amp.demo-kinds; no object conditioning)")
+    standing_demo: bool = option(True, "add a kinematic standing clip to the demos (the clip folder has no "
+                                       "idle clips; stops and path ends need one)")
+
+
+@dataclass
 class NetworkConfig:
     """MLP sizes (ReLU); the paper uses (1024, 512) for all three networks."""
 
@@ -133,6 +171,7 @@ class TrainConfig:
     env: EnvConfig = section(EnvConfig)
     sit: SitTaskConfig = section(SitTaskConfig)
     reach: ReachTaskConfig = section(ReachTaskConfig)
+    follow: FollowTaskConfig = section(FollowTaskConfig)
     net: NetworkConfig = section(NetworkConfig)
     ppo: PPOConfig = section(PPOConfig)
     amp: AMPConfig = section(AMPConfig)

@@ -225,8 +225,9 @@ class Demos:
 
 
 def load_demos(directory: str | Path, kinds: tuple[str, ...], frames: int, dt: float,
-               object_conditioning: bool) -> Demos | None:
-    """Demos from the clips of `kinds` in `directory`, None if it has no clips.
+               object_conditioning: bool, extra_clips: tuple[MotionClip, ...] = ()) -> Demos | None:
+    """Demos from the clips of `kinds` in `directory` plus `extra_clips` (e.g. `standing_clip()`),
+    None if the directory has no clips.
 
     With `object_conditioning`, only clips with an interaction object are demos (their object
     state is part of the sample); if no clip has one, conditioning is turned off (logged)."""
@@ -244,6 +245,7 @@ def load_demos(directory: str | Path, kinds: tuple[str, ...], frames: int, dt: f
             clips.append(clip)
     if not clips:
         return None
+    clips += list(extra_clips)
     library = MotionLibrary(clips)
     has_object = [i for i, c in enumerate(library.clips) if clip_object(c) is not None]
     if object_conditioning and not has_object:
@@ -261,9 +263,8 @@ def load_demos(directory: str | Path, kinds: tuple[str, ...], frames: int, dt: f
 
 
 
-def pose_demos(frames: int, dt: float, seconds: float = 4.0, fps: float = 30.0) -> Demos:
-    """Demos without mocap: a kinematic clip of our humanoid standing in place and swaying its
-    arms slowly (tests, benchmarks and the reach task; no object state)."""
+def standing_clip(seconds: float = 4.0, fps: float = 30.0) -> MotionClip:
+    """A kinematic "idle" clip of our humanoid standing in place and swaying its arms slowly."""
     from interscene_core.humanoid import DOF_NAMES, SPAWN_HEIGHT
     from interscene_core.motion import clip_from_qpos
 
@@ -273,6 +274,11 @@ def pose_demos(frames: int, dt: float, seconds: float = 4.0, fps: float = 30.0) 
     qpos[:, 3] = 1.0
     for name, amplitude in (("right_shoulder_x", -0.3), ("left_shoulder_x", 0.3)):
         qpos[:, 7 + DOF_NAMES.index(name)] = amplitude * (1 - np.cos(2 * np.pi * t / seconds))
-    clip = clip_from_qpos("standing_sway", qpos, fps, kind="idle", loop=True)
-    library = MotionLibrary([clip])
+    return clip_from_qpos("standing_sway", qpos, fps, kind="idle", loop=True)
+
+
+def pose_demos(frames: int, dt: float, seconds: float = 4.0, fps: float = 30.0) -> Demos:
+    """Demos without mocap: `standing_clip` alone (tests, benchmarks and the reach task; no
+    object state)."""
+    library = MotionLibrary([standing_clip(seconds, fps)])
     return Demos(DemoBank(library, [0], frames, dt, with_object=False), None)

@@ -37,7 +37,7 @@ class StepResult:
 
     obs: np.ndarray  # (N, obs_size) float32
     reward: np.ndarray  # (N,) task reward
-    fell: np.ndarray  # (N,) bool: fall or divergence (no bootstrap)
+    fell: np.ndarray  # (N,) bool: fall, divergence or the task's failure (no bootstrap)
     timed_out: np.ndarray  # (N,) bool: episode length reached (bootstrap)
     finished: np.ndarray  # (N,) bool: task finished early, e.g. IET (bootstrap)
     final_obs: np.ndarray  # (N, obs_size) float32
@@ -69,6 +69,7 @@ class TaskEnv:
         seconds = config.episode_seconds if episode_seconds is None else episode_seconds
         self.episode_steps = int(round(seconds * physics.control_hz))
         task.eval_mode = eval_mode
+        task.episode_seconds = seconds
         self.num_envs = n = task.num_envs
         self.physics = VecPhysics(task.pool.models, n, config.num_threads, physics)
         self.rng = np.random.default_rng(seed)
@@ -141,10 +142,12 @@ class TaskEnv:
         batch = self.physics.character_batch()
         self.batch = batch
         self.episode_step += 1
+        self.task.advance(self.dt)
         all_ids = np.arange(self.num_envs)
         reward = self.task.reward(batch, prev_root, self.dt)
         fell = (batch.body_pos[..., 2] < self._fall_heights).any(axis=1)
         fell &= self.episode_step > self.config.fall_grace_steps
+        fell |= self.task.failed(batch)
         diverged = self.physics.diverged.copy()
         fell |= diverged
         reward = np.where(diverged | ~np.isfinite(reward), 0.0, reward)

@@ -146,6 +146,10 @@ def eval_command(argv) -> None:
     parser.add_argument("--video-trials", type=int, default=4, help="trials in the video")
     args = parser.parse_args(argv)
     policy = load_policy(args.policy)
+    if policy.skill == "follow":  # tracking on test paths instead (evaluate_follow.py)
+        from .evaluate_follow import follow_eval_command
+
+        return follow_eval_command(policy, args)
     config = TrainConfig()
     config.task, config.env.num_threads = policy.skill, args.num_threads
     section = getattr(config, policy.skill, None)

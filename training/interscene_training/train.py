@@ -28,7 +28,7 @@ from interscene_core.humanoid import NUM_DOF
 from . import checkpointing, tasks
 from .config import (RESUME_OVERRIDABLE, TrainConfig, add_config_arguments, apply_overrides,
                      config_from_dict, config_to_dict, flatten, hidden_sizes, overrides_from_args)
-from .demos import load_demos, pose_demos
+from .demos import load_demos, pose_demos, standing_clip
 from .env import TaskEnv
 from .learner import Learner
 from .networks import ActorCritic, Discriminator
@@ -46,13 +46,21 @@ def resolve_device(name: str) -> torch.device:
 
 
 def build_demos(config: TrainConfig):
-    """Motion-clip demos, or (for the reach task only) kinematic standing poses; None without AMP."""
+    """Motion-clip demos, or (for the reach task only) kinematic standing poses; None without AMP.
+
+    A task's config section may choose its own clip kinds (`demo_kinds`, replacing
+    `--amp.demo-kinds`) and add the kinematic standing clip (`standing_demo`); a task registered
+    without object context gets demos without object state."""
     if config.ppo.style_weight <= 0 and not config.motions:
         return None
-    kinds = tuple(k.strip() for k in config.amp.demo_kinds.split(",") if k.strip())
+    section = getattr(config, config.task, None)
+    kinds_text = getattr(section, "demo_kinds", "") or config.amp.demo_kinds
+    kinds = tuple(k.strip() for k in kinds_text.split(",") if k.strip())
+    extra = (standing_clip(),) if getattr(section, "standing_demo", False) else ()
+    conditioning = config.amp.object_conditioning and tasks.has_object_context(config.task)
     dt = 1.0 / 30.0
     demos = load_demos(config.motions, kinds, config.env.disc_frames, dt,
-                       config.amp.object_conditioning) if config.motions else None
+                       conditioning, extra) if config.motions else None
     if demos is None and config.ppo.style_weight > 0:
         if config.task != "reach":
             raise SystemExit(f"no motion clips in '{config.motions}': run `python -m "

@@ -3,9 +3,11 @@
 A task owns its object pool and its per-environment goal (world frame, m; quaternions w, x, y, z)
 and answers five questions for a batch of characters: where episodes start (`sample_starts`),
 what the policy sees of the goal (`goal_features`), what the discriminator sees of the scene
-(`context_features`), the task reward (`reward`) and whether an episode is finished early
-(`finished`, e.g. interaction early termination). Falls and time-outs are generic and live in the
-environment. Every location task also reports `target_distance` (root to target, m), which the
+(`context_features`), the task reward (`reward`), whether an episode is finished early
+(`finished`, e.g. interaction early termination) and whether it failed without falling (`failed`,
+ended like a fall, e.g. a character that lost its trajectory). Falls and time-outs are generic and
+live in the environment, which also calls `advance` once per control step (task clocks) and sets
+`eval_mode` and `episode_seconds`. Every location task also reports `target_distance` (root to target, m), which the
 evaluation protocol turns into success, execution time and error.
 """
 
@@ -56,6 +58,7 @@ class Task(ABC):
     def __init__(self, num_envs: int):
         self.num_envs = num_envs
         self.eval_mode = False
+        self.episode_seconds = 10.0  # set by the environment before the first reset
 
     @property
     @abstractmethod
@@ -70,6 +73,10 @@ class Task(ABC):
     def goal_features(self, batch: CharacterBatch, env_ids: np.ndarray) -> np.ndarray:
         """(n, goal size) for the characters `batch` of environments `env_ids`."""
 
+    def advance(self, dt: float) -> None:
+        """One control step of `dt` s has passed in every env (called after the physics, before
+        `reward`); nothing by default."""
+
     def context_features(self, batch: CharacterBatch, env_ids: np.ndarray) -> np.ndarray:
         """(n, context size) scene state for the discriminator; none by default."""
         return np.zeros((len(env_ids), 0))
@@ -80,6 +87,10 @@ class Task(ABC):
 
     def finished(self, batch: CharacterBatch) -> np.ndarray:
         """(num_envs,) episodes that ended successfully early (bootstrapped like time-outs)."""
+        return np.zeros(self.num_envs, dtype=bool)
+
+    def failed(self, batch: CharacterBatch) -> np.ndarray:
+        """(num_envs,) episodes that failed without a fall; they end like falls (no bootstrap)."""
         return np.zeros(self.num_envs, dtype=bool)
 
     @abstractmethod
@@ -94,13 +105,23 @@ class Task(ABC):
 
 TaskFactory = Callable[..., Task]
 _TASKS: dict[str, TaskFactory] = {}
+_NO_OBJECT_CONTEXT: set[str] = set()
 
 
-def register_task(name: str, factory: TaskFactory) -> None:
-    """Register `factory(config: TrainConfig, num_envs, split, demos) -> Task` under `name`."""
+def register_task(name: str, factory: TaskFactory, object_context: bool = True) -> None:
+    """Register `factory(config: TrainConfig, num_envs, split, demos) -> Task` under `name`;
+    `object_context=False` declares a task whose discriminator sees no object state (its demos
+    are loaded without object conditioning)."""
     if name in _TASKS:
         raise ValueError(f"task '{name}' is already registered")
     _TASKS[name] = factory
+    if not object_context:
+        _NO_OBJECT_CONTEXT.add(name)
+
+
+def has_object_context(name: str) -> bool:
+    """Whether task `name` conditions its discriminator on an object's state."""
+    return name not in _NO_OBJECT_CONTEXT
 
 
 def available_tasks() -> tuple[str, ...]:

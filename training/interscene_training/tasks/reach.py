@@ -66,4 +66,5 @@ class ReachTask(Task):
         return np.linalg.norm(self.target - batch.root_pos, axis=-1)
 
 
-register_task("reach", lambda config, num_envs, split, demos: ReachTask(config.reach, num_envs))
+register_task("reach", lambda config, num_envs, split, demos: ReachTask(config.reach, num_envs),
+              object_context=False)
