@@ -47,13 +47,14 @@ class EpisodeMonitor(Node):
             self.executor_.spin_once(timeout_sec=0.05)
         return bool(predicate())
 
-    def graph_matched(self, state_subscribers: int, target_publishers: int) -> bool:
+    def graph_matched(self, state_subscribers: int, target_publishers: int, stream_subscribers: int = 1) -> bool:
         """Whether the simulator reports at least these matched endpoints (DDS matching, not just
         discovery): subscriptions on its character state (and on every other per-step stream) and
         publishers of PD targets."""
         status = self.sim_status
         return (status is not None and status.state_subscribers >= state_subscribers
-                and status.stream_subscribers >= 1 and status.target_publishers >= target_publishers)
+                and status.stream_subscribers >= stream_subscribers
+                and status.target_publishers >= target_publishers)
 
     def set_paused(self, paused: bool, timeout_s: float = 10.0) -> str:
         """Pause or resume the simulator; "" on success, else the reason."""

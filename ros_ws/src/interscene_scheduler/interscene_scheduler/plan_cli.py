@@ -32,15 +32,14 @@ import rclpy
 
 from interscene_core.config import option, parse_config
 from interscene_core.scene import Scene, SceneError, load_scene, resolve_scene_file
-from interscene_core.scheduling import (InstructionError, Step, checkpoint_dir, deployable_skills, error_name,
-                                        expand, parse_text_instruction)
+from interscene_core.scheduling import (InstructionError, Step, deployable_skills, error_name, expand,
+                                        parse_text_instruction)
 
 from .episode_monitor import EpisodeMonitor
+from .graph_bringup import STARTUP_TIMEOUT_S, GraphSpec, bring_up, start_graph
 from .instruction_messages import instruction_from_steps
 from .processes import ManagedProcess, ProcessGroup, ros2_run
 from .step_runner import InstructionClient, InstructionOutcome, StepResult
-
-STARTUP_TIMEOUT_S = 30.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,23 +60,30 @@ class PlanConfig:
 
 def resolve_plan(config: PlanConfig) -> tuple[str, Scene, str, list[Step]]:
     """(scene file, scene, plan name, user steps); SceneError naming --plan for a plan that cannot run."""
-    scene_file = resolve_scene_file(config.scene)
+    return resolve_scene_plan(config.scene, config.plan)
+
+
+def resolve_scene_plan(scene_arg: str, plan: str, option_name: str = "--plan") -> tuple[str, Scene, str, list[Step]]:
+    """(scene file, scene, plan name or "inline", user steps) of a bundled scene name or scene
+    file and a plan name of that scene, inline text or ';'-separated steps; SceneError naming
+    ``option_name`` for a plan that cannot run (KeyError / FileNotFoundError for a bad scene)."""
+    scene_file = resolve_scene_file(scene_arg)
     scene = load_scene(scene_file)
-    if config.plan in scene.plans:
-        name, steps = config.plan, [Step.from_plan_step(s) for s in scene.plans[config.plan]]
+    if plan in scene.plans:
+        name, steps = plan, [Step.from_plan_step(s) for s in scene.plans[plan]]
     else:
         try:
-            name, steps = "inline", parse_text_instruction(config.plan, scene.object_infos)
+            name, steps = "inline", parse_text_instruction(plan, scene.object_infos)
         except InstructionError as error:
-            if not any(c.isspace() for c in config.plan.strip()):
+            if not any(c.isspace() for c in plan.strip()):
                 known = ", ".join(scene.plans) or "none"
-                raise SceneError("command line", "--plan", f"scene '{scene.name}' has no plan "
-                                 f"'{config.plan}' (plans: {known})") from error
-            raise SceneError("command line", "--plan", f"{error} [{error_name(error.code)}]") from error
+                raise SceneError("command line", option_name, f"scene '{scene.name}' has no plan "
+                                 f"'{plan}' (plans: {known})") from error
+            raise SceneError("command line", option_name, f"{error} [{error_name(error.code)}]") from error
     try:
         expand(steps, scene.object_infos)
     except InstructionError as error:
-        raise SceneError("command line", "--plan", f"{error} [{error_name(error.code)}]") from error
+        raise SceneError("command line", option_name, f"{error} [{error_name(error.code)}]") from error
     return scene_file, scene, name, steps
 
 
@@ -96,43 +102,9 @@ def make_episode_dir(out_root: str) -> Path:
     return episode
 
 
-def start_graph(config: PlanConfig, scene_file: str, episode: Path, skills: tuple[str, ...]) -> ProcessGroup:
-    logs = episode / "logs"
-    group = ProcessGroup()
-
-    def start(name: str, package: str, executable: str, *args: str) -> None:
-        group.start(ManagedProcess(name, ros2_run(package, executable, *args), logs / f"{name}.log"))
-
-    start("record", "interscene_sim", "record", "--output", str(episode / "bag"))
-    start("planner", "interscene_scheduler", "planner", "--scene", scene_file, "--seed", str(config.seed))
-    for skill in skills:
-        checkpoint = () if skill == "stand" else ("--checkpoint", str(checkpoint_dir(skill, config.policies_dir)))
-        start(f"policy_{skill}", "interscene_policies", "policy", "--skill", skill, *checkpoint)
-    start("scheduler", "interscene_scheduler", "scheduler", "--scene", scene_file)
-    start("sim", "interscene_sim", "sim", "--scene", scene_file, "--mode", config.mode, "--start-paused")
-    return group
-
-
-def bring_up(monitor: EpisodeMonitor, client: InstructionClient, group: ProcessGroup, skills, instruction) -> str:
-    """Send the goal to the scheduler while the simulator is paused, then unpause it once the
-    simulator has matched every policy node, the recorder, the scheduler and this monitor on its
-    state topic (and the recorder on the other streams) and a PD-target publisher. "" or the reason."""
-    if not client.wait_for_server(STARTUP_TIMEOUT_S):
-        return f"the scheduler's action server did not come up within {STARTUP_TIMEOUT_S:.0f} s"
-    problem = client.send(instruction)
-    if problem:
-        return problem
-
-    def ready() -> bool:
-        return monitor.graph_matched(state_subscribers=len(skills) + 3, target_publishers=1)
-
-    if not monitor.spin_until(lambda: ready() or client.done() or group.dead(), STARTUP_TIMEOUT_S):
-        return f"the graph did not come up within {STARTUP_TIMEOUT_S:.0f} s"
-    if group.dead():
-        return f"node(s) exited during start-up: {', '.join(p.name for p in group.dead())}"
-    if client.done():
-        return ""  # the instruction ended before it needed the simulator (e.g. no policy for step 0)
-    return monitor.set_paused(False)
+def graph_spec(config: PlanConfig, scene_file: str, episode: Path, skills: tuple[str, ...]) -> GraphSpec:
+    return GraphSpec(scene_file, tuple(skills), mode=config.mode, seed=config.seed,
+                     policies_dir=config.policies_dir, bag=episode / "bag")
 
 
 def render(episode: Path, scene_file: str, size: str) -> list[Path]:
@@ -157,7 +129,8 @@ def print_summary(results: list[StepResult]) -> None:
 def execute(config: PlanConfig, instruction, skills, scene_file: str,
             episode: Path) -> tuple[InstructionOutcome | None, dict, str]:
     """Run the instruction (starting the graph unless --attach); (outcome, exit codes, problem)."""
-    group = ProcessGroup() if config.attach else start_graph(config, scene_file, episode, skills)
+    spec = graph_spec(config, scene_file, episode, skills)
+    group = ProcessGroup() if config.attach else start_graph(spec, episode / "logs")
     rclpy.init(args=[])
     monitor = EpisodeMonitor()
     client = InstructionClient(monitor)
@@ -167,7 +140,7 @@ def execute(config: PlanConfig, instruction, skills, scene_file: str,
             problem = "" if client.wait_for_server(STARTUP_TIMEOUT_S) else "no scheduler is running"
             problem = problem or client.send(instruction)
         else:
-            problem = bring_up(monitor, client, group, skills, instruction)
+            problem = bring_up(monitor, client, group, spec, instruction)
         if not problem:
             outcome = client.wait_result(config.timeout)
     except KeyboardInterrupt:

@@ -14,7 +14,8 @@ follow steps planned through PlanPath (async client), policies switched through 
 services, goals on POLICY_GOAL, the rules of scheduling.machine on every CharacterState. Status
 on SCHEDULER_STATUS on every change and at ``status_rate`` Hz; every failure carries a code and a
 reason. After an instruction the skill of its last step stays active (the character keeps sitting
-or standing). The character is assumed to stand when the scheduler starts.
+or standing). The character is assumed to stand when the scheduler starts and after a simulator
+reset while no instruction runs.
 
 Single-threaded: callbacks and the instruction coroutine interleave on one executor; a 20 Hz timer
 keeps it waking so that time-outs fire without traffic. The action server has its own reentrant
@@ -118,8 +119,22 @@ class SchedulerNode(Node):
 
     # --- inputs ---------------------------------------------------------------------------------
     def _on_state(self, msg: CharacterStateMsg) -> None:
-        self._state = msg_to_state(msg)
+        state = msg_to_state(msg)
+        if self._state is not None and (state.step < self._state.step or state.time < self._state.time):
+            self._on_sim_reset()
+        self._state = state
         self._state_count += 1
+
+    def _on_sim_reset(self) -> None:
+        """The simulation was reset (time went back): PD-target stamps of the old timeline no longer
+        say anything about the policies, and a reset while no instruction runs puts the character
+        on its feet as far as the scheduler knows (as at start-up): the next instruction is expanded
+        for a standing character."""
+        self._target_times.clear()
+        if self.current is None and self.seat is not None:
+            self.get_logger().info(f"simulation reset while idle: the character is taken to stand "
+                                   f"(it was {self.seat.posture} on {self.seat.object_name})")
+            self.seat = None
 
     def _on_targets(self, msg: PDTargets) -> None:
         positions = np.asarray(msg.positions, dtype=float)
