@@ -19,6 +19,7 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'evaluate = interscene_scheduler.scene_eval:main',
             'plan = interscene_scheduler.plan_cli:main',
             'planner = interscene_scheduler.planner_node:main',
             'scheduler = interscene_scheduler.scheduler_node:main',
