@@ -311,6 +311,7 @@ def policy_features_from_state(state) -> np.ndarray:
 
 OBSERVATION_LAYOUTS: dict[str, Layout] = {
     "sit": POLICY_CHARACTER_LAYOUT + SIT_GOAL_LAYOUT,
+    "getup": POLICY_CHARACTER_LAYOUT + SIT_GOAL_LAYOUT,  # target: the standing point
     "follow": POLICY_CHARACTER_LAYOUT + FOLLOW_GOAL_LAYOUT,
 }
 """Skill -> the policy's full observation layout (character state then goal), 252 for sit, 243 for

@@ -9,6 +9,8 @@ The sit controller reads, from `controllers.Goal` (world frame, m):
   * ``target`` (3,): the sit target (e.g. ObjectInfo.sit_target);
   * ``extra["object"]``: the target's `scene.ObjectInfo` (its bbox_corners and facing), or
     ``extra["bbox_corners"]`` (8, 3) and ``extra["facing"]`` (2,) directly.
+The getup controller reads the same, with ``target`` the standing point in front of the object
+(`standing_targets.standing_points`, what the scheduler's getup step carries).
 The follow controller reads ``path_xy`` (N, 2) (the timed root path, world m) with its sample
 times: ``extra["path_times"]`` (N,) s from the path's start (the policy node fills them from the
 PolicyGoal's pose stamps), else ``k * path_dt``; and ``extra["path_start_time"]`` (simulation s at
@@ -81,7 +83,7 @@ def follow_goal(state: CharacterState, goal: Goal | None) -> np.ndarray:
 
 
 GoalBuilder = Callable[[CharacterState, Goal | None], np.ndarray]
-GOAL_BUILDERS: dict[str, GoalBuilder] = {"sit": sit_goal, "follow": follow_goal}
+GOAL_BUILDERS: dict[str, GoalBuilder] = {"sit": sit_goal, "getup": sit_goal, "follow": follow_goal}
 """Skill -> goal features of a learned policy (its observation is character features + these)."""
 
 

@@ -131,9 +131,16 @@ def test_command_line_train_export_and_eval(tmp_path, capsys):
         main(args[:-4] + ["--ppo.horizon", "16"])  # another configuration in the same run dir
     main(["export", "--run-dir", str(run), "--out", str(tmp_path / "exported")])
     main(["eval", "--policy", str(tmp_path / "exported.json"), "--trials", "4", "--episode-seconds", "0.5",
-          "--num-threads", "1"])
-    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert result["trials"] == 4 and 0.0 <= result["success_rate"] <= 1.0
+          "--num-threads", "1", "--seeds", "0,1", "--json", str(tmp_path / "eval.json"),
+          "--md", str(tmp_path / "eval.md")])
+    lines = capsys.readouterr().out.strip().splitlines()
+    per_seed = [json.loads(line) for line in lines[-3:-1]]
+    summary = json.loads(lines[-1])["summary"]
+    assert [r["seed"] for r in per_seed] == [0, 1] and summary["trials"] == 8
+    assert summary["success_rate"] == pytest.approx(np.mean([r["success_rate"] for r in per_seed]))
+    report = json.loads((tmp_path / "eval.json").read_text())
+    assert report["training"]["env_steps"] >= 128 and report["training"]["cpu_hours"] >= 0
+    assert "| all | 8 |" in (tmp_path / "eval.md").read_text()
 
 
 def test_evaluation_protocol_on_a_trivial_policy():

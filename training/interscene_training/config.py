@@ -104,6 +104,18 @@ class FollowTaskConfig:
 
 
 @dataclass
+class GetupTaskConfig:
+    """The get-up task: from a seated state, stand at the point in front of the seat."""
+
+    database: str = option("data/seated/train", "seated-pose database (stem) the training episodes start from")
+    test_database: str = option("data/seated/test", "seated-pose database (stem) for evaluation (test furniture)")
+    iet_steps: int = option(30, "interaction early termination: steps within iet_radius that end the episode "
+                                "as finished (0 = off)")
+    iet_radius: float = option(0.2, "distance (m) root-target counted as reached (IET and success)")
+    demo_kinds: str = option("getup", "clip kinds used as demonstrations (replaces --amp.demo-kinds)")
+
+
+@dataclass
 class NetworkConfig:
     """MLP sizes (ReLU); the paper uses (1024, 512) for all three networks."""
 
@@ -172,6 +184,7 @@ class TrainConfig:
     sit: SitTaskConfig = section(SitTaskConfig)
     reach: ReachTaskConfig = section(ReachTaskConfig)
     follow: FollowTaskConfig = section(FollowTaskConfig)
+    getup: GetupTaskConfig = section(GetupTaskConfig)
     net: NetworkConfig = section(NetworkConfig)
     ppo: PPOConfig = section(PPOConfig)
     amp: AMPConfig = section(AMPConfig)

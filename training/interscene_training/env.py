@@ -116,6 +116,10 @@ class TaskEnv:
         self._reset_envs(ids)
         return self.obs.copy()
 
+    def restart(self, env_ids) -> None:
+        """Start new episodes in `env_ids` now (e.g. after a sample was taken from them)."""
+        self._reset_envs(np.asarray(env_ids, dtype=np.int64))
+
     def _reset_envs(self, env_ids: np.ndarray) -> None:
         starts = self.task.sample_starts(env_ids, self.rng)
         self.physics.reset(env_ids, starts.model_index, starts.qpos, starts.qvel, starts.object_pos,

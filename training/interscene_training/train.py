@@ -93,6 +93,7 @@ class Trainer:
         self.collector = RolloutCollector(self.env, self.model, config.ppo.horizon, self.device,
                                           config.seed + 1)
         self.iteration, self.env_steps, self.wall_seconds = 0, 0, 0.0
+        self.cpu_seconds = 0.0  # process CPU time (all threads) spent in iterations
         self.last_stats: dict[str, float] = {}
         self._writer = None
         if self.run_dir is not None:
@@ -108,16 +109,19 @@ class Trainer:
 
     def counters(self) -> dict:
         return {"iteration": self.iteration, "env_steps": self.env_steps,
-                "wall_seconds": self.wall_seconds, "minibatch_count": self.learner.minibatch_count}
+                "wall_seconds": self.wall_seconds, "cpu_seconds": self.cpu_seconds,
+                "minibatch_count": self.learner.minibatch_count}
 
     def restore_counters(self, counters: dict) -> None:
         self.iteration, self.env_steps = counters["iteration"], counters["env_steps"]
         self.wall_seconds = counters["wall_seconds"]
+        self.cpu_seconds = counters.get("cpu_seconds", 0.0)  # absent in older checkpoints
         self.learner.minibatch_count = counters["minibatch_count"]
 
     def training_stats(self) -> dict:
         return {"iterations": self.iteration, "env_steps": self.env_steps,
-                "wall_hours": round(self.wall_seconds / 3600, 3), "seed": self.config.seed,
+                "wall_hours": round(self.wall_seconds / 3600, 3),
+                "cpu_hours": round(self.cpu_seconds / 3600, 5), "seed": self.config.seed,
                 "last": {k: round(v, 5) for k, v in self.last_stats.items()},
                 "config": flatten(self.config)}
 
@@ -134,7 +138,7 @@ class Trainer:
         """One rollout + one learning update; returns the logged statistics."""
         if self.iteration == 0 and self.env_steps == 0:
             self.learner.warm_up(self.collector.collect())
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.process_time()
         rollout = self.collector.collect()
         collected = time.perf_counter()
         stats = self.learner.update(rollout)
@@ -142,6 +146,7 @@ class Trainer:
         self.iteration += 1
         self.env_steps += rollout.num_samples
         self.wall_seconds += done - start
+        self.cpu_seconds += time.process_time() - cpu_start
         stats.update(self.collector.stats.summary())
         stats["perf/env_steps_per_s"] = rollout.num_samples / (done - start)
         stats["perf/rollout_s"] = collected - start
@@ -246,10 +251,13 @@ def main(argv=None) -> None:
     route_mujoco_warnings_to_logging()
     argv = list(sys.argv[1:] if argv is None else argv)
     from .bench import bench_command
+    from .curves import curves_command
     from .evaluate import eval_command
+    from .seated_sampling import sample_seated_command
 
     commands = {"train": _train_command, "eval": eval_command, "bench": bench_command,
-                "export": _export_command}
+                "export": _export_command, "curves": curves_command,
+                "sample-seated": sample_seated_command}
     if not argv or argv[0] not in commands:
         raise SystemExit(f"usage: python -m interscene_training {{{'|'.join(commands)}}} [options] "
                          "(each takes --help)")

@@ -1,9 +1,9 @@
 """Training tasks behind one small interface (`base.Task`), looked up by name in a registry.
 
-Importing this package registers the built-in tasks: "sit", "reach" and "follow".
+Importing this package registers the built-in tasks: "sit", "reach", "follow" and "getup".
 """
 
-from . import follow, reach, sit  # noqa: F401  (register the built-in tasks)
+from . import follow, getup, reach, sit  # noqa: F401  (register the built-in tasks)
 from .base import EpisodeStarts, Task, available_tasks, has_object_context, make_task, register_task
 
 __all__ = ["EpisodeStarts", "Task", "available_tasks", "has_object_context", "make_task", "register_task"]

@@ -80,6 +80,8 @@ class SitTask(Task):
         self.facing = np.zeros((n, 2))
         self.target = np.zeros((n, 3))
         self.iet_count = np.zeros(n, dtype=np.int64)
+        self.object_for_env: np.ndarray | None = None  # (n,) fixed default-start objects, or random
+        self.character_starts = None  # optional (object index, object yaw, rng) -> (qpos, qvel)
 
     @property
     def pool(self) -> ObjectPool:
@@ -111,6 +113,8 @@ class SitTask(Task):
     def _default_starts(self, env_ids, rng) -> EpisodeStarts:
         n = len(env_ids)
         index = rng.integers(0, self._num_procedural, n)
+        if self.object_for_env is not None:
+            index = self.object_for_env[env_ids]
         yaw = rng.uniform(-np.pi, np.pi, n)
         position = np.zeros((n, 3))
         self._set_objects(env_ids, index, position, yaw)
@@ -122,6 +126,8 @@ class SitTask(Task):
             xy[blocked] = ring_positions(int(blocked.sum()), rng, self.config.min_distance,
                                          self.config.max_distance)
         qpos, qvel = standing_starts(xy, rng.uniform(-np.pi, np.pi, n))
+        if self.character_starts is not None:
+            qpos, qvel = self.character_starts(index, yaw, rng)
         return EpisodeStarts(index, qpos, qvel, position, yaw_to_quat(yaw))
 
     def _reference_starts(self, env_ids, rng) -> EpisodeStarts:

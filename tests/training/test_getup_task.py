@@ -1,0 +1,130 @@
+"""Get-up target, the seated-pose database (format, frames, refusals), contact checks, the get-up task."""
+
+import json
+
+import numpy as np
+import pytest
+
+from interscene_core.humanoid import SPAWN_HEIGHT
+from interscene_core.scene import load_scene, resolve_scene_file
+from interscene_core.scheduling import standing_point
+from interscene_core.standing_targets import GETUP_STEP_OUT, STANDING_ROOT_HEIGHT, standing_points
+from interscene_training.config import TrainConfig
+from interscene_training.env import TaskEnv
+from interscene_training.object_pool import build_pool, sample_primitive_objects
+from interscene_training.seated_poses import (SeatContactProbe, SeatedPoseDatabase, object_from_record,
+                                              object_record, to_object_frame)
+from interscene_training.tasks.getup import GetupTask, getup_task_reward
+from interscene_training.vec_env import VecPhysics
+
+
+def box_corners(x0, x1, y0, y1, z1=0.9):
+    return np.array([[x1 if k & 4 else x0, y1 if k & 2 else y0, z1 if k & 1 else 0.0] for k in range(8)])
+
+
+def test_standing_point_by_hand():
+    corners = box_corners(-0.25, 0.25, -0.3, 0.3)
+    target = standing_points(corners[None], np.array([[1.0, 0.0]]), np.zeros((1, 3)), np.array([[0.0, 0.2]]))[0]
+    np.testing.assert_allclose(target, [0.25 + GETUP_STEP_OUT, 0.2, STANDING_ROOT_HEIGHT])
+    # the same object turned by 90 deg about +z and moved to (2, 1): facing +y
+    turned = np.column_stack((-corners[:, 1] + 2.0, corners[:, 0] + 1.0, corners[:, 2]))
+    target = standing_points(turned[None], np.array([[0.0, 1.0]]), np.array([[2.0, 1.0]]),
+                             np.array([[1.8, 1.0]]))[0]
+    np.testing.assert_allclose(target, [1.8, 1.0 + 0.25 + GETUP_STEP_OUT, STANDING_ROOT_HEIGHT], atol=1e-12)
+
+
+def test_the_scheduler_uses_the_same_standing_point():
+    scene = load_scene(resolve_scene_file("living_room"))
+    for info in scene.object_infos.values():
+        if info.sit_target is not None:
+            expected = standing_points(info.bbox_corners[None], info.facing[None], info.position[None],
+                                       info.sit_target[None])[0]
+            np.testing.assert_allclose(standing_point(info, info.sit_target), expected)
+
+
+def small_database(n=6):
+    objects = sample_primitive_objects(("chair", "stool"), 2, "train")
+    rng = np.random.default_rng(0)
+    qpos = np.zeros((n, 35))
+    qpos[:, 0:2] = rng.uniform(-0.1, 0.1, (n, 2))
+    qpos[:, 2] = SPAWN_HEIGHT
+    qpos[:, 3] = 1.0
+    qpos[:, 7:] = rng.uniform(-0.1, 0.1, (n, 28))
+    return SeatedPoseDatabase(qpos, np.zeros((n, 34)), np.arange(n) % 2,
+                              [object_record(o) for o in objects], {"source": "test"}), objects
+
+
+def test_database_round_trip_and_refusals(tmp_path):
+    database, objects = small_database()
+    database.save(tmp_path / "db")
+    loaded = SeatedPoseDatabase.load(tmp_path / "db.json")
+    np.testing.assert_array_equal(loaded.qpos, database.qpos)
+    assert loaded.counts() == [3, 3] and loaded.report["source"] == "test"
+    rebuilt = object_from_record(loaded.objects[1])
+    np.testing.assert_allclose(rebuilt.geometry.bbox_corners(), objects[1].geometry.bbox_corners())
+    assert rebuilt.geometry.sit_target == pytest.approx(objects[1].geometry.sit_target)
+    header = json.loads((tmp_path / "db.json").read_text())
+    (tmp_path / "db.json").write_text(json.dumps(header | {"humanoid_fingerprint": "0" * 64}))
+    with pytest.raises(ValueError, match="another humanoid"):
+        SeatedPoseDatabase.load(tmp_path / "db")
+    with pytest.raises(ValueError, match="missing"):
+        SeatedPoseDatabase.load(tmp_path / "nothing")
+
+
+def test_object_frame_of_a_world_state():
+    qpos = np.zeros((1, 35))
+    qpos[0, :3] = (2.0, 1.0, 0.5)
+    qpos[0, 3:7] = (np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4))  # facing +y
+    qvel = np.zeros((1, 34))
+    qvel[0, :3] = (0.0, 1.0, 0.0)
+    local, local_vel = to_object_frame(qpos, qvel, np.array([[2.0, 0.0, 0.0]]), np.array([np.pi / 2]))
+    np.testing.assert_allclose(local[0, :3], [1.0, 0.0, 0.5], atol=1e-12)  # 1 m in front of the object
+    np.testing.assert_allclose(local[0, 3:7], [1, 0, 0, 0], atol=1e-12)  # facing the object's +x
+    np.testing.assert_allclose(local_vel[0, :3], [1.0, 0.0, 0.0], atol=1e-12)
+
+
+def test_seat_contact_probe():
+    pool = build_pool(sample_primitive_objects(("stool",), 1, "test"))
+    seat = pool.objects[0].geometry.seat_height
+    physics = VecPhysics(pool.models, 2)
+    qpos = np.zeros((2, 35))
+    qpos[:, 3] = 1.0
+    qpos[0, 7:] = 0.0
+    qpos[0, 2] = seat + 0.05  # the pelvis (capsule radius ~0.09) rests on the seat, legs through it
+    qpos[1, :3] = (3.0, 0.0, SPAWN_HEIGHT)
+    physics.reset(np.arange(2), np.zeros(2, dtype=int), qpos, np.zeros((2, 34)), np.zeros((2, 3)),
+                  np.tile([1.0, 0, 0, 0], (2, 1)))
+    probe = SeatContactProbe(pool.models[0])
+    depth, on_seat = probe(physics.datas[0])
+    assert on_seat and depth > 0.01  # touching, and the legs overlap the seat board
+    assert probe(physics.datas[1]) == (0.0, False)
+    physics.close()
+
+
+def test_getup_task_starts_targets_rewards_and_iet(tmp_path):
+    database, _ = small_database()
+    database.save(tmp_path / "db")
+    config = TrainConfig()
+    config.getup.database = config.getup.test_database = str(tmp_path / "db")
+    config.getup.iet_steps = 2
+    config.env.num_envs = 4
+    task = GetupTask(config.getup, 4, "train")
+    env = TaskEnv(task, config.env, seed=0)
+    obs = env.reset()
+    assert obs.shape == (4, 223 + 29)
+    # the start is a database state turned with the object about +z: distances to the object stay
+    for i in range(4):
+        k = np.flatnonzero(np.isclose(np.linalg.norm(database.qpos[:, :2], axis=1),
+                                      np.linalg.norm(env.batch.root_pos[i, :2])))
+        assert len(k) >= 1
+    expected = standing_points(task.bbox, task.facing, task.object_pos, env.batch.root_pos)
+    np.testing.assert_allclose(task.target, expected)
+    assert getup_task_reward(task.target, task.target) == pytest.approx(np.ones(4))
+    assert getup_task_reward(task.target + [0.3, 0, 0], task.target)[0] == pytest.approx(np.exp(-0.9))
+    batch = env.batch
+    batch.root_pos[:] = task.target
+    assert not task.finished(batch).any() and task.finished(batch).all()  # 2 steps within the radius
+    env.close()
+    with pytest.raises(ValueError, match="sample-seated"):
+        config.getup.test_database = str(tmp_path / "missing")
+        GetupTask(config.getup, 2, "test")

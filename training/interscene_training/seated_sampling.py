@@ -1,0 +1,237 @@
+"""``python -m interscene_training sample-seated``: build a seated-pose database (seated_poses.py).
+
+    sample-seated --policy policies/sit/policy.json --out data/seated/train [--per-object 300]
+    sample-seated --source clips --out data/seated/clips
+
+Policy source: every environment runs the sit task (training furniture of ``--split``, default
+starts 1-5 m away, deterministic actions, no IET) on one object, round robin over the objects;
+the first state of an episode that passes the criteria is kept and the environment starts over.
+Clip source: environments (one object each, round robin, as above) start from the seated frames of
+the sit clips moved onto their object (`SeatedFrameTransplant`), with Gaussian noise of
+``--pose-noise`` rad on the hinges, hold that pose under PD for ``--settle-seconds`` and keep the
+state if it passes. Both stop when every object has ``--per-object`` states or after
+``--max-minutes``; the JSON reports counts per object, acceptance and cost.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from interscene_core.actions import pd_target_to_action
+
+from interscene_core.rotations import quat_mul, quat_rotate
+
+from . import tasks
+from .config import TrainConfig
+from .env import TaskEnv
+from .object_pool import yaw_to_quat
+from .seated_poses import (SeatContactProbe, SeatedCriteria, SeatedPoseDatabase, object_record, seated_checks,
+                           to_object_frame)
+
+log = logging.getLogger(__name__)
+
+
+class _Collector:
+    """Per-object quotas and the kept states (object frame)."""
+
+    def __init__(self, num_objects: int, per_object: int):
+        self.per_object = per_object
+        self.counts = np.zeros(num_objects, dtype=np.int64)
+        self.qpos, self.qvel, self.index = [], [], []
+
+    def full(self) -> bool:
+        return bool((self.counts >= self.per_object).all())
+
+    def take(self, env, env_ids: np.ndarray, offset: int = 0) -> np.ndarray:
+        """Keep the states of env_ids whose object (the task's pool index - `offset`) still needs
+        some; returns the ids kept."""
+        keep = env_ids[self.counts[env.task.object_index[env_ids] - offset] < self.per_object]
+        if len(keep) == 0:
+            return keep
+        physics, task = env.physics, env.task
+        qpos, qvel = to_object_frame(physics._qpos[keep], physics._qvel[keep], task.object_pos[keep],
+                                     task.object_yaw[keep])
+        for k, i in enumerate(keep):
+            obj = int(task.object_index[i]) - offset
+            if self.counts[obj] < self.per_object:
+                self.qpos.append(qpos[k]), self.qvel.append(qvel[k]), self.index.append(obj)
+                self.counts[obj] += 1
+        return keep
+
+
+def sample_from_policy(act, config: TrainConfig, per_object: int, split: str, seed: int,
+                       criteria: SeatedCriteria, max_minutes: float):
+    task = tasks.make_task("sit", config, config.env.num_envs, split, None)
+    num_objects = task._num_procedural
+    task.object_for_env = np.arange(config.env.num_envs) % num_objects
+    env = TaskEnv(task, config.env, seed=seed, eval_mode=True, episode_seconds=20.0)
+    probe = SeatContactProbe(env.physics.models[0])
+    collector, episodes, steps = _Collector(num_objects, per_object), 0, 0
+    deadline = time.monotonic() + 60.0 * max_minutes
+    try:
+        obs = env.reset()
+        while not collector.full() and time.monotonic() < deadline:
+            result = env.step(act(obs))
+            steps += 1
+            episodes += int(result.done.sum())
+            good = np.flatnonzero(seated_checks(env, probe, criteria) & ~result.done)
+            kept = collector.take(env, good)
+            if len(kept):
+                env.restart(kept)
+                episodes += len(kept)
+            obs = env.obs.copy()
+    finally:
+        env.close()
+    objects = [object_record(o) for o in task.pool.objects[:num_objects]]
+    return collector, objects, {"episodes": episodes, "control_steps": steps * config.env.num_envs}
+
+
+class SeatedFrameTransplant:
+    """Seated frames of the sit clips moved onto other furniture (the clip source's starts).
+
+    A frame counts as seated when its root is within `near` m of its clip object's sit target. A
+    bank of `bank_size` such frames (object frames) is drawn once; a start takes a random frame of a
+    clip whose seat height is within `max_seat_difference` m of the new seat's (the closest frames
+    if none is) and moves it so that its root keeps its offset from the sit target, now the new
+    object's. Called as the sit task's `character_starts(object index, object yaw, rng)`.
+    """
+
+    def __init__(self, reference, pool, near: float = 0.2, max_seat_difference: float = 0.08,
+                 bank_size: int = 20000, seed: int = 0):
+        rng = np.random.default_rng(seed)
+        clip_target = np.array([o.geometry.sit_target for o in reference.objects], dtype=float)
+        clip_seat = np.array([o.geometry.seat_height for o in reference.objects], dtype=float)
+        qpos, qvel, seats = [], [], []
+        for _ in range(20):
+            ref = reference.sample(4096, rng)
+            local, local_vel = to_object_frame(ref.qpos, ref.qvel, ref.object_pos, ref.object_yaw)
+            local[:, :3] -= clip_target[ref.object_index]  # root offset from the sit target
+            ok = np.linalg.norm(local[:, :3], axis=1) < near
+            qpos.append(local[ok]), qvel.append(local_vel[ok]), seats.append(clip_seat[ref.object_index[ok]])
+            if sum(len(q) for q in qpos) >= bank_size:
+                break
+        self.qpos, self.qvel, seat = np.concatenate(qpos), np.concatenate(qvel), np.concatenate(seats)
+        if len(self.qpos) == 0:
+            raise RuntimeError("no sit clip frame has its root near the sit target")
+        self.pool = pool
+        self.candidates = []  # per pool object: bank rows with a close seat height
+        for obj in pool.objects:
+            difference = np.abs(seat - obj.geometry.seat_height)
+            rows = np.flatnonzero(difference < max_seat_difference)
+            self.candidates.append(rows if len(rows) else np.flatnonzero(difference <= difference.min() + 0.02))
+
+    def __call__(self, index: np.ndarray, yaw: np.ndarray, rng: np.random.Generator):
+        rows = np.array([c[rng.integers(0, len(c))] for c in (self.candidates[i] for i in index)], dtype=np.int64)
+        local, local_vel = self.qpos[rows].copy(), self.qvel[rows].copy()
+        local[:, :3] += self.pool.sit_target[index]
+        turn = yaw_to_quat(yaw)
+        qpos, qvel = local, local_vel
+        qpos[:, :3] = quat_rotate(turn, local[:, :3])
+        qpos[:, 3:7] = quat_mul(turn, local[:, 3:7])
+        qvel[:, :3] = quat_rotate(turn, local_vel[:, :3])
+        return qpos, qvel
+
+
+def sample_from_clips(config: TrainConfig, demos, per_object: int, split: str, seed: int,
+                      criteria: SeatedCriteria, max_minutes: float, settle_seconds: float, pose_noise: float):
+    if demos is None or demos.sit_reference is None:
+        raise SystemExit("the clip source needs sit clips with objects (python -m interscene_core.motion.prepare)")
+    task = tasks.make_task("sit", config, config.env.num_envs, split, None)
+    num_objects = len(task.pool.objects)
+    task.object_for_env = np.arange(config.env.num_envs) % num_objects
+    task.character_starts = SeatedFrameTransplant(demos.sit_reference, task.pool)
+    env = TaskEnv(task, config.env, seed=seed, eval_mode=True, episode_seconds=settle_seconds + 5.0)
+    probe = SeatContactProbe(env.physics.models[0])
+    rng = np.random.default_rng(seed)
+    settle = int(round(settle_seconds / env.dt))
+    collector, episodes = _Collector(num_objects, per_object), 0
+    deadline = time.monotonic() + 60.0 * max_minutes
+    hold = np.zeros((env.num_envs, 28))
+
+    def noisy_hold(ids):  # perturb the start pose, then hold it under PD
+        dof = env.physics._qpos[ids, 7:] + pose_noise * rng.standard_normal((len(ids), 28))
+        hold[ids] = pd_target_to_action(dof)
+
+    try:
+        env.reset()
+        noisy_hold(np.arange(env.num_envs))
+        while not collector.full() and time.monotonic() < deadline:
+            result = env.step(hold)
+            restarted = result.done.copy()
+            due = np.flatnonzero((env.episode_step >= settle) & ~result.done)
+            good = due[seated_checks(env, probe, criteria)[due]]
+            collector.take(env, good)
+            if len(due):
+                env.restart(due)
+            restarted[due] = True
+            episodes += int(restarted.sum())
+            noisy_hold(np.flatnonzero(restarted))
+    finally:
+        env.close()
+    return collector, [object_record(o) for o in task.pool.objects], {"episodes": episodes}
+
+
+def sample_seated_command(argv) -> None:
+    parser = argparse.ArgumentParser(prog="python -m interscene_training sample-seated",
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument("--out", required=True, help="database stem (writes <out>.npz and <out>.json)")
+    parser.add_argument("--source", default="policy", choices=("policy", "clips"))
+    parser.add_argument("--policy", default="", help="sit policy checkpoint (policy source)")
+    parser.add_argument("--per-object", type=int, default=300)
+    parser.add_argument("--split", default="train", choices=("train", "test"))
+    parser.add_argument("--furniture", default="procedural", help="furniture list (furniture_sets.py)")
+    parser.add_argument("--num-objects", type=int, default=64, help="objects per 'procedural' entry")
+    parser.add_argument("--num-envs", type=int, default=128)
+    parser.add_argument("--num-threads", type=int, default=2)
+    parser.add_argument("--max-minutes", type=float, default=60.0)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--settle-seconds", type=float, default=1.0, help="clip source: PD hold before the check")
+    parser.add_argument("--pose-noise", type=float, default=0.1, help="clip source: hinge noise (rad)")
+    parser.add_argument("--motions", default="data/motions/clips", help="clip source: motion clips")
+    args = parser.parse_args(argv)
+    config = TrainConfig()
+    config.env.num_envs, config.env.num_threads = args.num_envs, args.num_threads
+    config.sit.furniture, config.sit.num_objects = args.furniture, args.num_objects
+    criteria = SeatedCriteria()
+    start_wall, start_cpu = time.perf_counter(), time.process_time()
+    if args.source == "policy":
+        from interscene_core.checkpoint import load_policy
+
+        if not args.policy:
+            raise SystemExit("--policy is needed for the policy source")
+        policy = load_policy(args.policy, skill="sit")
+        collector, objects, stats = sample_from_policy(policy.action_mean, config, args.per_object, args.split,
+                                                       args.seed, criteria, args.max_minutes)
+        source = {"source": "policy", "policy": str(args.policy),
+                  "policy_weights_sha256": policy.contract.get("weights_sha256"),
+                  "furniture": args.furniture, "split": args.split}
+    else:
+        from .demos import load_demos
+
+        demos = load_demos(args.motions, ("sit",), config.env.disc_frames, 1.0 / 30.0, object_conditioning=True)
+        collector, objects, stats = sample_from_clips(config, demos, args.per_object, args.split, args.seed,
+                                                      criteria, args.max_minutes, args.settle_seconds,
+                                                      args.pose_noise)
+        source = {"source": "clips", "motions": args.motions, "settle_seconds": args.settle_seconds,
+                  "pose_noise_rad": args.pose_noise, "furniture": args.furniture, "split": args.split}
+    if not collector.index:
+        raise SystemExit(f"no seated state passed the criteria in {args.max_minutes} min "
+                         f"({stats['episodes']} episodes): nothing written")
+    report = source | {"criteria": asdict(criteria), "per_object_goal": args.per_object,
+                       "counts": collector.counts.tolist(), "seed": args.seed,
+                       "acceptance": round(len(collector.index) / max(stats["episodes"], 1), 4),
+                       "seconds": round(time.perf_counter() - start_wall, 1),
+                       "cpu_seconds": round(time.process_time() - start_cpu, 1)} | stats
+    database = SeatedPoseDatabase(np.array(collector.qpos), np.array(collector.qvel),
+                                  np.array(collector.index), objects, report)
+    path = database.save(args.out)
+    print(json.dumps({k: v for k, v in report.items() if k != "counts"}))
+    print(f"{len(database)} states, {int((collector.counts >= args.per_object).sum())} of {len(objects)} "
+          f"objects complete -> {path}")
