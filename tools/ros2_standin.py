@@ -119,11 +119,23 @@ def bag_verb(argv: list[str]) -> int:
     return 0
 
 
+def bag_files(path: Path) -> tuple[list[Path], str]:
+    """The storage files of a bag (a rosbag2 directory with metadata.yaml, or one file) and its
+    storage id, as metadata.yaml states them (else from the file suffixes)."""
+    import yaml
+
+    if path.is_dir() and (path / "metadata.yaml").is_file():
+        info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        return [path / name for name in info["relative_file_paths"]], info["storage_identifier"]
+    files = sorted(p for p in path.iterdir() if p.suffix in (".mcap", ".db3")) if path.is_dir() else [path]
+    return files, "mcap" if any(p.suffix == ".mcap" for p in files) else "sqlite3"
+
+
 def print_bag_info(path: Path, reader) -> None:
     duration_s = (reader.end_time - reader.start_time) / 1e9 if reader.message_count else 0.0
-    storage = "mcap" if any(p.suffix == ".mcap" for p in reader.paths) else "sqlite3"
-    size = sum(p.stat().st_size for p in reader.paths)
-    print(f"Files:             {', '.join(p.name for p in reader.paths)}")
+    files, storage = bag_files(path)
+    size = sum(p.stat().st_size for p in files)
+    print(f"Files:             {', '.join(p.name for p in files)}")
     print(f"Bag size:          {size / 1e6:.1f} MB")
     print(f"Storage id:        {storage}")
     print(f"Duration:          {duration_s:.3f}s")

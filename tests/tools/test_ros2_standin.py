@@ -80,3 +80,15 @@ def test_other_verbs_say_they_are_not_available(verb, tmp_path):
     result = run_standin([verb, "list"], [tmp_path])
     assert result.returncode == 2
     assert f"ros2 {verb}: not available here" in result.stderr and "ros2cli" in result.stderr
+
+
+def test_bag_files_follow_the_metadata(tmp_path):
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    (bag / "bag.mcap").write_bytes(b"\x89MCAP0\r\n")
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information:\n  storage_identifier: mcap\n"
+                                       "  relative_file_paths: [bag.mcap]\n")
+    files, storage = standin.bag_files(bag)
+    assert files == [bag / "bag.mcap"] and storage == "mcap"
+    (bag / "metadata.yaml").unlink()
+    assert standin.bag_files(bag) == ([bag / "bag.mcap"], "mcap")
