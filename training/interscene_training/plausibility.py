@@ -26,22 +26,48 @@ CONTACT_MARGIN = 0.005
 FOOT_BODIES = ("right_foot", "left_foot")
 
 
+class ContactProbe:
+    """Reads the contacts of one MuJoCo data of a pool model (all pool models share geom ids):
+    the deepest character-furniture overlap (m, >= 0), whether a geom of `support_bodies` touches
+    the furniture, and which feet (FOOT_BODIES order) touch the floor."""
+
+    def __init__(self, model: mujoco.MjModel, support_bodies: tuple[str, ...] = ()):
+        body_of_geom = np.asarray(model.geom_bodyid)
+
+        def geoms_of(names) -> np.ndarray:
+            return np.isin(body_of_geom, [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in names])
+
+        self._character = geoms_of(BODY_NAMES)
+        self._object = geoms_of((OBJECT_BODY,))
+        self._support = geoms_of(support_bodies)
+        self._floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        self._foot_of_geom = np.full(model.ngeom, -1)
+        for k, name in enumerate(FOOT_BODIES):
+            self._foot_of_geom[geoms_of((name,))] = k
+
+    def read(self, data: mujoco.MjData) -> tuple[float, bool, np.ndarray]:
+        feet = np.zeros(len(FOOT_BODIES), dtype=bool)
+        count = data.ncon
+        if count == 0:
+            return 0.0, False, feet
+        contact = data.contact
+        g1, g2, dist = contact.geom1[:count], contact.geom2[:count], contact.dist[:count]
+        with_object = (self._character[g1] & self._object[g2]) | (self._object[g1] & self._character[g2])
+        depth = float(max(0.0, -dist[with_object].min())) if with_object.any() else 0.0
+        supported = bool((with_object & (self._support[g1] | self._support[g2]) & (dist < CONTACT_MARGIN)).any())
+        on_floor = ((g1 == self._floor) | (g2 == self._floor)) & (dist < CONTACT_MARGIN)
+        for foot in np.concatenate((self._foot_of_geom[g1[on_floor]], self._foot_of_geom[g2[on_floor]])):
+            if foot >= 0:
+                feet[foot] = True
+        return depth, supported, feet
+
+
 class PlausibilityMeter:
     """Accumulates the measures of the module docstring for `physics.num_envs` trials."""
 
     def __init__(self, physics: VecPhysics, dt: float):
-        model = physics.models[0]
         self.physics, self.dt = physics, dt
-        body_of_geom = np.asarray(model.geom_bodyid)
-        character_bodies = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in BODY_NAMES}
-        object_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY)
-        self._character = np.isin(body_of_geom, sorted(character_bodies))
-        self._object = body_of_geom == object_body
-        self._floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
-        feet = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in FOOT_BODIES]
-        self._foot_of_geom = np.full(model.ngeom, -1)
-        for k, body in enumerate(feet):
-            self._foot_of_geom[body_of_geom == body] = k
+        self._probe = ContactProbe(physics.models[0])
         self._foot_rows = [BODY_NAMES.index(n) for n in FOOT_BODIES]
         n = physics.num_envs
         self.penetration = np.zeros(n)
@@ -55,7 +81,7 @@ class PlausibilityMeter:
         which envs still run their first trial (n,)."""
         foot_xy = body_pos[:, self._foot_rows, :2]
         for i in np.flatnonzero(active):
-            depth, touching = self._contacts(self.physics.datas[i])
+            depth, _, touching = self._probe.read(self.physics.datas[i])
             self.penetration[i] = max(self.penetration[i], depth)
             both = touching & self._prev_contact[i]
             if both.any():
@@ -64,22 +90,6 @@ class PlausibilityMeter:
             self.contact_time[i] += touching.sum() * self.dt
             self._prev_contact[i] = touching
         self._prev_foot_xy[active] = foot_xy[active]
-
-    def _contacts(self, data: mujoco.MjData) -> tuple[float, np.ndarray]:
-        """(deepest character-furniture overlap (m, >= 0), (2,) which feet touch the floor)."""
-        touching = np.zeros(2, dtype=bool)
-        count = data.ncon
-        if count == 0:
-            return 0.0, touching
-        contact = data.contact
-        g1, g2, dist = contact.geom1[:count], contact.geom2[:count], contact.dist[:count]
-        pair = (self._character[g1] & self._object[g2]) | (self._object[g1] & self._character[g2])
-        depth = float(max(0.0, -dist[pair].min())) if pair.any() else 0.0
-        on_floor = ((g1 == self._floor) | (g2 == self._floor)) & (dist < CONTACT_MARGIN)
-        for foot in np.concatenate((self._foot_of_geom[g1[on_floor]], self._foot_of_geom[g2[on_floor]])):
-            if foot >= 0:
-                touching[foot] = True
-        return depth, touching
 
     def foot_sliding(self) -> np.ndarray:
         """(n,) m/s of foot sliding per second of foot-floor contact (0 without contact)."""

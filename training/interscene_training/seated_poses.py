@@ -31,11 +31,12 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from interscene_core.humanoid import BODY_NAMES, humanoid_fingerprint
+from interscene_core.humanoid import humanoid_fingerprint
 from interscene_core.rotations import quat_mul, quat_rotate
 from interscene_core.scene.furniture import BoxPart, FurnitureGeometry
 
-from .object_pool import OBJECT_BODY, PoolObject, yaw_to_quat
+from .object_pool import PoolObject, yaw_to_quat
+from .plausibility import ContactProbe
 
 FORMAT = "interscene-seated-poses"
 VERSION = 1
@@ -139,29 +140,15 @@ SEAT_BODIES = ("pelvis", "right_thigh", "left_thigh")
 """The bodies whose contact with the furniture counts as sitting on it."""
 
 
-class SeatContactProbe:
-    """Contacts of one MuJoCo data of a pool model: the deepest character-object overlap (m) and
-    whether a SEAT_BODIES geom touches the object."""
+class SeatContactProbe(ContactProbe):
+    """data -> (deepest character-furniture overlap m, whether a SEAT_BODIES geom touches it)."""
 
     def __init__(self, model: mujoco.MjModel):
-        body_of_geom = np.asarray(model.geom_bodyid)
-        character = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in BODY_NAMES]
-        self._character = np.isin(body_of_geom, character)
-        self._object = body_of_geom == mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY)
-        seat = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in SEAT_BODIES]
-        self._seat = np.isin(body_of_geom, seat)
+        super().__init__(model, SEAT_BODIES)
 
     def __call__(self, data: mujoco.MjData) -> tuple[float, bool]:
-        count = data.ncon
-        if count == 0:
-            return 0.0, False
-        contact = data.contact
-        g1, g2, dist = contact.geom1[:count], contact.geom2[:count], contact.dist[:count]
-        with_object = (self._character[g1] & self._object[g2]) | (self._object[g1] & self._character[g2])
-        if not with_object.any():
-            return 0.0, False
-        seated = with_object & (self._seat[g1] | self._seat[g2]) & (dist < 0.005)
-        return float(max(0.0, -dist[with_object].min())), bool(seated.any())
+        depth, seated, _ = self.read(data)
+        return depth, seated
 
 
 def seated_checks(env, probe: SeatContactProbe, criteria: SeatedCriteria) -> np.ndarray:
