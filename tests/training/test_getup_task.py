@@ -128,3 +128,32 @@ def test_getup_task_starts_targets_rewards_and_iet(tmp_path):
     with pytest.raises(ValueError, match="sample-seated"):
         config.getup.test_database = str(tmp_path / "missing")
         GetupTask(config.getup, 2, "test")
+
+
+def test_clip_source_samples_settled_seated_states_on_other_furniture(tmp_path):
+    """A synthesised sit clip's seated frames moved onto two procedural train objects, settled
+    and checked: every kept state sits on its object, near its target, still and clean."""
+    from interscene_core.motion import save_clip
+    from interscene_core.motion.synthesis.interaction_clips import InteractionSpec, build_clip
+    from interscene_training.demos import load_demos
+    from interscene_training.seated_poses import SeatedCriteria
+    from interscene_training.seated_sampling import sample_from_clips
+
+    chair = {"seat_height": 0.45, "seat_width": 0.48, "seat_depth": 0.46, "backrest_height": 0.45}
+    clip = build_clip("test_sit", InteractionSpec("sit", "chair", chair, walk_distance=1.2, seated_time=1.0))
+    save_clip(clip, tmp_path / "clips")
+    demos = load_demos(tmp_path / "clips", ("sit",), 10, 1 / 30, object_conditioning=True)
+    config = TrainConfig()
+    config.env.num_envs, config.env.num_threads = 16, 1
+    config.sit.categories, config.sit.num_objects = "chair", 2
+    criteria = SeatedCriteria()
+    collector, objects, stats = sample_from_clips(config, demos, per_object=3, split="train", seed=0,
+                                                  criteria=criteria, max_minutes=1.0, settle_seconds=1.0,
+                                                  pose_noise=0.05)
+    assert len(objects) == 2 and collector.full(), f"counts {collector.counts} after {stats['episodes']} episodes"
+    database = SeatedPoseDatabase(np.array(collector.qpos), np.array(collector.qvel), np.array(collector.index),
+                                  objects, stats)
+    for k in range(len(database)):
+        target = np.array(objects[database.object_index[k]]["sit_target"])
+        assert np.linalg.norm(database.qpos[k, :3] - target) < criteria.max_target_distance
+        assert np.linalg.norm(database.qvel[k, :3]) < criteria.max_root_speed
