@@ -30,6 +30,15 @@ Sit goal, 29 (`sit_goal_features`):
   sit_target               3  sit target minus the root, heading frame
   ====================  ====  ==========================================================
 
+The lie, getup and getup_lying policies see the sit goal layout too (target: the lie target, or
+the standing point in front of the object).
+
+Target goal, 3 (`target_goal_features`; the getup_floor policy, fall recovery):
+  ====================  ====  ==========================================================
+  target                   3  standing target (standing root height above where the
+                              character fell) minus the root, heading frame
+  ====================  ====  ==========================================================
+
 Discriminator frame, 125 (`discriminator_frame`; stacked over several frames by the trainer):
   ====================  ====  ==========================================================
   root_height             1   root z above the floor
@@ -93,6 +102,9 @@ SIT_GOAL_LAYOUT: Layout = (
     FeatureSlice("object_facing", 2, "object facing direction xy, heading frame"),
     FeatureSlice("sit_target", 3, "sit target minus root, heading frame (m)"),
 )
+TARGET_GOAL_LAYOUT: Layout = (
+    FeatureSlice("target", 3, "standing target minus root, heading frame (m)"),
+)
 FOLLOW_TARGETS = 10
 """Future root targets of the follow goal (the paper's p_t .. p_t+9)."""
 FOLLOW_TARGET_DT = 0.1
@@ -138,6 +150,7 @@ def layout_to_json(layout: Layout) -> list[dict]:
 POLICY_CHARACTER_SIZE = layout_size(POLICY_CHARACTER_LAYOUT)  # 223
 SIT_GOAL_SIZE = layout_size(SIT_GOAL_LAYOUT)  # 29
 FOLLOW_GOAL_SIZE = layout_size(FOLLOW_GOAL_LAYOUT)  # 20
+TARGET_GOAL_SIZE = layout_size(TARGET_GOAL_LAYOUT)  # 3
 DISCRIMINATOR_FRAME_SIZE = layout_size(DISCRIMINATOR_FRAME_LAYOUT)  # 125
 OBJECT_STATE_SIZE = layout_size(OBJECT_STATE_LAYOUT)  # 35
 
@@ -239,6 +252,12 @@ def sit_goal_features(root_pos, root_quat, bbox_corners, facing_xy, target) -> n
     ), axis=-1)
 
 
+def target_goal_features(root_pos, root_quat, target) -> np.ndarray:
+    """The 3 target-goal features: target (..., 3) minus the root, in the heading frame."""
+    root_pos = np.asarray(root_pos, dtype=np.float64)
+    return HeadingFrame(root_quat).vectors(np.asarray(target, dtype=np.float64) - root_pos)
+
+
 def follow_goal_features(root_pos, root_quat, future_xy) -> np.ndarray:
     """The 20 follow-goal features: future_xy (..., FOLLOW_TARGETS, 2) world root xy targets
     (e.g. `planning.future_targets` of the timed path at the state's time) minus the root xy, in
@@ -312,10 +331,13 @@ def policy_features_from_state(state) -> np.ndarray:
 OBSERVATION_LAYOUTS: dict[str, Layout] = {
     "sit": POLICY_CHARACTER_LAYOUT + SIT_GOAL_LAYOUT,
     "getup": POLICY_CHARACTER_LAYOUT + SIT_GOAL_LAYOUT,  # target: the standing point
+    "lie": POLICY_CHARACTER_LAYOUT + SIT_GOAL_LAYOUT,  # target: the lie target
+    "getup_lying": POLICY_CHARACTER_LAYOUT + SIT_GOAL_LAYOUT,  # target: the standing point
+    "getup_floor": POLICY_CHARACTER_LAYOUT + TARGET_GOAL_LAYOUT,  # target: stand where it fell
     "follow": POLICY_CHARACTER_LAYOUT + FOLLOW_GOAL_LAYOUT,
 }
-"""Skill -> the policy's full observation layout (character state then goal), 252 for sit, 243 for
-follow."""
+"""Skill -> the policy's full observation layout (character state then goal), 252 for sit, lie and
+the furniture get-ups, 226 for getup_floor, 243 for follow."""
 
 
 def register_observation_layout(skill: str, layout: Layout) -> None:

@@ -10,7 +10,13 @@ The sit controller reads, from `controllers.Goal` (world frame, m):
   * ``extra["object"]``: the target's `scene.ObjectInfo` (its bbox_corners and facing), or
     ``extra["bbox_corners"]`` (8, 3) and ``extra["facing"]`` (2,) directly.
 The getup controller reads the same, with ``target`` the standing point in front of the object
-(`standing_targets.standing_points`, what the scheduler's getup step carries).
+(`standing_targets.standing_points`, what the scheduler's getup step carries). The lie controller
+reads the same with ``target`` the lie target (ObjectInfo.lie_target), getup_lying with the
+standing point of the object the character lies on (the scheduler takes the lie target as the
+seat point).
+The getup_floor controller (fall recovery) reads only ``target`` (3,): the standing root height
+above where the character fell (`scheduling.expansion.recover_step`); its goal is
+`features.target_goal_features`.
 The follow controller reads ``path_xy`` (N, 2) (the timed root path, world m) with its sample
 times: ``extra["path_times"]`` (N,) s from the path's start (the policy node fills them from the
 PolicyGoal's pose stamps), else ``k * path_dt``; and ``extra["path_start_time"]`` (simulation s at
@@ -29,7 +35,7 @@ import numpy as np
 from .checkpoint import Policy, load_policy
 from .controllers import Goal, available_skills, register_controller
 from .features import (FOLLOW_TARGET_DT, FOLLOW_TARGETS, follow_goal_features,
-                       policy_features_from_state, sit_goal_features)
+                       policy_features_from_state, sit_goal_features, target_goal_features)
 from .state import CharacterState
 
 
@@ -45,6 +51,13 @@ def sit_goal(state: CharacterState, goal: Goal | None) -> np.ndarray:
                          "(8, 3) and extra['facing'] (2,)")
     return sit_goal_features(state.root_pos, state.root_quat, np.asarray(corners, dtype=float),
                              np.asarray(facing, dtype=float)[:2], np.asarray(goal.target, dtype=float))
+
+
+def target_goal(state: CharacterState, goal: Goal | None) -> np.ndarray:
+    """The 3 target-goal features of `goal` (its ``target``, world m) for `state`."""
+    if goal is None or goal.target is None:
+        raise ValueError("the getup_floor controller needs a goal with a target (where to stand, world m)")
+    return target_goal_features(state.root_pos, state.root_quat, np.asarray(goal.target, dtype=float))
 
 
 def goal_trajectory(goal: Goal):
@@ -83,7 +96,9 @@ def follow_goal(state: CharacterState, goal: Goal | None) -> np.ndarray:
 
 
 GoalBuilder = Callable[[CharacterState, Goal | None], np.ndarray]
-GOAL_BUILDERS: dict[str, GoalBuilder] = {"sit": sit_goal, "getup": sit_goal, "follow": follow_goal}
+GOAL_BUILDERS: dict[str, GoalBuilder] = {"sit": sit_goal, "getup": sit_goal, "lie": sit_goal,
+                                         "getup_lying": sit_goal, "getup_floor": target_goal,
+                                         "follow": follow_goal}
 """Skill -> goal features of a learned policy (its observation is character features + these)."""
 
 

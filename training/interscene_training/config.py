@@ -55,6 +55,16 @@ class SitTaskConfig:
 
 
 @dataclass
+class LieTaskConfig(SitTaskConfig):
+    """The lie task: move the root onto the lie target of a sofa or bed, the head down at its height."""
+
+    categories: str = option("sofa,bed", "comma-separated furniture categories to lie on")
+    furniture: str = option("procedural", "furniture to train / evaluate on (as --sit.furniture)")
+    rsi_probability: float = option(0.5, "share of resets from a lie clip frame (needs lie clips)")
+    demo_kinds: str = option("lie", "clip kinds used as demonstrations (replaces --amp.demo-kinds)")
+
+
+@dataclass
 class ReachTaskConfig:
     """A small location task (tests, smoke runs): bring the root to a nearby 3D point."""
 
@@ -113,6 +123,46 @@ class GetupTaskConfig:
                                 "as finished (0 = off)")
     iet_radius: float = option(0.2, "distance (m) root-target counted as reached (IET and success)")
     demo_kinds: str = option("getup", "clip kinds used as demonstrations (replaces --amp.demo-kinds)")
+
+
+@dataclass
+class GetupLyingTaskConfig(GetupTaskConfig):
+    """The getup_lying task: from a lying state on a sofa or bed, stand at the point in front of it."""
+
+    database: str = option("data/lying/train", "lying-pose database (stem; sample-seated --posture lie) the "
+                                                "training episodes start from")
+    test_database: str = option("data/lying/test", "lying-pose database (stem) for evaluation (test furniture)")
+    demo_kinds: str = option("getup_lying", "clip kinds used as demonstrations (replaces --amp.demo-kinds)")
+
+
+@dataclass
+class GetupFloorTaskConfig:
+    """The getup_floor task (fall recovery): from a fallen state, stand up where the character lies."""
+
+    clip_start_probability: float = option(0.3, "share of training resets from the first frames of a getup_floor "
+                                                "clip (the rest from generated fallen states)")
+    clip_start_seconds: float = option(0.5, "clip starts take a frame from the first this many seconds")
+    fallen_states: int = option(512, "fallen states generated (and cached) per task instance")
+    fallen_seed: int = option(0, "seed of the fallen-state generation (the split is mixed in)")
+    push_min_speed: float = option(1.0, "slowest horizontal push (root velocity, m/s) that topples the standing pose")
+    push_max_speed: float = option(3.0, "fastest push (m/s)")
+    pose_noise: float = option(0.4, "std (rad) of the random PD targets held while falling")
+    fall_seconds: float = option(1.5, "s of falling under random PD targets (redrawn every 0.5 s)")
+    settle_seconds: float = option(1.5, "s holding the reached pose before the checks")
+    max_fallen_height: float = option(0.3, "a generated state counts as fallen when a body other than the feet is "
+                                           "below this height (m)")
+    max_root_speed: float = option(0.1, "a generated state counts as still below this root speed (m/s)")
+    max_dof_speed: float = option(1.0, "... and below this fastest hinge speed (rad/s)")
+    iet_steps: int = option(30, "interaction early termination: steps with the root height within iet_radius of "
+                                "the standing height that end the episode as finished (0 = off)")
+    iet_radius: float = option(0.2, "root-height error (m) counted as standing (IET and success; the "
+                                    "scheduler's recover rule)")
+    root_height_only: bool = option(False, "the root term of the reward measures the height error only (the "
+                                           "scheduler's rule) instead of the 3D distance to the standing "
+                                           "point above where the character fell")
+    demo_kinds: str = option("getup_floor,locomotion,idle", "clip kinds used as demonstrations (replaces "
+                                                            "--amp.demo-kinds; no object conditioning)")
+    standing_demo: bool = option(True, "add the kinematic standing clip to the demos (the end of a recovery)")
 
 
 @dataclass
@@ -185,6 +235,9 @@ class TrainConfig:
     reach: ReachTaskConfig = section(ReachTaskConfig)
     follow: FollowTaskConfig = section(FollowTaskConfig)
     getup: GetupTaskConfig = section(GetupTaskConfig)
+    lie: LieTaskConfig = section(LieTaskConfig)
+    getup_lying: GetupLyingTaskConfig = section(GetupLyingTaskConfig)
+    getup_floor: GetupFloorTaskConfig = section(GetupFloorTaskConfig)
     net: NetworkConfig = section(NetworkConfig)
     ppo: PPOConfig = section(PPOConfig)
     amp: AMPConfig = section(AMPConfig)

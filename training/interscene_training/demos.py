@@ -1,12 +1,12 @@
-"""Demonstrations from motion clips: AMP demo samples and sit reference states (RSI).
+"""Demonstrations from motion clips: AMP demo samples and interaction reference states (RSI).
 
 `DemoBank` turns every clip of a `motion.MotionLibrary` into discriminator frames on a dense time
 grid (control period / `oversample`) once, so a demo sample (K frames one control period apart,
 newest first, plus the object state at the newest frame) is an index gather. Times before a
 clip's start are clamped to it; looping clips wrap (to the grid's resolution).
 
-`SitReference` serves reference-state init for the sit task: frames of sit clips with their
-fitted object, frames whose character penetrates the object by more than 1 cm left out (the
+`InteractionReference` serves reference-state init for the sit and lie tasks: frames of the clips
+of one kind ("sit" or "lie") with their fitted object, frames whose character penetrates the object by more than 1 cm left out (the
 paper skips such frames), the scene moved so the object stands at the origin and turned by a
 random yaw. World frame, m, quaternions (w, x, y, z).
 """
@@ -139,21 +139,23 @@ def _object_context(clip: MotionClip, frames) -> np.ndarray:
 
 @dataclass
 class ReferenceStates:
-    """Sampled RSI states (world frame, object at the origin); see SitReference.sample."""
+    """Sampled RSI states (world frame, object at the origin); see InteractionReference.sample."""
 
     qpos: np.ndarray  # (n, 35)
     qvel: np.ndarray  # (n, 34) MuJoCo layout
-    object_index: np.ndarray  # (n,) into SitReference.objects
+    object_index: np.ndarray  # (n,) into InteractionReference.objects
     object_pos: np.ndarray  # (n, 3)
     object_yaw: np.ndarray  # (n,)
     disc_history: np.ndarray  # (n, K, 125)
+    body_height: np.ndarray | None = None  # (n, 15) z of every body (BODY_NAMES order)
 
 
-class SitReference:
-    """RSI states from the sit clips of a bank that has objects (one PoolObject per clip)."""
+class InteractionReference:
+    """RSI states from the clips `slots` of a bank that has objects (one PoolObject per clip), all
+    of one `kind` ("sit" or "lie")."""
 
-    def __init__(self, bank: DemoBank, slots: list[int]):
-        self.bank = bank
+    def __init__(self, bank: DemoBank, slots: list[int], kind: str = "sit"):
+        self.bank, self.kind = bank, kind
         self.slots = np.array(slots)
         lib = bank.library
         self.objects = [clip_object(lib.clips[bank.clip_ids[s]]) for s in slots]
@@ -163,7 +165,7 @@ class SitReference:
             depths = _penetration_depths(clip, self.objects[k], lib, bank.clip_ids[s], bank.times[s])
             entries += [(k, r) for r in np.flatnonzero(depths <= MAX_RSI_PENETRATION)]
         if not entries:
-            raise ValueError("no sit clip frame is free of object penetration")
+            raise ValueError(f"no {kind} clip frame is free of object penetration")
         self.entries = np.array(entries)
         self._poses = [object_world_pose(lib.clips[bank.clip_ids[s]]) for s in slots]
 
@@ -184,7 +186,8 @@ class SitReference:
         qvel = np.concatenate((quat_rotate(spin, f.root_lin_vel), local_ang, f.dof_vel), axis=1)
         history = bank.bank[bank.window_rows(slot, row)]
         yaw = np.mod(obj[:, 2] + turn + np.pi, 2 * np.pi) - np.pi
-        return ReferenceStates(qpos, qvel, k, np.zeros((n, 3)), yaw, history.astype(np.float64))
+        return ReferenceStates(qpos, qvel, k, np.zeros((n, 3)), yaw, history.astype(np.float64),
+                               f.body_pos[..., 2].copy())
 
 
 def _conj(q: np.ndarray) -> np.ndarray:
@@ -212,16 +215,29 @@ def _penetration_depths(clip, obj: PoolObject, lib, clip_id, times) -> np.ndarra
     return depths
 
 
+SitReference = InteractionReference  # the name the sit task and older code use
+
+REFERENCE_KINDS = ("sit", "lie")
+"""Clip kinds that serve reference states with their fitted object."""
+
+
 @dataclass
 class Demos:
     """What training gets from the motion clips."""
 
     bank: DemoBank
-    sit_reference: SitReference | None
+    sit_reference: InteractionReference | None
+    lie_reference: InteractionReference | None = None
 
     @property
     def with_object(self) -> bool:
         return self.bank.with_object
+
+    def reference(self, kind: str) -> InteractionReference | None:
+        """The reference states of the clips of `kind` ("sit" or "lie"), or None."""
+        if kind not in REFERENCE_KINDS:
+            raise ValueError(f"no reference states for clip kind {kind!r} (known: {', '.join(REFERENCE_KINDS)})")
+        return getattr(self, f"{kind}_reference")
 
 
 def load_demos(directory: str | Path, kinds: tuple[str, ...], frames: int, dt: float,
@@ -256,10 +272,12 @@ def load_demos(directory: str | Path, kinds: tuple[str, ...], frames: int, dt: f
     if object_conditioning and len(ids) < len(library.clips):
         log.info("object conditioning: %d of %d clips (with objects) are demos", len(ids), len(library.clips))
     bank = DemoBank(library, ids, frames, dt, with_object=object_conditioning)
-    sit_slots = [s for s, c in enumerate(ids) if library.clips[c].kind == "sit"
+    references = {}
+    for kind in REFERENCE_KINDS:
+        slots = [s for s, c in enumerate(ids) if library.clips[c].kind == kind
                  and clip_object(library.clips[c]) is not None]
-    reference = SitReference(bank, sit_slots) if sit_slots else None
-    return Demos(bank, reference)
+        references[kind] = InteractionReference(bank, slots, kind) if slots else None
+    return Demos(bank, references["sit"], references["lie"])
 
 
 

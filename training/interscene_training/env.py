@@ -149,8 +149,11 @@ class TaskEnv:
         self.task.advance(self.dt)
         all_ids = np.arange(self.num_envs)
         reward = self.task.reward(batch, prev_root, self.dt)
-        fell = (batch.body_pos[..., 2] < self._fall_heights).any(axis=1)
-        fell &= self.episode_step > self.config.fall_grace_steps
+        if self.task.checks_falls:
+            fell = (batch.body_pos[..., 2] < self._fall_heights).any(axis=1)
+            fell &= self.episode_step > self.config.fall_grace_steps
+        else:  # e.g. fall recovery: lying on the floor is where its episodes start
+            fell = np.zeros(self.num_envs, dtype=bool)
         fell |= self.task.failed(batch)
         diverged = self.physics.diverged.copy()
         fell |= diverged

@@ -1,8 +1,11 @@
-"""The evaluation protocol of the paper for location tasks (sit): one trial per environment.
+"""The evaluation protocol of the paper for location tasks (sit, lie, the get-ups): one trial per
+environment.
 
 Objects from the *test* split, the character 1-5 m away at a random bearing and yaw (the task's
 default starts; no reference-state init), deterministic actions (the policy mean), IET off,
-20 s episodes. Per trial: success = the root came within the task's success radius (0.2 m for
+20 s episodes. The get-up tasks start from their test databases (getup, getup_lying) or from
+fallen states generated with the test seed (getup_floor, whose distance is the root height error
+and which has no fall check). Per trial: success = the root came within the task's success radius (0.2 m for
 sit) of the target at any step; execution time = time of the first such step; error = the
 minimum root-target distance while inside the radius. Reported: success rate, mean execution time
 over successes (s), mean error over successes (mm), the share of trials that fell, and the

@@ -41,8 +41,8 @@ class PoolObject:
 class ObjectPool:
     """Models and object-frame geometry arrays (M objects) for vectorised world transforms.
 
-    bbox_corners (M, 8, 3) ordered as `FurnitureGeometry.bbox_corners`; sit_target (M, 3), NaN
-    where the object affords no sitting; footprint (M, 4, 2) counter-clockwise.
+    bbox_corners (M, 8, 3) ordered as `FurnitureGeometry.bbox_corners`; sit_target / lie_target
+    (M, 3), NaN where the object affords no sitting / lying; footprint (M, 4, 2) counter-clockwise.
     """
 
     objects: tuple[PoolObject, ...]
@@ -50,6 +50,17 @@ class ObjectPool:
     bbox_corners: np.ndarray
     sit_target: np.ndarray
     footprint: np.ndarray
+    lie_target: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.lie_target is None:
+            object.__setattr__(self, "lie_target", np.full(self.sit_target.shape, np.nan))
+
+    def target(self, posture: str) -> np.ndarray:
+        """(M, 3) object-frame targets of `posture` ("sit" or "lie"), NaN where not afforded."""
+        if posture not in ("sit", "lie"):
+            raise ValueError(f"unknown posture {posture!r} (sit or lie)")
+        return self.sit_target if posture == "sit" else self.lie_target
 
     def __len__(self) -> int:
         return len(self.objects)
@@ -129,6 +140,7 @@ def build_pool(objects: list[PoolObject], physics: PhysicsConfig = PhysicsConfig
         bbox_corners=np.stack([o.geometry.bbox_corners() for o in objects]),
         sit_target=np.array([o.geometry.sit_target or nan3 for o in objects], dtype=float),
         footprint=np.stack([o.geometry.footprint() for o in objects]),
+        lie_target=np.array([getattr(o.geometry, "lie_target", None) or nan3 for o in objects], dtype=float),
     )
 
 

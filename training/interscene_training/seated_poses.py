@@ -1,4 +1,7 @@
-"""Seated-pose sampling (paper Sec. 3.3): a database of physically settled seated states.
+"""Seated-pose sampling (paper Sec. 3.3): a database of physically settled seated (or lying) states.
+
+The *posture* is "sit" (the get-up task's starts) or "lie" (the getup_lying task's: the same
+machinery on sofas and beds with the lie task, its clips and `posture_criteria("lie")`).
 
 Sources:
 
@@ -12,14 +15,19 @@ Sources:
 A state passes when the root is within `max_target_distance` of the sit target, the body sits on
 the furniture (the pelvis or a thigh touches it: on our humanoid a seated pelvis capsule often rests
 ~1-3 cm above the seat with the thighs carrying the weight), no character geom overlaps it by more than `max_penetration`, the root moves slower
-than `max_root_speed` and no hinge faster than `max_dof_speed`.
+than `max_root_speed` and no hinge faster than `max_dof_speed`. A lying state: the root within
+`max_target_distance` of the lie target, the pelvis or the torso touching the furniture, the head
+at most `max_head_height` above the lie target's height (a character sitting on a sofa's edge at
+the lie target, which is the sit target there, has its head ~0.7 m up), the same overlap and
+stillness limits.
 
 The database is ``<stem>.npz`` + ``<stem>.json``. Arrays, in the *object frame* (the object's origin
 on the floor at (0, 0, 0), its facing +x; metres, rad, quaternions w, x, y, z): ``qpos`` (K, 35),
 ``qvel`` (K, 34, MuJoCo layout: root angular velocity in the pelvis frame) and ``object_index`` (K,)
 into the JSON's ``objects`` (each with its box parts or library item id, seat height and sit
 target), which make the database self-contained. The JSON also holds the humanoid fingerprint, the
-source, the criteria, counts per object and the sampling cost (the generation report).
+source, the posture (absent in older files: "sit"), the criteria, counts per object and the
+sampling cost (the generation report).
 """
 
 from __future__ import annotations
@@ -31,7 +39,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from interscene_core.humanoid import humanoid_fingerprint
+from interscene_core.humanoid import BODY_NAMES, humanoid_fingerprint
 from interscene_core.rotations import quat_mul, quat_rotate
 from interscene_core.scene.furniture import BoxPart, FurnitureGeometry
 
@@ -42,19 +50,40 @@ FORMAT = "interscene-seated-poses"
 VERSION = 1
 
 
+POSTURES = ("sit", "lie")
+
+SEAT_BODIES = ("pelvis", "right_thigh", "left_thigh")
+"""The bodies whose contact with the furniture counts as sitting on it."""
+LYING_BODIES = ("pelvis", "torso")
+"""The bodies whose contact with the furniture counts as lying on it."""
+
+
 @dataclass(frozen=True)
 class SeatedCriteria:
-    max_target_distance: float = 0.2  # m, root to the sit target
+    max_target_distance: float = 0.2  # m, root to the sit (lie) target
     max_penetration: float = 0.01  # m, deepest character-furniture overlap
     max_root_speed: float = 0.1  # m/s
     max_dof_speed: float = 1.0  # rad/s, fastest hinge
+    contact_bodies: tuple[str, ...] = SEAT_BODIES  # one of them must touch the furniture
+    max_head_height: float | None = None  # m, head above the target's height (lying); None = any
+
+
+def posture_criteria(posture: str) -> SeatedCriteria:
+    """The acceptance criteria of a seated ("sit") or lying ("lie") state."""
+    if posture == "sit":
+        return SeatedCriteria()
+    if posture == "lie":
+        return SeatedCriteria(contact_bodies=LYING_BODIES, max_head_height=0.2)
+    raise ValueError(f"unknown posture {posture!r} (known: {', '.join(POSTURES)})")
 
 
 def object_record(obj: PoolObject) -> dict:
     """JSON record of a pool object (box parts, or a library item id for mesh furniture)."""
     geometry = obj.geometry
+    lie_target = getattr(geometry, "lie_target", None)
     record = {"category": obj.category, "dimensions": obj.dimensions, "seat_height": geometry.seat_height,
-              "sit_target": None if geometry.sit_target is None else list(geometry.sit_target)}
+              "sit_target": None if geometry.sit_target is None else list(geometry.sit_target),
+              "lie_target": None if lie_target is None else list(lie_target)}
     item_id = getattr(geometry, "item_id", "")
     if item_id:
         record["item_id"] = item_id
@@ -73,8 +102,10 @@ def object_from_record(record: dict, library=None) -> PoolObject:
         return PoolObject(record["category"], dict(record["dimensions"]), library.geometry(record["item_id"]))
     parts = tuple(BoxPart(f"part{k}", tuple(p[:3]), tuple(p[3:])) for k, p in enumerate(record["parts"]))
     target = None if record["sit_target"] is None else tuple(record["sit_target"])
+    lie_target = None if record.get("lie_target") is None else tuple(record["lie_target"])
     return PoolObject(record["category"], dict(record["dimensions"]),
-                      FurnitureGeometry(parts, seat_height=record["seat_height"], sit_target=target))
+                      FurnitureGeometry(parts, seat_height=record["seat_height"], sit_target=target,
+                                        lie_target=lie_target))
 
 
 def to_object_frame(qpos: np.ndarray, qvel: np.ndarray, object_pos: np.ndarray, object_yaw: np.ndarray):
@@ -100,6 +131,11 @@ class SeatedPoseDatabase:
     def __len__(self) -> int:
         return len(self.qpos)
 
+    @property
+    def posture(self) -> str:
+        """"sit" or "lie" (databases written before the posture was recorded are seated)."""
+        return self.report.get("posture", "sit")
+
     def save(self, stem: str | Path) -> Path:
         stem = Path(stem)
         stem.parent.mkdir(parents=True, exist_ok=True)
@@ -111,8 +147,9 @@ class SeatedPoseDatabase:
         return stem.with_suffix(".json")
 
     @classmethod
-    def load(cls, stem: str | Path) -> "SeatedPoseDatabase":
-        """Load `<stem>.json` + `.npz`; ValueError saying what is wrong with a bad database."""
+    def load(cls, stem: str | Path, posture: str | None = None) -> "SeatedPoseDatabase":
+        """Load `<stem>.json` + `.npz`; ValueError saying what is wrong with a bad database, or
+        that its posture is not `posture` (when given)."""
         stem = Path(stem)
         if stem.suffix in (".json", ".npz"):
             stem = stem.with_suffix("")
@@ -128,6 +165,8 @@ class SeatedPoseDatabase:
         with np.load(arrays_path) as arrays:
             qpos, qvel, index = arrays["qpos"], arrays["qvel"], arrays["object_index"]
         objects = header.pop("objects")
+        if posture is not None and header.get("posture", "sit") != posture:
+            raise ValueError(f"{header_path}: a database of {header.get('posture', 'sit')} states, not {posture}")
         if len(qpos) == 0 or index.max() >= len(objects) or qpos.shape[1:] != (35,) or qvel.shape[1:] != (34,):
             raise ValueError(f"{arrays_path}: arrays do not match the header ({len(objects)} objects)")
         return cls(qpos, qvel, index, objects, header)
@@ -136,28 +175,31 @@ class SeatedPoseDatabase:
         return np.bincount(self.object_index, minlength=len(self.objects)).tolist()
 
 
-SEAT_BODIES = ("pelvis", "right_thigh", "left_thigh")
-"""The bodies whose contact with the furniture counts as sitting on it."""
-
-
 class SeatContactProbe(ContactProbe):
-    """data -> (deepest character-furniture overlap m, whether a SEAT_BODIES geom touches it)."""
+    """data -> (deepest character-furniture overlap m, whether a geom of `bodies` (default
+    SEAT_BODIES; LYING_BODIES for lying) touches it)."""
 
-    def __init__(self, model: mujoco.MjModel):
-        super().__init__(model, SEAT_BODIES)
+    def __init__(self, model: mujoco.MjModel, bodies: tuple[str, ...] = SEAT_BODIES):
+        super().__init__(model, bodies)
 
     def __call__(self, data: mujoco.MjData) -> tuple[float, bool]:
         depth, seated, _ = self.read(data)
         return depth, seated
 
 
+_HEAD = BODY_NAMES.index("head")
+
+
 def seated_checks(env, probe: SeatContactProbe, criteria: SeatedCriteria) -> np.ndarray:
-    """(n,) which environments of a sit-task `env` hold a seated state passing `criteria` now."""
+    """(n,) which environments of a sit- (lie-) task `env` hold a state passing `criteria` now
+    (`probe` built with `criteria.contact_bodies`)."""
     batch, task = env.batch, env.task
     near = task.target_distance(batch) < criteria.max_target_distance
     slow = (np.linalg.norm(batch.root_lin_vel, axis=1) < criteria.max_root_speed) & (
         np.abs(batch.dof_vel).max(axis=1) < criteria.max_dof_speed)
     good = near & slow
+    if criteria.max_head_height is not None:
+        good &= batch.body_pos[:, _HEAD, 2] - task.target[:, 2] <= criteria.max_head_height
     for i in np.flatnonzero(good):
         depth, on_seat = probe(env.physics.datas[i])
         good[i] = on_seat and depth <= criteria.max_penetration

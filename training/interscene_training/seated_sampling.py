@@ -2,6 +2,11 @@
 
     sample-seated --policy policies/sit/policy.json --out data/seated/train [--per-object 300]
     sample-seated --source clips --out data/seated/clips
+    sample-seated --posture lie --source clips --out data/lying/train   (sofas and beds)
+
+``--posture lie`` builds the lying database of the getup_lying task the same way: the lie task
+(``--lie.*`` defaults: sofas and beds) instead of the sit task, a lie policy or the lie clips,
+the lying criteria (`seated_poses.posture_criteria`).
 
 Policy source: every environment runs the sit task (training furniture of ``--split``, default
 starts 1-5 m away, deterministic actions, no IET) on one object, round robin over the objects;
@@ -25,15 +30,15 @@ from pathlib import Path
 import numpy as np
 
 from interscene_core.actions import pd_target_to_action
-
+from interscene_core.humanoid import BODY_NAMES
 from interscene_core.rotations import quat_mul, quat_rotate
 
 from . import tasks
 from .config import TrainConfig
 from .env import TaskEnv
 from .object_pool import yaw_to_quat
-from .seated_poses import (SeatContactProbe, SeatedCriteria, SeatedPoseDatabase, object_record, seated_checks,
-                           to_object_frame)
+from .seated_poses import (SeatContactProbe, SeatedCriteria, SeatedPoseDatabase, object_record, posture_criteria,
+                           seated_checks, to_object_frame)
 
 log = logging.getLogger(__name__)
 
@@ -67,12 +72,12 @@ class _Collector:
 
 
 def sample_from_policy(act, config: TrainConfig, per_object: int, split: str, seed: int,
-                       criteria: SeatedCriteria, max_minutes: float):
-    task = tasks.make_task("sit", config, config.env.num_envs, split, None)
+                       criteria: SeatedCriteria, max_minutes: float, posture: str = "sit"):
+    task = tasks.make_task(posture, config, config.env.num_envs, split, None)
     num_objects = task._num_procedural
     task.object_for_env = np.arange(config.env.num_envs) % num_objects
     env = TaskEnv(task, config.env, seed=seed, eval_mode=True, episode_seconds=20.0)
-    probe = SeatContactProbe(env.physics.models[0])
+    probe = SeatContactProbe(env.physics.models[0], criteria.contact_bodies)
     collector, episodes, steps = _Collector(num_objects, per_object), 0, 0
     deadline = time.monotonic() + 60.0 * max_minutes
     try:
@@ -94,32 +99,42 @@ def sample_from_policy(act, config: TrainConfig, per_object: int, split: str, se
 
 
 class SeatedFrameTransplant:
-    """Seated frames of the sit clips moved onto other furniture (the clip source's starts).
+    """Seated (lying) frames of the sit (lie) clips moved onto other furniture (the clip source's
+    starts).
 
-    A frame counts as seated when its root is within `near` m of its clip object's sit target. A
-    bank of `bank_size` such frames (object frames) is drawn once; a start takes a random frame of a
-    clip whose seat height is within `max_seat_difference` m of the new seat's (the closest frames
-    if none is) and moves it so that its root keeps its offset from the sit target, now the new
-    object's. Called as the sit task's `character_starts(object index, object yaw, rng)`.
+    A frame counts as seated when its root is within `near` m of its clip object's sit target; for
+    `posture` "lie", as lying when its root is within `near` m of the lie target and its head at most
+    `max_head_height` m above that target's height (the clips' sitting phase on the same spot has it
+    ~0.7 m up). A bank of `bank_size` such frames (object frames) is drawn once; a start takes a
+    random frame of a clip whose seat (lying surface) height is within `max_seat_difference` m of
+    the new object's (the closest frames if none is) and moves it so that its root keeps its offset
+    from the target, now the new object's. Called as the sit (lie) task's
+    `character_starts(object index, object yaw, rng)`.
     """
 
     def __init__(self, reference, pool, near: float = 0.2, max_seat_difference: float = 0.08,
-                 bank_size: int = 20000, seed: int = 0):
+                 bank_size: int = 20000, seed: int = 0, posture: str = "sit", max_head_height: float = 0.2):
         rng = np.random.default_rng(seed)
-        clip_target = np.array([o.geometry.sit_target for o in reference.objects], dtype=float)
+        self.posture = posture
+        clip_target = np.array([getattr(o.geometry, f"{posture}_target") for o in reference.objects], dtype=float)
         clip_seat = np.array([o.geometry.seat_height for o in reference.objects], dtype=float)
+        head = BODY_NAMES.index("head")
         qpos, qvel, seats = [], [], []
         for _ in range(20):
             ref = reference.sample(4096, rng)
             local, local_vel = to_object_frame(ref.qpos, ref.qvel, ref.object_pos, ref.object_yaw)
-            local[:, :3] -= clip_target[ref.object_index]  # root offset from the sit target
+            target = clip_target[ref.object_index]
+            local[:, :3] -= target  # root offset from the target
             ok = np.linalg.norm(local[:, :3], axis=1) < near
+            if posture == "lie":
+                ok &= ref.body_height[:, head] - target[:, 2] <= max_head_height
             qpos.append(local[ok]), qvel.append(local_vel[ok]), seats.append(clip_seat[ref.object_index[ok]])
             if sum(len(q) for q in qpos) >= bank_size:
                 break
         self.qpos, self.qvel, seat = np.concatenate(qpos), np.concatenate(qvel), np.concatenate(seats)
         if len(self.qpos) == 0:
-            raise RuntimeError("no sit clip frame has its root near the sit target")
+            what = "sits near the sit target" if posture == "sit" else "lies at the lie target"
+            raise RuntimeError(f"no {posture} clip frame {what}")
         self.pool = pool
         self.candidates = []  # per pool object: bank rows with a close seat height
         for obj in pool.objects:
@@ -130,7 +145,7 @@ class SeatedFrameTransplant:
     def __call__(self, index: np.ndarray, yaw: np.ndarray, rng: np.random.Generator):
         rows = np.array([c[rng.integers(0, len(c))] for c in (self.candidates[i] for i in index)], dtype=np.int64)
         local, local_vel = self.qpos[rows].copy(), self.qvel[rows].copy()
-        local[:, :3] += self.pool.sit_target[index]
+        local[:, :3] += self.pool.target(self.posture)[index]
         turn = yaw_to_quat(yaw)
         qpos, qvel = local, local_vel
         qpos[:, :3] = quat_rotate(turn, local[:, :3])
@@ -140,15 +155,18 @@ class SeatedFrameTransplant:
 
 
 def sample_from_clips(config: TrainConfig, demos, per_object: int, split: str, seed: int,
-                      criteria: SeatedCriteria, max_minutes: float, settle_seconds: float, pose_noise: float):
-    if demos is None or demos.sit_reference is None:
-        raise SystemExit("the clip source needs sit clips with objects (python -m interscene_core.motion.prepare)")
-    task = tasks.make_task("sit", config, config.env.num_envs, split, None)
+                      criteria: SeatedCriteria, max_minutes: float, settle_seconds: float, pose_noise: float,
+                      posture: str = "sit"):
+    reference = None if demos is None else demos.reference(posture)
+    if reference is None:
+        raise SystemExit(f"the clip source needs {posture} clips with objects (python -m interscene_core.motion.prepare)")
+    task = tasks.make_task(posture, config, config.env.num_envs, split, None)
     num_objects = len(task.pool.objects)
     task.object_for_env = np.arange(config.env.num_envs) % num_objects
-    task.character_starts = SeatedFrameTransplant(demos.sit_reference, task.pool)
+    task.character_starts = SeatedFrameTransplant(reference, task.pool, posture=posture,
+                                                  max_head_height=criteria.max_head_height or 0.2)
     env = TaskEnv(task, config.env, seed=seed, eval_mode=True, episode_seconds=settle_seconds + 5.0)
-    probe = SeatContactProbe(env.physics.models[0])
+    probe = SeatContactProbe(env.physics.models[0], criteria.contact_bodies)
     rng = np.random.default_rng(seed)
     settle = int(round(settle_seconds / env.dt))
     collector, episodes = _Collector(num_objects, per_object), 0
@@ -183,11 +201,15 @@ def sample_seated_command(argv) -> None:
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--out", required=True, help="database stem (writes <out>.npz and <out>.json)")
     parser.add_argument("--source", default="policy", choices=("policy", "clips"))
-    parser.add_argument("--policy", default="", help="sit policy checkpoint (policy source)")
+    parser.add_argument("--posture", default="sit", choices=("sit", "lie"),
+                        help="seated states (get-up task) or lying states on sofas and beds (getup_lying task)")
+    parser.add_argument("--policy", default="", help="sit (lie) policy checkpoint (policy source)")
     parser.add_argument("--per-object", type=int, default=300)
     parser.add_argument("--split", default="train", choices=("train", "test"))
     parser.add_argument("--furniture", default="procedural", help="furniture list (furniture_sets.py)")
     parser.add_argument("--num-objects", type=int, default=64, help="objects per 'procedural' entry")
+    parser.add_argument("--categories", default="", help="furniture categories (default: the task's, "
+                                                         "chair,stool,sofa to sit, sofa,bed to lie)")
     parser.add_argument("--num-envs", type=int, default=128)
     parser.add_argument("--num-threads", type=int, default=2)
     parser.add_argument("--max-minutes", type=float, default=60.0)
@@ -198,33 +220,37 @@ def sample_seated_command(argv) -> None:
     args = parser.parse_args(argv)
     config = TrainConfig()
     config.env.num_envs, config.env.num_threads = args.num_envs, args.num_threads
-    config.sit.furniture, config.sit.num_objects = args.furniture, args.num_objects
-    criteria = SeatedCriteria()
+    section = getattr(config, args.posture)  # the sit or lie task's section
+    section.furniture, section.num_objects = args.furniture, args.num_objects
+    if args.categories:
+        section.categories = args.categories
+    criteria = posture_criteria(args.posture)
     start_wall, start_cpu = time.perf_counter(), time.process_time()
     if args.source == "policy":
         from interscene_core.checkpoint import load_policy
 
         if not args.policy:
             raise SystemExit("--policy is needed for the policy source")
-        policy = load_policy(args.policy, skill="sit")
+        policy = load_policy(args.policy, skill=args.posture)
         collector, objects, stats = sample_from_policy(policy.action_mean, config, args.per_object, args.split,
-                                                       args.seed, criteria, args.max_minutes)
+                                                       args.seed, criteria, args.max_minutes, args.posture)
         source = {"source": "policy", "policy": str(args.policy),
                   "policy_weights_sha256": policy.contract.get("weights_sha256"),
                   "furniture": args.furniture, "split": args.split}
     else:
         from .demos import load_demos
 
-        demos = load_demos(args.motions, ("sit",), config.env.disc_frames, 1.0 / 30.0, object_conditioning=True)
+        demos = load_demos(args.motions, (args.posture,), config.env.disc_frames, 1.0 / 30.0,
+                           object_conditioning=True)
         collector, objects, stats = sample_from_clips(config, demos, args.per_object, args.split, args.seed,
                                                       criteria, args.max_minutes, args.settle_seconds,
-                                                      args.pose_noise)
+                                                      args.pose_noise, args.posture)
         source = {"source": "clips", "motions": args.motions, "settle_seconds": args.settle_seconds,
                   "pose_noise_rad": args.pose_noise, "furniture": args.furniture, "split": args.split}
     if not collector.index:
-        raise SystemExit(f"no seated state passed the criteria in {args.max_minutes} min "
+        raise SystemExit(f"no {args.posture} state passed the criteria in {args.max_minutes} min "
                          f"({stats['episodes']} episodes): nothing written")
-    report = source | {"criteria": asdict(criteria), "per_object_goal": args.per_object,
+    report = source | {"posture": args.posture, "criteria": asdict(criteria), "per_object_goal": args.per_object,
                        "counts": collector.counts.tolist(), "seed": args.seed,
                        "acceptance": round(len(collector.index) / max(stats["episodes"], 1), 4),
                        "seconds": round(time.perf_counter() - start_wall, 1),

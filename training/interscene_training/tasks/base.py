@@ -7,7 +7,8 @@ what the policy sees of the goal (`goal_features`), what the discriminator sees 
 (`finished`, e.g. interaction early termination) and whether it failed without falling (`failed`,
 ended like a fall, e.g. a character that lost its trajectory). Falls and time-outs are generic and
 live in the environment, which also calls `advance` once per control step (task clocks) and sets
-`eval_mode` and `episode_seconds`. Every location task also reports `target_distance` (root to target, m), which the
+`eval_mode` and `episode_seconds`; a task that starts on the floor sets `checks_falls = False` and
+the environment skips its fall check. Every location task also reports `target_distance` (root to target, m), which the
 evaluation protocol turns into success, execution time and error.
 """
 
@@ -54,6 +55,7 @@ class Task(ABC):
     name: str = ""
     goal_layout: Layout = ()
     context_layout: Layout = ()
+    checks_falls: bool = True  # False: the environment's fall rule does not end this task's episodes
 
     def __init__(self, num_envs: int):
         self.num_envs = num_envs

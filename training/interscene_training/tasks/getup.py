@@ -8,21 +8,49 @@ where the character sits, at the standing root height 0.89 m), the same point th
 for completion. The policy sees the sit task's goal layout (bounding box corners, facing, target
 minus root) with this target. Reward: the near term only, exp(-10 |target - root|^2), as the paper
 says. Success: the root within `iet_radius` (0.2 m) of the target. IET as in the sit task.
+
+The getup_lying task (`GetupLyingTask`, paper Sec. "Learning to Lie Down") is the same from the
+lying states of a database sampled with ``--posture lie`` (sofas and beds). Its target is the
+standing point of the object with the object's *lie target* as the seat point: what the
+scheduler's getup step from lying carries (`scheduling.expansion.standing_point(info,
+info.lie_target)`), so the policy trains on the target it is given. Reward: r^G of the paper
+(`stand_up_reward`): root distance, feet height and head height against the standing pose.
 """
 
 from __future__ import annotations
 
+from functools import lru_cache
+
+import mujoco
 import numpy as np
 
 from interscene_core.features import OBJECT_STATE_LAYOUT, SIT_GOAL_LAYOUT, object_state_features, sit_goal_features
+from interscene_core.humanoid import BODY_NAMES, SPAWN_HEIGHT, build_humanoid_model
 from interscene_core.rotations import quat_mul, quat_rotate
 from interscene_core.standing_targets import standing_points
 
-from ..config import GetupTaskConfig
+from ..config import GetupLyingTaskConfig, GetupTaskConfig
 from ..object_pool import ObjectPool, build_pool, object_to_world, yaw_to_quat
 from ..seated_poses import SeatedPoseDatabase, object_from_record
 from ..vec_env import CharacterBatch
 from .base import EpisodeStarts, Task, register_task
+
+
+HEAD = BODY_NAMES.index("head")
+FEET = np.array([BODY_NAMES.index("right_foot"), BODY_NAMES.index("left_foot")])
+
+
+@lru_cache(maxsize=1)
+def standing_heights() -> tuple[float, float]:
+    """(head, foot) body-origin heights (m) of the default standing pose (all hinges 0, root at
+    SPAWN_HEIGHT): the head and feet targets of `stand_up_reward` (1.350 and 0.059 m)."""
+    model = build_humanoid_model()
+    data = mujoco.MjData(model)
+    data.qpos[2], data.qpos[3] = SPAWN_HEIGHT, 1.0
+    mujoco.mj_kinematics(model, data)
+    ids = [model.body(n).id for n in BODY_NAMES]
+    z = data.xpos[ids, 2]
+    return float(z[HEAD]), float(z[FEET].mean())
 
 
 def getup_task_reward(root_pos: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -30,8 +58,30 @@ def getup_task_reward(root_pos: np.ndarray, target: np.ndarray) -> np.ndarray:
     return np.exp(-10.0 * np.sum((np.asarray(target) - np.asarray(root_pos)) ** 2, axis=-1))
 
 
+def stand_up_reward(root_pos, head_height, foot_height, target, head_target: float, foot_target: float,
+                    root_height_only: bool = False) -> np.ndarray:
+    """The paper's get-up reward r^G per env ("Learning to Lie Down"):
+
+    0.5 exp(-10 |target - root|^2) + 0.3 mean_feet exp(-10 (foot_target - foot_h)^2)
+    + 0.2 exp(-10 (head_target - head_h)^2)
+
+    root_pos, target (n, 3); head_height (n,), foot_height (n, 2) body-origin heights (m); the
+    targets are the standing pose's (`standing_heights`). Each foot is rewarded on its own and the
+    two terms averaged, so a foot held up costs half the feet term. With `root_height_only` the
+    root term measures only the height error (the scheduler's recover rule)."""
+    root_pos, target = np.asarray(root_pos, dtype=np.float64), np.asarray(target, dtype=np.float64)
+    if root_height_only:
+        root_error = (target[:, 2] - root_pos[:, 2]) ** 2
+    else:
+        root_error = np.sum((target - root_pos) ** 2, axis=-1)
+    feet = np.exp(-10.0 * (foot_target - np.asarray(foot_height)) ** 2).mean(axis=-1)
+    head = np.exp(-10.0 * (head_target - np.asarray(head_height)) ** 2)
+    return 0.5 * np.exp(-10.0 * root_error) + 0.3 * feet + 0.2 * head
+
+
 class GetupTask(Task):
     name = "getup"
+    posture = "sit"  # of the database states
     goal_layout = SIT_GOAL_LAYOUT
     context_layout = OBJECT_STATE_LAYOUT
 
@@ -40,12 +90,14 @@ class GetupTask(Task):
         self.config = config
         path = config.database if split == "train" else config.test_database
         try:
-            self.database = SeatedPoseDatabase.load(path)
+            self.database = SeatedPoseDatabase.load(path, posture=self.posture)
         except ValueError as error:
-            raise ValueError(f"get-up task ({split} split): {error}; build it with `python -m "
-                             f"interscene_training sample-seated --out {path}`") from error
+            raise ValueError(f"{self.name} task ({split} split): {error}; build it with `python -m "
+                             f"interscene_training sample-seated --posture {self.posture} --out {path}`") from error
         objects = [object_from_record(r) for r in self.database.objects]
         self._pool = build_pool(objects)
+        if np.isnan(self._pool.target(self.posture)).any():
+            raise ValueError(f"{self.name} task: {path} has objects without a {self.posture} target")
         n = num_envs
         self.object_index = np.zeros(n, dtype=np.int64)
         self.object_pos = np.zeros((n, 3))
@@ -80,9 +132,14 @@ class GetupTask(Task):
         self.object_yaw[env_ids] = yaw
         self.bbox[env_ids] = object_to_world(self._pool.bbox_corners[index], position, yaw)
         self.facing[env_ids] = np.stack((np.cos(yaw), np.sin(yaw)), axis=-1)
-        self.target[env_ids] = standing_points(self.bbox[env_ids], self.facing[env_ids], position, qpos[:, :2])
+        self.target[env_ids] = standing_points(self.bbox[env_ids], self.facing[env_ids], position,
+                                               self._seat_points(index, position, yaw, qpos))
         self.iet_count[env_ids] = 0
         return EpisodeStarts(index, qpos, qvel, position, turn)
+
+    def _seat_points(self, index, position, yaw, qpos) -> np.ndarray:
+        """(n, 2+) world points whose sideways offset the standing points keep: the start root."""
+        return qpos[:, :2]
 
     def goal_features(self, batch: CharacterBatch, env_ids) -> np.ndarray:
         return sit_goal_features(batch.root_pos, batch.root_quat, self.bbox[env_ids], self.facing[env_ids],
@@ -107,4 +164,25 @@ class GetupTask(Task):
         return self.iet_count >= self.config.iet_steps
 
 
+class GetupLyingTask(GetupTask):
+    """Get up from lying on a sofa or bed (module docstring): lying-database starts, the standing
+    point of the object's lie target, reward r^G."""
+
+    name = "getup_lying"
+    posture = "lie"
+
+    def __init__(self, config: GetupLyingTaskConfig, num_envs: int, split: str = "train"):
+        super().__init__(config, num_envs, split)
+
+    def _seat_points(self, index, position, yaw, qpos) -> np.ndarray:
+        return object_to_world(self._pool.lie_target[index], position, yaw)
+
+    def reward(self, batch: CharacterBatch, prev_root_pos, dt: float) -> np.ndarray:
+        head, foot = standing_heights()
+        return stand_up_reward(batch.root_pos, batch.body_pos[:, HEAD, 2], batch.body_pos[:, FEET, 2],
+                               self.target, head, foot)
+
+
 register_task("getup", lambda config, num_envs, split, demos: GetupTask(config.getup, num_envs, split))
+register_task("getup_lying", lambda config, num_envs, split, demos: GetupLyingTask(config.getup_lying, num_envs,
+                                                                                   split))

@@ -1,11 +1,14 @@
-"""The sit task: bring the root onto a target above the centre of a chair, stool or sofa seat.
+"""The sit task: bring the root onto a target above the centre of a chair, stool or sofa seat;
+and the lie task (`LieTask`, the same machinery for the posture "lie"): bring the root onto the
+lie target of a sofa or bed with the head down at the target's height.
 
 World frame per environment: the object stands at the origin with a random yaw; the character
 starts 1-5 m away (uniform over the ring's area) at a random bearing and yaw, clear of the
-object's footprint, in the default pose; or, with `rsi_probability`, from a frame of a sit clip
-with its fitted object (reference state init), the whole frame turned by a random yaw.
+object's footprint, in the default pose; or, with `rsi_probability`, from a frame of a sit (lie)
+clip with its fitted object (reference state init), the whole frame turned by a random yaw.
 Reward (released sit code, see `sit_task_reward`), interaction early termination (IET) with a step
-parameter, off in evaluation.
+parameter, off in evaluation. The lie task's reward differs only in its near term
+(`lie_task_reward`, the paper's Sec. "Learning to Lie Down").
 """
 
 from __future__ import annotations
@@ -14,9 +17,10 @@ import numpy as np
 
 from interscene_core.features import (OBJECT_STATE_LAYOUT, SIT_GOAL_LAYOUT, object_state_features,
                                       sit_goal_features)
+from interscene_core.humanoid import BODY_NAMES
 from interscene_core.rotations import heading_angle
 
-from ..config import SitTaskConfig
+from ..config import LieTaskConfig, SitTaskConfig
 from ..furniture_sets import furniture_objects
 from ..object_pool import ObjectPool, build_pool, object_to_world, yaw_to_quat
 from ..vec_env import CharacterBatch
@@ -27,13 +31,24 @@ def sit_task_reward(root_pos, prev_root_pos, root_quat, target, object_xy, dt: f
                     target_speed: float = 1.5, near_distance_sq: float = 0.5) -> np.ndarray:
     """0.7 near + 0.3 far, vectorised over envs (arrays (n, 3), (n, 4), object_xy (n, 2)).
 
-    near = exp(-10 |target - root|^2) (3D). far = 0.5 exp(-0.5 d^2) + 0.4 exp(-2 e^2) + 0.1 f,
-    d = horizontal root-to-object-origin distance, e = max(0, target_speed - v) with v the root's
-    horizontal speed towards the object over the last control step (the velocity term is 0 when
-    v <= 0), f = max(0, heading . direction to object); far = 1 where d^2 < near_distance_sq.
+    near = exp(-10 |target - root|^2) (3D); far: `far_reward`.
     """
     root_pos = np.asarray(root_pos, dtype=np.float64)
     near = np.exp(-10.0 * np.sum((np.asarray(target) - root_pos) ** 2, axis=-1))
+    far = far_reward(root_pos, prev_root_pos, root_quat, object_xy, dt, target_speed, near_distance_sq)
+    return 0.7 * near + 0.3 * far
+
+
+def far_reward(root_pos, prev_root_pos, root_quat, object_xy, dt: float, target_speed: float = 1.5,
+               near_distance_sq: float = 0.5) -> np.ndarray:
+    """The far term of the sit and lie rewards (released sit code), per env.
+
+    far = 0.5 exp(-0.5 d^2) + 0.4 exp(-2 e^2) + 0.1 f, d = horizontal root-to-object-origin
+    distance, e = max(0, target_speed - v) with v the root's horizontal speed towards the object
+    over the last control step (the velocity term is 0 when v <= 0), f = max(0, heading .
+    direction to object); far = 1 where d^2 < near_distance_sq.
+    """
+    root_pos = np.asarray(root_pos, dtype=np.float64)
     delta = np.asarray(object_xy) - root_pos[:, :2]
     d_sq = np.sum(delta**2, axis=-1)
     direction = delta / np.maximum(np.sqrt(d_sq), 1e-9)[:, None]
@@ -42,8 +57,23 @@ def sit_task_reward(root_pos, prev_root_pos, root_quat, target, object_xy, dt: f
     yaw = heading_angle(root_quat)
     facing = np.maximum(0.0, direction[:, 0] * np.cos(yaw) + direction[:, 1] * np.sin(yaw))
     far = 0.5 * np.exp(-0.5 * d_sq) + 0.4 * velocity + 0.1 * facing
-    far = np.where(d_sq < near_distance_sq, 1.0, far)
-    return 0.7 * near + 0.3 * far
+    return np.where(d_sq < near_distance_sq, 1.0, far)
+
+
+HEAD = BODY_NAMES.index("head")
+
+
+def lie_task_reward(root_pos, prev_root_pos, root_quat, head_height, target, object_xy, dt: float,
+                    target_speed: float = 1.5, near_distance_sq: float = 0.5) -> np.ndarray:
+    """0.7 near + 0.3 far with the lie-down near term
+    exp(-10 (|target - root|^2 + (target_z - head_z)^2)) (paper, "Learning to Lie Down": the head's
+    target height is the target's height); far: `far_reward`. head_height (n,): the head body's z (m).
+    """
+    root_pos = np.asarray(root_pos, dtype=np.float64)
+    target = np.asarray(target, dtype=np.float64)
+    error = np.sum((target - root_pos) ** 2, axis=-1) + (target[:, 2] - np.asarray(head_height)) ** 2
+    far = far_reward(root_pos, prev_root_pos, root_quat, object_xy, dt, target_speed, near_distance_sq)
+    return 0.7 * np.exp(-10.0 * error) + 0.3 * far
 
 
 def ring_positions(n: int, rng: np.random.Generator, r_min: float, r_max: float) -> np.ndarray:
@@ -55,6 +85,7 @@ def ring_positions(n: int, rng: np.random.Generator, r_min: float, r_max: float)
 
 class SitTask(Task):
     name = "sit"
+    posture = "sit"  # whose object targets (pool.target(posture)) the root goes to
     goal_layout = SIT_GOAL_LAYOUT
     context_layout = OBJECT_STATE_LAYOUT
 
@@ -63,10 +94,11 @@ class SitTask(Task):
         self.config = config
         categories = tuple(c.strip() for c in config.categories.split(",") if c.strip())
         objects = furniture_objects(config.furniture, categories, config.num_objects, split)
-        unseated = sorted({f"{o.category}" for o in objects if o.geometry.sit_target is None})
-        if unseated:
-            raise ValueError(f"sit task: furniture without a sit target ({', '.join(unseated)})")
-        self.reference = reference  # sit clips with fitted objects (RSI), or None
+        lacking = sorted({f"{o.category}" for o in objects
+                          if getattr(o.geometry, f"{self.posture}_target", None) is None})
+        if lacking:
+            raise ValueError(f"{self.name} task: furniture without a {self.posture} target ({', '.join(lacking)})")
+        self.reference = reference  # clips of the posture with fitted objects (RSI), or None
         self._reference_offset = len(objects)
         if reference is not None:
             objects = objects + list(reference.objects)
@@ -97,7 +129,7 @@ class SitTask(Task):
         self.object_yaw[env_ids] = yaw
         self.bbox[env_ids] = object_to_world(self._pool.bbox_corners[index], position, yaw)
         self.facing[env_ids] = np.stack((np.cos(yaw), np.sin(yaw)), axis=-1)
-        self.target[env_ids] = object_to_world(self._pool.sit_target[index], position, yaw)
+        self.target[env_ids] = object_to_world(self._pool.target(self.posture)[index], position, yaw)
         self.iet_count[env_ids] = 0
 
     def _clear_of_footprint(self, xy: np.ndarray, index: np.ndarray, yaw: np.ndarray) -> np.ndarray:
@@ -191,9 +223,31 @@ def _merge_starts(n: int, parts) -> EpisodeStarts:
     return EpisodeStarts(**out, disc_history=history)
 
 
+class LieTask(SitTask):
+    """The lie task: the sit task's starts, goal features, IET and success on sofas and beds, with
+    the lie target and the lie-down near reward (`lie_task_reward`)."""
+
+    name = "lie"
+    posture = "lie"
+
+    def __init__(self, config: LieTaskConfig, num_envs: int, split: str = "train", reference=None):
+        super().__init__(config, num_envs, split, reference)
+
+    def reward(self, batch: CharacterBatch, prev_root_pos, dt: float) -> np.ndarray:
+        return lie_task_reward(batch.root_pos, prev_root_pos, batch.root_quat, batch.body_pos[:, HEAD, 2],
+                               self.target, self.object_pos[:, :2], dt, self.config.target_speed,
+                               self.config.near_distance_sq)
+
+
 def _make_sit(config, num_envs: int, split: str, demos) -> SitTask:
     reference = None if demos is None else demos.sit_reference
     return SitTask(config.sit, num_envs, split, reference)
 
 
+def _make_lie(config, num_envs: int, split: str, demos) -> LieTask:
+    reference = None if demos is None else demos.lie_reference
+    return LieTask(config.lie, num_envs, split, reference)
+
+
 register_task("sit", _make_sit)
+register_task("lie", _make_lie)

@@ -1,0 +1,454 @@
+"""The lie, getup_lying and getup_floor tasks: rewards by hand, the lie pool's targets, the lying
+database (posture, criteria, clip transplant), fallen-state generation, no fall check for fall
+recovery, train/deploy parity of the goals, two training iterations of each task."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from interscene_core import features as F
+from interscene_core.actions import pd_target_to_action
+from interscene_core.controllers import Goal, make_controller
+from interscene_core.humanoid import BODY_NAMES, SPAWN_HEIGHT
+from interscene_core.learned_controllers import sit_goal, target_goal
+from interscene_core.motion import clip_from_qpos, save_clip
+from interscene_core.rotations import quat_mul, quat_rotate
+from interscene_core.scene.furniture import place_furniture
+from interscene_core.scheduling import standing_point
+from interscene_core.scheduling.expansion import recover_step
+from interscene_core.standing_targets import STANDING_ROOT_HEIGHT
+from interscene_core.state import CharacterState
+from interscene_training import tasks
+from interscene_training.checkpointing import export_policy
+from interscene_training.config import TrainConfig
+from interscene_training.demos import load_demos
+from interscene_training.env import TaskEnv
+from interscene_training.evaluate import evaluate
+from interscene_training.networks import ActorCritic
+from interscene_training.object_pool import object_to_world, yaw_to_quat
+from interscene_training.seated_poses import (LYING_BODIES, SeatContactProbe, SeatedPoseDatabase, object_from_record,
+                                              posture_criteria, seated_checks)
+from interscene_training.seated_sampling import SeatedFrameTransplant, sample_from_clips
+from interscene_training.tasks.getup import FEET, GetupTask, stand_up_reward, standing_heights
+from interscene_training.tasks.getup_floor import FloorClipReference, generate_fallen_states
+from interscene_training.tasks.sit import LieTask, far_reward, lie_task_reward, sit_task_reward
+from interscene_training.train import Trainer
+from interscene_training.vec_env import VecPhysics
+
+STAND = pd_target_to_action(np.zeros(28))
+HEAD = BODY_NAMES.index("head")
+SOFA = {"seat_height": 0.45, "width": 2.4, "depth": 0.9, "backrest_height": 0.4, "armrest_height": 0.2}
+
+
+def tiny_config(task: str, n: int = 8) -> TrainConfig:
+    c = TrainConfig()
+    c.task, c.motions, c.seed, c.torch_threads = task, "", 1, 1
+    c.env.num_envs, c.env.num_threads, c.env.episode_seconds = n, 1, 2.0
+    c.net.actor = c.net.critic = c.net.discriminator = "32,32"
+    c.ppo.horizon, c.ppo.minibatch, c.amp.minibatch = 8, 32, 32
+    c.lie.num_objects = 2
+    c.getup_floor.fallen_states = 8
+    return c
+
+
+@pytest.fixture(scope="module")
+def clips(tmp_path_factory):
+    """A folder with one synthesised lie clip and one getup_lying clip (sofas), and a getup_floor
+    stand-in (the default pose lying face up, rising)."""
+    from interscene_core.motion.synthesis.interaction_clips import InteractionSpec, build_clip
+
+    folder = tmp_path_factory.mktemp("clips")
+    save_clip(build_clip("test_lie", InteractionSpec("lie", "sofa", SOFA, walk_distance=1.0, seated_time=0.5)),
+              folder)
+    save_clip(build_clip("test_getup_lying", InteractionSpec("getup_lying", "sofa", SOFA, walk_distance=1.0)),
+              folder)
+    save_clip(floor_clip(), folder)
+    return folder
+
+
+LYING_ROOT = 0.115  # m: the default pose lying on its back rests on its torso sphere (r 0.11)
+
+
+def floor_clip(fps=30.0):
+    """The default pose lying on its back for 0.8 s, then turning upright in 0.7 s (a stand-in)."""
+    t = np.arange(int(1.5 * fps)) / fps
+    u = np.clip((t - 0.8) / 0.7, 0.0, 1.0)
+    qpos = np.zeros((len(t), 35))
+    qpos[:, 2] = LYING_ROOT + u * (SPAWN_HEIGHT - LYING_ROOT)
+    angle = -0.5 * np.pi * (1.0 - u)  # about +y: the pelvis' local z (the spine) along -x
+    qpos[:, 3], qpos[:, 5] = np.cos(angle / 2), np.sin(angle / 2)
+    return clip_from_qpos("test_getup_floor", qpos, fps, kind="getup_floor")
+
+
+@pytest.fixture(scope="module")
+def lying_database(tmp_path_factory, clips):
+    """A small lying database from the clip source on two procedural sofas (the real sampler)."""
+    demos = load_demos(clips, ("lie",), 10, 1 / 30, object_conditioning=True)
+    config = tiny_config("lie", n=16)
+    config.lie.categories = "sofa"
+    criteria = posture_criteria("lie")
+    collector, objects, stats = sample_from_clips(config, demos, per_object=2, split="train", seed=0,
+                                                  criteria=criteria, max_minutes=1.0, settle_seconds=1.0,
+                                                  pose_noise=0.05, posture="lie")
+    assert collector.full(), f"counts {collector.counts} after {stats['episodes']} settled starts"
+    database = SeatedPoseDatabase(np.array(collector.qpos), np.array(collector.qvel), np.array(collector.index),
+                                  objects, stats | {"posture": "lie"})
+    stem = tmp_path_factory.mktemp("lying") / "db"
+    database.save(stem)
+    return stem, database, demos
+
+
+# -- rewards ------------------------------------------------------------------------------------
+
+def test_lie_reward_by_hand():
+    target = np.array([[0.1, 0.0, 0.55]])
+    root = target.copy()
+    quat = np.array([[1.0, 0, 0, 0]])
+    near_object = np.zeros((1, 2))  # d^2 < 0.5: the far term is 1
+    assert lie_task_reward(root, root, quat, [0.55], target, near_object, 1 / 30)[0] == pytest.approx(1.0)
+    # the head 0.3 m above the target height: near = exp(-10 * 0.09)
+    assert lie_task_reward(root, root, quat, [0.85], target, near_object, 1 / 30)[0] == pytest.approx(
+        0.7 * np.exp(-0.9) + 0.3)
+    # root 0.1 m off in x and the head 0.2 m up: exp(-10 (0.01 + 0.04))
+    off = root + [0.1, 0.0, 0.0]
+    assert lie_task_reward(off, off, quat, [0.75], target, near_object, 1 / 30)[0] == pytest.approx(
+        0.7 * np.exp(-0.5) + 0.3)
+    # far away the far term is the sit task's (a head at the target height: lie = sit)
+    far = np.array([[3.0, 0.0, 0.9]])
+    prev = far + [0.05, 0.0, 0.0]
+    expected = sit_task_reward(far, prev, quat, target, near_object, 1 / 30)
+    assert lie_task_reward(far, prev, quat, [0.55], target, near_object, 1 / 30) == pytest.approx(expected)
+    assert far_reward(far, prev, quat, near_object, 1 / 30)[0] == pytest.approx(
+        0.5 * np.exp(-4.5) + 0.4 * np.exp(-2.0 * 0.0 ** 2) + 0.0)  # 1.5 m/s towards it, facing away
+
+
+def test_stand_up_reward_by_hand():
+    head, foot = standing_heights()
+    assert head == pytest.approx(SPAWN_HEIGHT + 0.236151 + 0.223894)  # pelvis -> torso -> head
+    assert foot == pytest.approx(SPAWN_HEIGHT - 0.421546 - 0.40987)  # pelvis -> shin -> foot
+    target = np.array([[1.0, 2.0, STANDING_ROOT_HEIGHT]])
+    feet = np.array([[foot, foot]])
+    assert stand_up_reward(target, [head], feet, target, head, foot)[0] == pytest.approx(1.0)
+    one_up = np.array([[foot + 0.3, foot]])  # each foot on its own: half the feet term drops
+    assert stand_up_reward(target, [head], one_up, target, head, foot)[0] == pytest.approx(
+        0.5 + 0.3 * (np.exp(-0.9) + 1.0) / 2 + 0.2)
+    lying = np.array([[1.3, 2.0, 0.15]])  # 0.3 m aside, 0.74 m low, head 1.2 m low
+    root_error = 0.09 + 0.74 ** 2
+    expected = 0.5 * np.exp(-10 * root_error) + 0.3 + 0.2 * np.exp(-10 * 1.2 ** 2)
+    assert stand_up_reward(lying, [head - 1.2], feet, target, head, foot)[0] == pytest.approx(expected)
+    height_only = 0.5 * np.exp(-10 * 0.74 ** 2) + 0.3 + 0.2 * np.exp(-10 * 1.2 ** 2)
+    assert stand_up_reward(lying, [head - 1.2], feet, target, head, foot, root_height_only=True)[0] == \
+        pytest.approx(height_only)
+
+
+# -- lie task -----------------------------------------------------------------------------------
+
+def test_the_lie_pool_has_lie_targets_and_the_task_aims_at_them():
+    config = tiny_config("lie")
+    config.lie.num_objects = 4
+    task = LieTask(config.lie, 8, "train")
+    categories = [o.category for o in task.pool.objects]
+    assert categories == ["sofa", "bed", "sofa", "bed"]
+    for k, obj in enumerate(task.pool.objects):
+        np.testing.assert_allclose(task.pool.lie_target[k], obj.geometry.lie_target)
+    env = TaskEnv(task, config.env, seed=0)
+    try:
+        obs = env.reset()
+        assert obs.shape == (8, 252)
+        expected = object_to_world(task.pool.lie_target[task.object_index], task.object_pos, task.object_yaw)
+        np.testing.assert_allclose(task.target, expected)
+        np.testing.assert_allclose(task.target_distance(env.batch), np.linalg.norm(expected - env.batch.root_pos, axis=1))
+    finally:
+        env.close()
+    chairs = tiny_config("lie")
+    chairs.lie.categories = "chair"
+    with pytest.raises(ValueError, match="without a lie target"):
+        LieTask(chairs.lie, 2, "train")
+
+
+def test_lie_rsi_comes_from_lie_clips(clips):
+    demos = load_demos(clips, ("lie",), 10, 1 / 30, object_conditioning=True)
+    assert demos.sit_reference is None and demos.lie_reference is not None
+    assert demos.reference("lie").kind == "lie"
+    config = tiny_config("lie")
+    config.lie.rsi_probability = 1.0
+    task = tasks.make_task("lie", config, 4, "train", demos)
+    env = TaskEnv(task, config.env, seed=0)
+    try:
+        env.reset()
+        assert (task.object_index >= task._reference_offset).all()  # the clip's fitted sofa
+        np.testing.assert_allclose(task.target, object_to_world(task.pool.lie_target[task.object_index],
+                                                                task.object_pos, task.object_yaw))
+    finally:
+        env.close()
+
+
+# -- lying database -----------------------------------------------------------------------------
+
+def lying_qpos(target, lift=0.108):
+    """The default pose lying on its back along the object's x axis (head towards -x) with the
+    root `lift` m above the surface under the target (object frame): at 0.108 m the torso sphere
+    (r 0.11) rests 2 mm deep in the mattress, the pelvis sphere (r 0.09) 1.8 cm above it."""
+    qpos = np.zeros(35)
+    qpos[0:3] = (target[0], target[1], target[2] - 0.1 + lift)
+    qpos[3:7] = (np.cos(-np.pi / 4), 0.0, np.sin(-np.pi / 4), 0.0)  # local z -> -x, local x -> up
+    return qpos
+
+
+def test_lying_criteria_on_hand_made_states():
+    config = tiny_config("lie")
+    config.lie.categories, config.lie.num_objects = "bed", 1
+    task = LieTask(config.lie, 4, "train")
+    task.object_for_env = np.zeros(4, dtype=np.int64)
+    env = TaskEnv(task, config.env, seed=0, eval_mode=True)
+    try:
+        env.reset()
+        target = task.pool.lie_target[0]
+        local = np.stack([lying_qpos(target), lying_qpos(target, lift=0.16), lying_qpos(target, lift=0.07),
+                          lying_qpos(target)])
+        turn = yaw_to_quat(task.object_yaw)
+        qpos = local.copy()
+        qpos[:, :3] = quat_rotate(turn, local[:, :3])
+        qpos[:, 3:7] = quat_mul(turn, local[:, 3:7])
+        env.physics.reset(np.arange(4), task.object_index, qpos, np.zeros((4, 34)), task.object_pos,
+                          yaw_to_quat(task.object_yaw))
+        env.batch = env.physics.character_batch()
+        criteria = posture_criteria("lie")
+        assert criteria.contact_bodies == LYING_BODIES == ("pelvis", "torso")
+        probe = SeatContactProbe(env.physics.models[0], criteria.contact_bodies)
+        good = seated_checks(env, probe, criteria)
+        # lying on the torso sphere; 5 cm above the mattress (no contact); 4 cm into it (penetration)
+        assert list(good[:3]) == [True, False, False]
+        head = env.batch.body_pos[0, HEAD, 2] - task.target[0, 2]
+        assert abs(head) < 0.05
+        stricter = dataclasses.replace(criteria, max_head_height=head - 0.01)
+        assert not seated_checks(env, probe, stricter)[3]  # the head criterion is checked
+        env.physics._qvel[3, 0] = 0.5  # moving
+        env.batch = env.physics.character_batch()
+        assert not seated_checks(env, probe, criteria)[3]
+    finally:
+        env.close()
+
+
+def test_transplanted_lying_frames_lie_at_the_new_lie_target(clips):
+    demos = load_demos(clips, ("lie",), 10, 1 / 30, object_conditioning=True)
+    config = tiny_config("lie")
+    config.lie.num_objects = 2  # a sofa and a bed of other sizes than the clip's sofa
+    task = LieTask(config.lie, 8, "train")
+    transplant = SeatedFrameTransplant(demos.lie_reference, task.pool, posture="lie", bank_size=500)
+    assert len(transplant.qpos) > 0
+    assert (np.linalg.norm(transplant.qpos[:, :3], axis=1) < 0.2).all()  # offsets from the lie target
+    rng = np.random.default_rng(0)
+    index, yaw = np.array([0, 1, 0, 1]), rng.uniform(-np.pi, np.pi, 4)
+    qpos, qvel = transplant(index, yaw, rng)
+    target = object_to_world(task.pool.lie_target[index], np.zeros((4, 3)), yaw)
+    assert (np.linalg.norm(qpos[:, :3] - target, axis=1) < 0.2).all()
+    physics = VecPhysics(task.pool.models, 4)
+    try:  # the head lies low: at most 0.2 m above the target's height
+        physics.reset(np.arange(4), index, qpos, qvel, np.zeros((4, 3)), yaw_to_quat(yaw))
+        head = physics.character_batch().body_pos[:, HEAD, 2]
+        assert (head - target[:, 2] <= 0.2 + 1e-9).all()
+    finally:
+        physics.close()
+
+
+def test_lying_database_round_trip_posture_and_the_sampled_states(lying_database, tmp_path):
+    stem, database, _ = lying_database
+    loaded = SeatedPoseDatabase.load(stem, posture="lie")
+    assert loaded.posture == "lie" and len(loaded) == 4 and loaded.counts() == [2, 2]
+    np.testing.assert_array_equal(loaded.qpos, database.qpos)
+    header = json.loads(stem.with_suffix(".json").read_text())
+    assert header["posture"] == "lie"
+    for k, record in enumerate(loaded.objects):
+        rebuilt = object_from_record(record)
+        assert rebuilt.geometry.lie_target == pytest.approx(tuple(record["lie_target"]))
+    with pytest.raises(ValueError, match="lie states, not sit"):
+        SeatedPoseDatabase.load(stem, posture="sit")
+    config = tiny_config("getup")
+    config.getup.database = str(stem)
+    with pytest.raises(ValueError, match="posture sit"):
+        GetupTask(config.getup, 2, "train")
+    criteria = posture_criteria("lie")
+    for k in range(len(loaded)):  # every kept state lies near its lie target, still
+        target = np.array(loaded.objects[loaded.object_index[k]]["lie_target"])
+        assert np.linalg.norm(loaded.qpos[k, :3] - target) < criteria.max_target_distance
+        assert np.linalg.norm(loaded.qvel[k, :3]) < criteria.max_root_speed
+    # an older database without a posture is a seated one
+    del header["posture"]
+    (tmp_path / "old.json").write_text(json.dumps(header))
+    (tmp_path / "old.npz").write_bytes(stem.with_suffix(".npz").read_bytes())
+    assert SeatedPoseDatabase.load(tmp_path / "old").posture == "sit"
+
+
+# -- getup_lying ----------------------------------------------------------------------------------
+
+def getup_lying_env(stem, n=4, eval_mode=False):
+    config = tiny_config("getup_lying", n)
+    config.getup_lying.database = config.getup_lying.test_database = str(stem)
+    task = tasks.make_task("getup_lying", config, n, "train", None)
+    return config, task, TaskEnv(task, config.env, seed=0, eval_mode=eval_mode)
+
+
+def test_getup_lying_starts_target_reward_and_the_schedulers_standing_point(lying_database):
+    stem, database, _ = lying_database
+    config, task, env = getup_lying_env(stem)
+    try:
+        obs = env.reset()
+        assert obs.shape == (4, 252) and env.task.checks_falls
+        for i in range(4):  # the scheduler's getup target from lying on the same object
+            obj = task.pool.objects[task.object_index[i]]
+            info = place_furniture("sofa", obj.category, "primitive", obj.geometry, *task.object_pos[i, :2],
+                                   task.object_yaw[i])
+            np.testing.assert_allclose(task.target[i], standing_point(info, info.lie_target), atol=1e-9)
+        head, foot = standing_heights()
+        batch = env.batch
+        expected = stand_up_reward(batch.root_pos, batch.body_pos[:, HEAD, 2],
+                                   batch.body_pos[:, FEET, 2], task.target, head, foot)
+        np.testing.assert_allclose(task.reward(batch, batch.root_pos, 1 / 30), expected)
+        result = env.step(np.tile(STAND, (4, 1)))
+        assert not result.fell.any()
+    finally:
+        env.close()
+
+
+# -- getup_floor ----------------------------------------------------------------------------------
+
+def test_fallen_states_lie_low_still_and_are_seeded():
+    c = tiny_config("getup_floor").getup_floor
+    states = generate_fallen_states(6, c, seed=[3, 0])
+    assert len(states) == 6 and states.report["acceptance"] > 0.3
+    np.testing.assert_array_equal(states.qpos[:, :2], 0.0)
+    again = generate_fallen_states(6, c, seed=[3, 0])
+    np.testing.assert_array_equal(states.qpos, again.qpos)
+    other = generate_fallen_states(6, c, seed=[3, 1])
+    assert not np.allclose(other.qpos, states.qpos)
+    config = tiny_config("getup_floor")
+    task = tasks.make_task("getup_floor", config, 6, "train", None)
+    physics = VecPhysics(task.pool.models, 6)
+    try:
+        physics.reset(np.arange(6), np.zeros(6, dtype=int), states.qpos, states.qvel, np.tile([0, 0, -10.0], (6, 1)),
+                      np.tile([1.0, 0, 0, 0], (6, 1)))
+        batch = physics.character_batch()
+        non_foot = [i for i, name in enumerate(BODY_NAMES) if not name.endswith("_foot")]
+        assert (batch.body_pos[:, non_foot, 2].min(axis=1) < 0.3).all()  # some body on the floor
+        assert (np.linalg.norm(batch.root_lin_vel, axis=1) < 0.1).all()
+        assert (np.abs(batch.dof_vel).max(axis=1) < 1.0).all()
+        physics.step(batch.dof_pos)  # and they stay where they are
+        assert (np.linalg.norm(physics.character_batch().root_pos - batch.root_pos, axis=1) < 0.02).all()
+    finally:
+        physics.close()
+
+
+def test_getup_floor_has_no_fall_check_and_the_schedulers_target(clips):
+    config = tiny_config("getup_floor", 6)
+    config.getup_floor.iet_steps = 2
+    demos = load_demos(clips, ("getup_floor",), 10, 1 / 30, object_conditioning=False)
+    task = tasks.make_task("getup_floor", config, 6, "train", demos)
+    assert isinstance(task.reference, FloorClipReference) and not task.checks_falls
+    env = TaskEnv(task, config.env, seed=0)
+    try:
+        obs = env.reset()
+        assert obs.shape == (6, 226)
+        lowest = env.batch.body_pos[..., 2].min(axis=1)
+        assert (lowest < 0.2).all()  # every start lies on the floor
+        for i in range(6):
+            np.testing.assert_allclose(task.target[i], recover_step(env.batch.root_pos[i, :2]).target)
+        np.testing.assert_allclose(task.target_distance(env.batch), np.abs(env.batch.root_pos[:, 2] - 0.89))
+        for _ in range(10):
+            result = env.step(np.tile(STAND, (6, 1)))
+            assert not result.fell.any() and not result.done.any()
+        batch = env.batch
+        batch.root_pos[:, 2] = STANDING_ROOT_HEIGHT - 0.15  # within 0.2 m of the standing height
+        assert not task.finished(batch).any() and task.finished(batch).all()  # IET after 2 steps
+    finally:
+        env.close()
+    config.getup_floor.clip_start_probability = 1.0
+    task = tasks.make_task("getup_floor", config, 6, "train", demos)
+    env = TaskEnv(task, config.env, seed=0)
+    try:  # clip starts: the clip's first 0.5 s over the origin, its history from the clip
+        env.reset()
+        np.testing.assert_allclose(env.batch.root_pos[:, :2], 0.0, atol=1e-12)
+        np.testing.assert_allclose(env.batch.root_pos[:, 2], LYING_ROOT, atol=1e-6)
+        assert np.isfinite(env.history).all()
+    finally:
+        env.close()
+
+
+def test_getup_floor_evaluation_of_a_standing_policy():
+    config = tiny_config("getup_floor")
+    stand = lambda obs: np.tile(STAND, (len(obs), 1))  # noqa: E731
+    result = evaluate(stand, config, trials=4, seed=0, episode_seconds=0.5)
+    assert result.trials == 4 and result.fall_rate == 0.0 and result.success_rate == 0.0
+
+
+# -- goal parity ----------------------------------------------------------------------------------
+
+def check_parity(tmp_path, skill, env, task, goal_of):
+    torch.manual_seed(0)
+    size = env.obs_size
+    net = ActorCritic(size, 28, (16,), (8,), log_std=-2.9)
+    net.obs_norm.update(torch.randn(100, size, dtype=torch.float64))
+    controller = make_controller(skill, str(export_policy(tmp_path / skill, skill, net, {})))
+    obs = env.reset()
+    for _ in range(3):
+        obs = env.step(np.tile(STAND, (env.num_envs, 1))).obs
+    for i in range(env.num_envs):
+        b = env.batch.take(np.array([i]))
+        state = CharacterState(time=1.0, step=3, **{k: v[0] for k, v in b.__dict__.items()})
+        goal = goal_of(i)
+        np.testing.assert_allclose(controller.observation(state, goal), obs[i], atol=1e-5)
+    return state
+
+
+def test_the_goal_builders_compute_what_training_computes(tmp_path, lying_database):
+    config = tiny_config("lie", 4)
+    task = tasks.make_task("lie", config, 4, "train", None)
+    env = TaskEnv(task, config.env, seed=0)
+    try:
+        state = check_parity(tmp_path, "lie", env, task, lambda i: Goal(
+            target=task.target[i], extra={"bbox_corners": task.bbox[i], "facing": task.facing[i]}))
+    finally:
+        env.close()
+    assert F.layout_size(F.observation_layout("lie")) == F.layout_size(F.observation_layout("getup_lying")) == 252
+    _, task, env = getup_lying_env(lying_database[0])
+    try:
+        check_parity(tmp_path, "getup_lying", env, task, lambda i: Goal(
+            target=task.target[i], extra={"bbox_corners": task.bbox[i], "facing": task.facing[i]}))
+    finally:
+        env.close()
+    config = tiny_config("getup_floor", 4)
+    task = tasks.make_task("getup_floor", config, 4, "train", None)
+    env = TaskEnv(task, config.env, seed=0)
+    try:
+        state = check_parity(tmp_path, "getup_floor", env, task, lambda i: Goal(target=task.target[i]))
+    finally:
+        env.close()
+    assert F.layout_size(F.observation_layout("getup_floor")) == 226
+    with pytest.raises(ValueError, match="target"):
+        target_goal(state, Goal())
+    with pytest.raises(ValueError, match="target"):
+        sit_goal(state, Goal())
+
+
+# -- training -------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("task", ["lie", "getup_lying", "getup_floor"])
+def test_two_training_iterations(task, clips, lying_database):
+    config = tiny_config(task)
+    config.motions = str(clips)
+    config.ppo.task_weight = config.ppo.style_weight = 0.5
+    config.getup_lying.database = str(lying_database[0])
+    trainer = Trainer(config, None)
+    try:
+        kinds = {trainer.demos.bank.library.clips[c].kind for c in trainer.demos.bank.clip_ids}
+        expected = {"lie": {"lie"}, "getup_lying": {"getup_lying"}, "getup_floor": {"getup_floor", "idle"}}[task]
+        assert kinds == expected
+        assert trainer.demos.with_object == (task != "getup_floor")
+        stats = [trainer.iterate() for _ in range(2)]
+    finally:
+        trainer.env.close()
+    assert all(np.isfinite(v) for s in stats for v in s.values())
+    assert trainer.env_steps == 2 * 8 * 8 and "amp/disc_demo_acc" in stats[-1]
