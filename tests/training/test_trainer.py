@@ -153,6 +153,22 @@ def test_evaluation_protocol_on_a_trivial_policy():
     assert result.success_rate == 1.0 and result.fall_rate == 0.0
     assert result.mean_time_s == pytest.approx(1 / 30)  # inside the radius from the first step
     assert 0.0 <= result.mean_error_mm < 20.0
+    assert result.max_penetration_mm == 0.0  # no furniture
+    assert 0.0 <= result.mean_foot_sliding_mm_s < 10.0  # standing still
+
+
+def test_evaluation_renders_its_first_trials(tmp_path):
+    import imageio_ffmpeg
+
+    config = small_config()
+    stand = pd_target_to_action(np.zeros(28))
+    video = tmp_path / "trials.mp4"
+    evaluate(lambda obs: np.tile(stand, (len(obs), 1)), config, trials=3, seed=0, episode_seconds=0.5,
+             video_trials=2, video_path=video)
+    frames, _ = imageio_ffmpeg.count_frames_and_secs(str(video))
+    # each trial: its start state and the 14 states before the time-out (the env resets inside the
+    # 15th step, so the last state of a trial is not seen)
+    assert frames == 2 * 15
 
 
 def test_benchmarks_run_on_a_small_configuration(capsys):
