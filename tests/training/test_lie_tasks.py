@@ -384,6 +384,19 @@ def test_getup_floor_evaluation_of_a_standing_policy():
     assert result.trials == 4 and result.fall_rate == 0.0 and result.success_rate == 0.0
 
 
+def test_eval_command_starts_getup_lying_trials_from_a_given_database(lying_database, tmp_path, capsys):
+    from interscene_training.evaluate import eval_command
+
+    net = ActorCritic(252, 28, (16,), (8,), log_std=-2.9, initial_action=STAND)
+    policy = export_policy(tmp_path / "getup_lying", "getup_lying", net, {"env_steps": 1})
+    out = tmp_path / "eval.json"
+    eval_command(["--policy", str(policy), "--trials", "2", "--episode-seconds", "0.3", "--num-threads", "1",
+                  "--database", str(lying_database[0]), "--json", str(out)])
+    report = json.loads(out.read_text())
+    assert report["skill"] == "getup_lying" and report["summary"]["trials"] == 2
+    assert report["summary"]["fall_rate"] == 0.0
+
+
 # -- goal parity ----------------------------------------------------------------------------------
 
 def check_parity(tmp_path, skill, env, task, goal_of):

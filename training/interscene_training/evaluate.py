@@ -11,7 +11,8 @@ minimum root-target distance while inside the radius. Reported: success rate, me
 over successes (s), mean error over successes (mm), the share of trials that fell, and the
 plausibility of the motion (`plausibility.py`: deepest penetration into the furniture, foot
 sliding). ``--furniture`` evaluates on any furniture list (`furniture_sets.py`: library ids, mesh
-files, the library's test split); ``--video`` renders the first trials to an MP4.
+files, the library's test split); ``--database`` gives the get-up tasks another start database
+(default: the task's test database); ``--video`` renders the first trials to an MP4.
 """
 
 from __future__ import annotations
@@ -143,6 +144,8 @@ def eval_command(argv) -> None:
     parser.add_argument("--furniture", default="procedural",
                         help="furniture list (furniture_sets.py): 'procedural', 'library', 'lib:<id>', "
                              "'<category>:<mesh file>', comma-separated")
+    parser.add_argument("--database", default="", help="getup / getup_lying: the seated (lying) pose database "
+                                                        "the trials start from (default: the task's test database)")
     parser.add_argument("--json", default="", help="also write the results to this file")
     parser.add_argument("--md", default="", help="also write a markdown table to this file")
     parser.add_argument("--video", default="", help="render the first trials of the first seed to this MP4")
@@ -158,6 +161,10 @@ def eval_command(argv) -> None:
     section = getattr(config, policy.skill, None)
     if section is not None and hasattr(section, "furniture"):
         section.furniture = args.furniture
+    if args.database:
+        if not hasattr(section, "test_database"):
+            raise SystemExit(f"--database: the {policy.skill} task starts from no database")
+        section.database = section.test_database = args.database
     results = []
     for k, seed in enumerate(int(s) for s in args.seeds.split(",")):
         video = args.video if (args.video and k == 0) else None
