@@ -25,7 +25,6 @@ import json
 import logging
 import time
 from dataclasses import asdict
-from pathlib import Path
 
 import numpy as np
 
@@ -85,7 +84,8 @@ def sample_from_policy(act, config: TrainConfig, per_object: int, split: str, se
         while not collector.full() and time.monotonic() < deadline:
             result = env.step(act(obs))
             steps += 1
-            episodes += int(result.done.sum())
+            needed = collector.counts[task.object_for_env] < per_object  # acceptance counts these only
+            episodes += int((result.done & needed).sum())
             good = np.flatnonzero(seated_checks(env, probe, criteria) & ~result.done)
             kept = collector.take(env, good)
             if len(kept):
@@ -183,13 +183,14 @@ def sample_from_clips(config: TrainConfig, demos, per_object: int, split: str, s
         while not collector.full() and time.monotonic() < deadline:
             result = env.step(hold)
             restarted = result.done.copy()
+            needed = collector.counts[task.object_for_env] < per_object  # acceptance counts these only
             due = np.flatnonzero((env.episode_step >= settle) & ~result.done)
             good = due[seated_checks(env, probe, criteria)[due]]
             collector.take(env, good)
             if len(due):
                 env.restart(due)
             restarted[due] = True
-            episodes += int(restarted.sum())
+            episodes += int((restarted & needed).sum())
             noisy_hold(np.flatnonzero(restarted))
     finally:
         env.close()
