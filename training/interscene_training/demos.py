@@ -221,6 +221,32 @@ REFERENCE_KINDS = ("sit", "lie")
 """Clip kinds that serve reference states with their fitted object."""
 
 
+class ClipStates:
+    """RSI states from the frames of some clips of a demo bank: slot k contributes its first
+    `rows[k]` grid frames; a sampled frame has its root moved over the origin (xy), the whole
+    frame turned by a random yaw, and its discriminator history taken from the clip."""
+
+    def __init__(self, bank: DemoBank, slots, rows):
+        self.bank = bank
+        self.slots = np.asarray(slots, dtype=np.int64)
+        self._rows = np.maximum(np.asarray(rows, dtype=np.int64), 1)
+
+    def sample(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """qpos (n, 35), qvel (n, 34) (MuJoCo layout), discriminator history (n, K, 125)."""
+        bank, lib = self.bank, self.bank.library
+        k = rng.integers(0, len(self.slots), n)
+        slot = self.slots[k]
+        row = (rng.random(n) * self._rows[k]).astype(np.int64)
+        times = np.array([bank.times[s][r] for s, r in zip(slot, row)])
+        f = lib.frames_at(np.array(bank.clip_ids)[slot], times)
+        spin = yaw_to_quat(rng.uniform(-np.pi, np.pi, n))
+        root = np.column_stack((np.zeros((n, 2)), f.root_pos[:, 2]))
+        qpos = np.concatenate((root, quat_mul(spin, f.root_quat), f.dof_pos), axis=1)
+        local_ang = quat_rotate(_conj(f.root_quat), f.root_ang_vel)  # pelvis frame: unchanged by a world turn
+        qvel = np.concatenate((quat_rotate(spin, f.root_lin_vel), local_ang, f.dof_vel), axis=1)
+        return qpos, qvel, bank.bank[bank.window_rows(slot, row)].astype(np.float64)
+
+
 @dataclass
 class Demos:
     """What training gets from the motion clips."""

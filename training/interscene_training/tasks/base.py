@@ -105,6 +105,26 @@ class Task(ABC):
         return 0.2
 
 
+class TargetWithIET:
+    """Mixin for tasks with a per-environment root target ``self.target`` (n, 3) and interaction
+    early termination: ``self.iet_count`` (n,) counts the steps with the root within
+    ``config.iet_radius`` (cumulative, reset by the task at each start) and the episode ends as
+    finished at ``config.iet_steps`` (0 = off; always off in evaluation)."""
+
+    def target_distance(self, batch: CharacterBatch) -> np.ndarray:
+        return np.linalg.norm(self.target - batch.root_pos, axis=-1)
+
+    @property
+    def success_radius(self) -> float:
+        return self.config.iet_radius
+
+    def finished(self, batch: CharacterBatch) -> np.ndarray:
+        self.iet_count += self.target_distance(batch) < self.config.iet_radius
+        if self.eval_mode or self.config.iet_steps <= 0:
+            return np.zeros(self.num_envs, dtype=bool)
+        return self.iet_count >= self.config.iet_steps
+
+
 TaskFactory = Callable[..., Task]
 _TASKS: dict[str, TaskFactory] = {}
 _NO_OBJECT_CONTEXT: set[str] = set()

@@ -40,6 +40,7 @@ from interscene_core.planning.trajectory import time_path
 from interscene_core.rotations import heading_angle, quat_mul, quat_rotate
 
 from ..config import FollowTaskConfig
+from ..demos import ClipStates
 from ..object_pool import ObjectPool, empty_pool, yaw_to_quat
 from ..vec_env import CharacterBatch
 from .base import EpisodeStarts, Task, register_task, standing_starts
@@ -148,36 +149,17 @@ def polyline_trajectories(start_xy: np.ndarray, heading: np.ndarray, steps: int,
     return out
 
 
-class LocomotionReference:
+class LocomotionReference(ClipStates):
     """RSI states from the locomotion clips of a demo bank whose mean root speed is at most
-    `max_speed` (m/s): the root moved to the origin (xy), the frame turned by a random yaw."""
+    `max_speed` (m/s), any frame (`demos.ClipStates`)."""
 
     def __init__(self, bank, max_speed: float):
         lib = bank.library
-        self.bank = bank
-        self.slots = np.array([s for s, c in enumerate(bank.clip_ids) if lib.clips[c].kind == "locomotion"
-                               and np.linalg.norm(lib.clips[c].root_lin_vel[:, :2], axis=1).mean() <= max_speed],
-                              dtype=np.int64)
-        if not len(self.slots):
+        slots = [s for s, c in enumerate(bank.clip_ids) if lib.clips[c].kind == "locomotion"
+                 and np.linalg.norm(lib.clips[c].root_lin_vel[:, :2], axis=1).mean() <= max_speed]
+        if not slots:
             raise ValueError(f"no locomotion clip with a mean root speed <= {max_speed} m/s")
-        self._rows = np.array([len(bank.times[s]) for s in self.slots])
-
-    def sample(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """qpos (n, 35), qvel (n, 34) (MuJoCo layout), discriminator history (n, K, 125)."""
-        bank, lib = self.bank, self.bank.library
-        k = rng.integers(0, len(self.slots), n)
-        slot = self.slots[k]
-        row = (rng.random(n) * self._rows[k]).astype(np.int64)
-        times = np.array([bank.times[s][r] for s, r in zip(slot, row)])
-        f = lib.frames_at(np.array(bank.clip_ids)[slot], times)
-        spin = yaw_to_quat(rng.uniform(-np.pi, np.pi, n))
-        root = np.column_stack((np.zeros((n, 2)), f.root_pos[:, 2]))
-        qpos = np.concatenate((root, quat_mul(spin, f.root_quat), f.dof_pos), axis=1)
-        conj = np.concatenate((f.root_quat[:, :1], -f.root_quat[:, 1:]), axis=1)
-        local_ang = quat_rotate(conj, f.root_ang_vel)  # pelvis frame: unchanged by a world turn
-        qvel = np.concatenate((quat_rotate(spin, f.root_lin_vel), local_ang, f.dof_vel), axis=1)
-        history = bank.bank[bank.window_rows(slot, row)].astype(np.float64)
-        return qpos, qvel, history
+        super().__init__(bank, slots, [len(bank.times[s]) for s in slots])
 
 
 class FollowTask(Task):

@@ -33,7 +33,7 @@ from ..config import GetupLyingTaskConfig, GetupTaskConfig
 from ..object_pool import ObjectPool, build_pool, object_to_world, yaw_to_quat
 from ..seated_poses import SeatedPoseDatabase, object_from_record
 from ..vec_env import CharacterBatch
-from .base import EpisodeStarts, Task, register_task
+from .base import EpisodeStarts, TargetWithIET, Task, register_task
 
 
 HEAD = BODY_NAMES.index("head")
@@ -79,7 +79,7 @@ def stand_up_reward(root_pos, head_height, foot_height, target, head_target: flo
     return 0.5 * np.exp(-10.0 * root_error) + 0.3 * feet + 0.2 * head
 
 
-class GetupTask(Task):
+class GetupTask(TargetWithIET, Task):
     name = "getup"
     posture = "sit"  # of the database states
     goal_layout = SIT_GOAL_LAYOUT
@@ -110,10 +110,6 @@ class GetupTask(Task):
     @property
     def pool(self) -> ObjectPool:
         return self._pool
-
-    @property
-    def success_radius(self) -> float:
-        return self.config.iet_radius
 
     def sample_starts(self, env_ids, rng) -> EpisodeStarts:
         env_ids = np.asarray(env_ids)
@@ -152,16 +148,6 @@ class GetupTask(Task):
 
     def reward(self, batch: CharacterBatch, prev_root_pos, dt: float) -> np.ndarray:
         return getup_task_reward(batch.root_pos, self.target)
-
-    def target_distance(self, batch: CharacterBatch) -> np.ndarray:
-        return np.linalg.norm(self.target - batch.root_pos, axis=-1)
-
-    def finished(self, batch: CharacterBatch) -> np.ndarray:
-        """Interaction early termination: cumulative steps within iet_radius reach iet_steps."""
-        self.iet_count += self.target_distance(batch) < self.config.iet_radius
-        if self.eval_mode or self.config.iet_steps <= 0:
-            return np.zeros(self.num_envs, dtype=bool)
-        return self.iet_count >= self.config.iet_steps
 
 
 class GetupLyingTask(GetupTask):

@@ -39,9 +39,10 @@ from interscene_core.rotations import quat_mul, quat_rotate
 from interscene_core.standing_targets import STANDING_ROOT_HEIGHT
 
 from ..config import GetupFloorTaskConfig
+from ..demos import ClipStates
 from ..object_pool import ObjectPool, empty_pool, yaw_to_quat
 from ..vec_env import CharacterBatch, VecPhysics
-from .base import EpisodeStarts, Task, register_task, standing_starts
+from .base import EpisodeStarts, TargetWithIET, Task, register_task, standing_starts
 from .getup import FEET, HEAD, stand_up_reward, standing_heights
 from .reach import FAR_AWAY
 
@@ -131,38 +132,20 @@ def cached_fallen_states(c: GetupFloorTaskConfig, split: str, num_threads: int =
     return _CACHE[key]
 
 
-class FloorClipReference:
-    """RSI states from the first `max_seconds` of the getup_floor clips of a demo bank: the root
-    moved over the origin, the frame turned by a random yaw, the discriminator history from the clip."""
+class FloorClipReference(ClipStates):
+    """RSI states from the first `max_seconds` of the getup_floor clips of a demo bank
+    (`demos.ClipStates`)."""
 
     def __init__(self, bank, max_seconds: float):
         lib = bank.library
-        self.bank = bank
-        self.slots = np.array([s for s, c in enumerate(bank.clip_ids) if lib.clips[c].kind == "getup_floor"],
-                              dtype=np.int64)
-        if not len(self.slots):
+        slots = [s for s, c in enumerate(bank.clip_ids) if lib.clips[c].kind == "getup_floor"]
+        if not slots:
             raise ValueError("no getup_floor clip among the demos")
-        self._rows = np.array([max(1, int(np.searchsorted(bank.times[s], max_seconds, side="right")))
-                               for s in self.slots])
-
-    def sample(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """qpos (n, 35), qvel (n, 34) (MuJoCo layout), discriminator history (n, K, 125)."""
-        bank, lib = self.bank, self.bank.library
-        k = rng.integers(0, len(self.slots), n)
-        slot = self.slots[k]
-        row = (rng.random(n) * self._rows[k]).astype(np.int64)
-        times = np.array([bank.times[s][r] for s, r in zip(slot, row)])
-        f = lib.frames_at(np.array(bank.clip_ids)[slot], times)
-        spin = yaw_to_quat(rng.uniform(-np.pi, np.pi, n))
-        root = np.column_stack((np.zeros((n, 2)), f.root_pos[:, 2]))
-        qpos = np.concatenate((root, quat_mul(spin, f.root_quat), f.dof_pos), axis=1)
-        conj = np.concatenate((f.root_quat[:, :1], -f.root_quat[:, 1:]), axis=1)
-        local_ang = quat_rotate(conj, f.root_ang_vel)  # pelvis frame: unchanged by a world turn
-        qvel = np.concatenate((quat_rotate(spin, f.root_lin_vel), local_ang, f.dof_vel), axis=1)
-        return qpos, qvel, bank.bank[bank.window_rows(slot, row)].astype(np.float64)
+        super().__init__(bank, slots, [int(np.searchsorted(bank.times[s], max_seconds, side="right"))
+                                       for s in slots])
 
 
-class GetupFloorTask(Task):
+class GetupFloorTask(TargetWithIET, Task):
     name = "getup_floor"
     goal_layout = TARGET_GOAL_LAYOUT
     checks_falls = False
@@ -179,10 +162,6 @@ class GetupFloorTask(Task):
     @property
     def pool(self) -> ObjectPool:
         return self._pool
-
-    @property
-    def success_radius(self) -> float:
-        return self.config.iet_radius
 
     def sample_starts(self, env_ids, rng) -> EpisodeStarts:
         env_ids = np.asarray(env_ids)
@@ -217,13 +196,6 @@ class GetupFloorTask(Task):
     def target_distance(self, batch: CharacterBatch) -> np.ndarray:
         """Root height error (m) against the standing height: the scheduler's recover rule."""
         return np.abs(batch.root_pos[:, 2] - self.target[:, 2])
-
-    def finished(self, batch: CharacterBatch) -> np.ndarray:
-        """Interaction early termination: cumulative steps within iet_radius reach iet_steps."""
-        self.iet_count += self.target_distance(batch) < self.config.iet_radius
-        if self.eval_mode or self.config.iet_steps <= 0:
-            return np.zeros(self.num_envs, dtype=bool)
-        return self.iet_count >= self.config.iet_steps
 
 
 def _make_getup_floor(config, num_envs: int, split: str, demos) -> GetupFloorTask:

@@ -24,7 +24,7 @@ from ..config import LieTaskConfig, SitTaskConfig
 from ..furniture_sets import furniture_objects
 from ..object_pool import ObjectPool, build_pool, object_to_world, yaw_to_quat
 from ..vec_env import CharacterBatch
-from .base import EpisodeStarts, Task, register_task, standing_starts
+from .base import EpisodeStarts, TargetWithIET, Task, register_task, standing_starts
 
 
 def sit_task_reward(root_pos, prev_root_pos, root_quat, target, object_xy, dt: float,
@@ -83,7 +83,7 @@ def ring_positions(n: int, rng: np.random.Generator, r_min: float, r_max: float)
     return np.stack((radius * np.cos(angle), radius * np.sin(angle)), axis=-1)
 
 
-class SitTask(Task):
+class SitTask(TargetWithIET, Task):
     name = "sit"
     posture = "sit"  # whose object targets (pool.target(posture)) the root goes to
     goal_layout = SIT_GOAL_LAYOUT
@@ -118,10 +118,6 @@ class SitTask(Task):
     @property
     def pool(self) -> ObjectPool:
         return self._pool
-
-    @property
-    def success_radius(self) -> float:
-        return self.config.iet_radius
 
     def _set_objects(self, env_ids, index, position, yaw) -> None:
         self.object_index[env_ids] = index
@@ -194,16 +190,6 @@ class SitTask(Task):
         return sit_task_reward(batch.root_pos, prev_root_pos, batch.root_quat, self.target,
                                self.object_pos[:, :2], dt, self.config.target_speed,
                                self.config.near_distance_sq)
-
-    def target_distance(self, batch: CharacterBatch) -> np.ndarray:
-        return np.linalg.norm(self.target - batch.root_pos, axis=-1)
-
-    def finished(self, batch: CharacterBatch) -> np.ndarray:
-        """Interaction early termination: cumulative steps within iet_radius reach iet_steps."""
-        self.iet_count += self.target_distance(batch) < self.config.iet_radius
-        if self.eval_mode or self.config.iet_steps <= 0:
-            return np.zeros(self.num_envs, dtype=bool)
-        return self.iet_count >= self.config.iet_steps
 
 
 def _merge_starts(n: int, parts) -> EpisodeStarts:
