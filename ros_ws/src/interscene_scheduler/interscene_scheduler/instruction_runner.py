@@ -233,6 +233,7 @@ class InstructionRun:
         rules = self.graph.rules
         progress = start_progress(step, start)
         active_since = start
+        silence_seen = False
         self.set_status(SchedulerStatus.STATE_EXECUTING, reason=step.describe())
         while True:
             state, problem = await self.graph.next_state(self.stop)
@@ -245,9 +246,15 @@ class InstructionRun:
                 return _RESTART
             silence = policy_silence_reason(step.skill, self.graph.last_target_time(step.skill), active_since,
                                             now, rules)
-            if silence:
+            # Silence counts only when the next state confirms it: right after a simulator reset the
+            # policy's answer to the reset state can arrive before that state does (two topics, two
+            # publishers), which for one state looks like a silence as long as the old timeline.
+            if silence and silence_seen:
                 failure = await self._await_policy_return(step, silence)
                 return _RESTART if failure is None else failure
+            silence_seen = bool(silence)
+            if silence:
+                continue
             decision = evaluate(step, progress, state, now, rules)
             progress = decision.progress
             if decision.verdict == CONTINUE:
