@@ -111,6 +111,17 @@ class TargetWithIET:
     ``config.iet_radius`` (cumulative, reset by the task at each start) and the episode ends as
     finished at ``config.iet_steps`` (0 = off; always off in evaluation)."""
 
+    def _allocate_object_goals(self, n: int) -> None:
+        """Per-env arrays of an object task: object index, position (3), yaw, bbox corners (8, 3),
+        facing (2), root target (3) and the IET count."""
+        self.object_index = np.zeros(n, dtype=np.int64)
+        self.object_pos = np.zeros((n, 3))
+        self.object_yaw = np.zeros(n)
+        self.bbox = np.zeros((n, 8, 3))
+        self.facing = np.zeros((n, 2))
+        self.target = np.zeros((n, 3))
+        self.iet_count = np.zeros(n, dtype=np.int64)
+
     def target_distance(self, batch: CharacterBatch) -> np.ndarray:
         return np.linalg.norm(self.target - batch.root_pos, axis=-1)
 

@@ -98,14 +98,7 @@ class GetupTask(TargetWithIET, Task):
         self._pool = build_pool(objects)
         if np.isnan(self._pool.target(self.posture)).any():
             raise ValueError(f"{self.name} task: {path} has objects without a {self.posture} target")
-        n = num_envs
-        self.object_index = np.zeros(n, dtype=np.int64)
-        self.object_pos = np.zeros((n, 3))
-        self.object_yaw = np.zeros(n)
-        self.bbox = np.zeros((n, 8, 3))
-        self.facing = np.zeros((n, 2))
-        self.target = np.zeros((n, 3))
-        self.iet_count = np.zeros(n, dtype=np.int64)
+        self._allocate_object_goals(num_envs)
 
     @property
     def pool(self) -> ObjectPool:

@@ -104,14 +104,7 @@ class SitTask(TargetWithIET, Task):
             objects = objects + list(reference.objects)
         self._pool = build_pool(objects)
         self._num_procedural = self._reference_offset
-        n = num_envs
-        self.object_index = np.zeros(n, dtype=np.int64)
-        self.object_pos = np.zeros((n, 3))
-        self.object_yaw = np.zeros(n)
-        self.bbox = np.zeros((n, 8, 3))
-        self.facing = np.zeros((n, 2))
-        self.target = np.zeros((n, 3))
-        self.iet_count = np.zeros(n, dtype=np.int64)
+        self._allocate_object_goals(num_envs)
         self.object_for_env: np.ndarray | None = None  # (n,) fixed default-start objects, or random
         self.character_starts = None  # optional (object index, object yaw, rng) -> (qpos, qvel)
 
