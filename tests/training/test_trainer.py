@@ -119,6 +119,32 @@ def test_checkpoint_resume_restores_everything(tmp_path):
     resumed.env.close()
 
 
+def test_init_from_continues_another_run_with_new_learner_options(tmp_path):
+    """A new run directory started from another run's checkpoint keeps weights and counters but
+    runs at its own learning rate and minibatch; networks that differ are refused by name."""
+    source_config = small_config()
+    source_config.env.num_envs, source_config.ppo.horizon = 8, 8
+    source = Trainer(source_config, tmp_path / "source")
+    source.iterate()
+    checkpointing.save_training_state(tmp_path / "source", source)
+    forked_config = small_config(learning_rate=3e-4, minibatch=16)
+    forked_config.env.num_envs, forked_config.ppo.horizon = 8, 8
+    forked_config.init_from = str(tmp_path / "source")
+    forked = Trainer(forked_config, tmp_path / "forked")
+    assert forked.counters()["env_steps"] == source.counters()["env_steps"] == 64
+    for (name, x), (_, y) in zip(source.model.state_dict().items(), forked.model.state_dict().items()):
+        assert torch.equal(x, y), name
+    assert [g["lr"] for g in forked.learner.policy_optimizer.param_groups] == [3e-4]
+    forked.iterate()
+    assert forked.learner.minibatch_count == source.learner.minibatch_count + 4 * 64 // 16
+    other = small_config()
+    other.net.actor, other.init_from = "32,32", str(tmp_path / "source")
+    with pytest.raises(SystemExit, match="net.actor"):
+        Trainer(other, tmp_path / "other")
+    for trainer in (source, forked):
+        trainer.env.close()
+
+
 def test_command_line_train_export_and_eval(tmp_path, capsys):
     run = tmp_path / "run"
     args = ["train", "--run-dir", str(run), "--no-progress", "--task", "reach", "--motions", "",

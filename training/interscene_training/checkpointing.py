@@ -46,7 +46,10 @@ def _load_optimizer(prefix: str, optimizer: torch.optim.Optimizer, tensors: dict
         if name.startswith(prefix + "."):
             _, index, key = name.rsplit(".", 2)
             state.setdefault(int(index), {})[key] = value
+    learning_rates = [group["lr"] for group in optimizer.param_groups]
     optimizer.load_state_dict({"state": state, "param_groups": meta["param_groups"]})
+    for group, lr in zip(optimizer.param_groups, learning_rates):
+        group["lr"] = lr  # the running config's rate: a run started with --init-from may change it
 
 
 def policy_weights(model) -> tuple[dict[str, np.ndarray], list[tuple[str, str]]]:

@@ -230,6 +230,10 @@ class TrainConfig:
     checkpoint_minutes: float = option(5.0, "wall time between checkpoints")
     log_every: int = option(1, "iterations between TensorBoard/console log lines")
     motions: str = option("data/motions/clips", "folder of prepared motion clips ('' = none)")
+    init_from: str = option("", "start a new run from the latest checkpoint of this run directory "
+                                "(weights, normalisers, optimiser moments, counters) with this "
+                                "run's learner options, e.g. other learning rates or minibatches; "
+                                "networks and observations must match")
     env: EnvConfig = section(EnvConfig)
     sit: SitTaskConfig = section(SitTaskConfig)
     reach: ReachTaskConfig = section(ReachTaskConfig)
@@ -248,6 +252,9 @@ RESUME_OVERRIDABLE = frozenset({
     "env.num_threads",
 })
 """Fields that may differ between a saved run and the command line that resumes it."""
+
+INIT_FROM_MUST_MATCH = frozenset({"task", "env.disc_frames", "amp.object_conditioning"})
+"""With every `net.*` field: what a run started with --init-from must share with its source."""
 
 
 def hidden_sizes(text: str) -> tuple[int, ...]:

@@ -26,7 +26,7 @@ from interscene_core.actions import STANDING_POSE_TARGETS, pd_target_to_action
 from interscene_core.humanoid import NUM_DOF
 
 from . import checkpointing, tasks
-from .config import (RESUME_OVERRIDABLE, TrainConfig, add_config_arguments, apply_overrides,
+from .config import (INIT_FROM_MUST_MATCH, RESUME_OVERRIDABLE, TrainConfig, add_config_arguments, apply_overrides,
                      config_from_dict, config_to_dict, flatten, hidden_sizes, overrides_from_args)
 from .demos import load_demos, pose_demos, standing_clip
 from .env import TaskEnv
@@ -69,11 +69,30 @@ def build_demos(config: TrainConfig):
     return demos
 
 
+def initial_checkpoint(config: TrainConfig) -> Path:
+    """The latest checkpoint of `config.init_from`, after checking that its networks fit this run."""
+    source_run = Path(config.init_from)
+    latest = checkpointing.latest_checkpoint(source_run)
+    if latest is None:
+        raise SystemExit(f"--init-from {source_run}: no checkpoint there")
+    source = flatten(config_from_dict(TrainConfig, json.loads((source_run / "config.json").read_text())))
+    current = flatten(config)
+    shaping = [k for k in current if k in INIT_FROM_MUST_MATCH or k.startswith("net.")]
+    differ = sorted(k for k in shaping if source.get(k) != current[k])
+    if differ:
+        raise SystemExit(f"--init-from {source_run}: its networks or observations differ in "
+                         f"{', '.join(differ)}")
+    return latest
+
+
 class Trainer:
     """Owns env, networks, learner and counters of one run (see module docstring)."""
 
     def __init__(self, config: TrainConfig, run_dir: Path | None = None):
         self.config, self.run_dir = config, None if run_dir is None else Path(run_dir)
+        initial = None  # checked before anything is built; used only while the run has no checkpoint
+        if self.run_dir is not None and config.init_from and not checkpointing.latest_checkpoint(self.run_dir):
+            initial = initial_checkpoint(config)
         torch.manual_seed(config.seed)
         torch.set_num_threads(config.torch_threads)
         self.device = resolve_device(config.device)
@@ -99,11 +118,12 @@ class Trainer:
         if self.run_dir is not None:
             self.run_dir.mkdir(parents=True, exist_ok=True)
             (self.run_dir / "config.json").write_text(json.dumps(config_to_dict(config), indent=1))
-            latest = checkpointing.latest_checkpoint(self.run_dir)
+            latest = checkpointing.latest_checkpoint(self.run_dir) or initial
             if latest is not None:
                 checkpointing.load_training_state(latest, self)
                 log.info("resumed from %s (iteration %d, %d env steps)", latest, self.iteration,
                          self.env_steps)
+
 
     # -- counters -------------------------------------------------------------------------------
 
