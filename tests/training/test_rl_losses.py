@@ -57,6 +57,22 @@ def test_clipped_value_loss():
     assert ppo.clipped_value_loss(values, old, returns, clip=0.2).item() == pytest.approx(0.125)
 
 
+def test_approx_kl_is_the_k3_estimator():
+    # ratios 2 and 0.5: (2 - 1 - ln 2 + 0.5 - 1 + ln 2) / 2 = 0.25; equal policies give 0
+    log_prob = torch.log(torch.tensor([2.0, 0.5]))
+    assert ppo.approx_kl(log_prob, torch.zeros(2)).item() == pytest.approx(0.25)
+    assert ppo.approx_kl(torch.zeros(4), torch.zeros(4)).item() == 0.0
+
+
+def test_adapted_learning_rate_follows_the_kl_bands():
+    target = 0.008
+    assert ppo.adapted_learning_rate(3e-4, 0.017, target) == pytest.approx(2e-4)  # > 2 target
+    assert ppo.adapted_learning_rate(2e-4, 0.003, target) == pytest.approx(3e-4)  # < target / 2
+    assert ppo.adapted_learning_rate(2e-4, 0.010, target) == 2e-4                 # inside the band
+    assert ppo.adapted_learning_rate(1.2e-6, 1.0, target) == 1e-6                 # floor
+    assert ppo.adapted_learning_rate(9e-3, 0.0, target) == 1e-2                   # ceiling
+
+
 def test_bounds_loss_penalises_only_beyond_one():
     mu = torch.tensor([[1.5, -2.0, 0.3], [0.9, -0.9, 0.0]])
     assert ppo.bounds_loss(mu).item() == pytest.approx((0.25 + 1.0) / 2)

@@ -145,6 +145,23 @@ def test_init_from_continues_another_run_with_new_learner_options(tmp_path):
         trainer.env.close()
 
 
+def test_adaptive_learning_rate_moves_with_the_kl_and_survives_a_resume(tmp_path):
+    """With ppo.kl_target a far too small rate grows (x1.5 per quiet minibatch) and a resumed run
+    continues from the adapted rate, not from the configured start value."""
+    config = small_config(learning_rate=1e-7, kl_target=0.01)
+    config.env.num_envs, config.ppo.horizon = 8, 8
+    trainer = Trainer(config, tmp_path)
+    stats = trainer.iterate()
+    adapted = trainer.learner.policy_optimizer.param_groups[0]["lr"]
+    assert adapted == pytest.approx(1e-7 * 1.5 ** 4) and stats["ppo/learning_rate"] == adapted
+    assert stats["ppo/approx_kl"] < 0.005
+    checkpointing.save_training_state(tmp_path, trainer)
+    resumed = Trainer(config, tmp_path)
+    assert resumed.learner.policy_optimizer.param_groups[0]["lr"] == pytest.approx(adapted)
+    for t in (trainer, resumed):
+        t.env.close()
+
+
 def test_command_line_train_export_and_eval(tmp_path, capsys):
     run = tmp_path / "run"
     args = ["train", "--run-dir", str(run), "--no-progress", "--task", "reach", "--motions", "",

@@ -40,7 +40,8 @@ def _optimizer_tensors(prefix: str, optimizer: torch.optim.Optimizer) -> tuple[d
     return tensors, {"param_groups": state["param_groups"]}
 
 
-def _load_optimizer(prefix: str, optimizer: torch.optim.Optimizer, tensors: dict, meta: dict) -> None:
+def _load_optimizer(prefix: str, optimizer: torch.optim.Optimizer, tensors: dict, meta: dict,
+                    keep_saved_rate: bool = False) -> None:
     state: dict[int, dict] = {}
     for name, value in tensors.items():
         if name.startswith(prefix + "."):
@@ -48,6 +49,8 @@ def _load_optimizer(prefix: str, optimizer: torch.optim.Optimizer, tensors: dict
             state.setdefault(int(index), {})[key] = value
     learning_rates = [group["lr"] for group in optimizer.param_groups]
     optimizer.load_state_dict({"state": state, "param_groups": meta["param_groups"]})
+    if keep_saved_rate:  # an adapted rate (ppo.kl_target) continues where it was
+        return
     for group, lr in zip(optimizer.param_groups, learning_rates):
         group["lr"] = lr  # the running config's rate: a run started with --init-from may change it
 
@@ -130,7 +133,8 @@ def load_training_state(folder: Path, trainer) -> None:
         return {k[len(prefix):]: v.to(device) for k, v in tensors.items() if k.startswith(prefix)}
 
     trainer.model.load_state_dict(sub("model."))
-    _load_optimizer("policy", trainer.learner.policy_optimizer, sub("opt."), meta["policy_optimizer"])
+    _load_optimizer("policy", trainer.learner.policy_optimizer, sub("opt."), meta["policy_optimizer"],
+                    keep_saved_rate=trainer.config.ppo.kl_target > 0)
     if trainer.disc is not None:
         trainer.disc.load_state_dict(sub("disc."))
         _load_optimizer("disc", trainer.learner.disc_optimizer, sub("opt."), meta["disc_optimizer"])

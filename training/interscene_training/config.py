@@ -182,7 +182,11 @@ class PPOConfig:
     """Proximal policy optimisation (rl_games-style, as in the released sit code)."""
 
     horizon: int = option(32, "control steps per env per iteration")
-    learning_rate: float = option(5e-5, "Adam learning rate of actor and critic (paper: 2e-5)")
+    learning_rate: float = option(5e-5, "Adam learning rate of actor and critic (paper: 2e-5); "
+                                         "the start value when kl_target is set")
+    kl_target: float = option(0.0, "adaptive learning rate (rl_games' schedule): after each "
+                                   "minibatch / 1.5 when the approximate KL to the rollout's policy "
+                                   "exceeds 2 kl_target, x 1.5 below kl_target / 2; 0 = constant")
     gamma: float = option(0.99, "discount")
     gae_lambda: float = option(0.95, "GAE lambda")
     clip: float = option(0.2, "ratio clip of the surrogate and of the value update")

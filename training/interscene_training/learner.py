@@ -89,6 +89,8 @@ class Learner:
                 self._step(self.policy_optimizer, loss, model.parameters())
                 for k, v in parts.items():
                     stats["ppo/" + k].append(v)
+                if cfg.ppo.kl_target > 0:
+                    self._adapt_learning_rate(float(parts["approx_kl"]))
                 if use_amp:
                     for k, v in self._disc_step(agent_amp, idx).items():
                         stats["amp/" + k].append(v)
@@ -98,6 +100,7 @@ class Learner:
             self._after_epochs(agent_amp)
         out = {k: float(torch.stack([torch.as_tensor(x, dtype=torch.float32) for x in v]).mean())
                for k, v in stats.items()}
+        out["ppo/learning_rate"] = self.policy_optimizer.param_groups[0]["lr"]
         out["reward/total"] = float(reward.mean())
         out["value/mean"] = float(values_raw.mean())
         return out
@@ -109,6 +112,10 @@ class Learner:
         if self.disc is not None and self.demos is not None:
             agent = self.disc_inputs(rollout.amp_obs.reshape(-1, rollout.amp_obs.shape[-1]).to(self.device))
             self._after_epochs(agent)
+
+    def _adapt_learning_rate(self, kl: float) -> None:
+        for group in self.policy_optimizer.param_groups:
+            group["lr"] = ppo.adapted_learning_rate(group["lr"], kl, self.config.ppo.kl_target)
 
     def _step(self, optimizer, loss, params) -> None:
         optimizer.zero_grad(set_to_none=True)

@@ -57,6 +57,24 @@ def bounds_loss(action_mean: torch.Tensor, bound: float = 1.0) -> torch.Tensor:
     return (high + low).sum(dim=-1).mean()
 
 
+def approx_kl(log_prob: torch.Tensor, old_log_prob: torch.Tensor) -> torch.Tensor:
+    """KL(old || new) estimated from samples of the old policy: mean((r - 1) - log r), r = p_new /
+    p_old (Schulman's k3: unbiased, never negative)."""
+    log_ratio = log_prob - old_log_prob
+    return (torch.expm1(log_ratio) - log_ratio).mean()
+
+
+def adapted_learning_rate(learning_rate: float, kl: float, kl_target: float,
+                          lowest: float = 1e-6, highest: float = 1e-2) -> float:
+    """rl_games' adaptive schedule: divide by 1.5 when kl > 2 kl_target, multiply by 1.5 when
+    kl < kl_target / 2, otherwise keep; clamped to [lowest, highest]."""
+    if kl > 2.0 * kl_target:
+        return max(learning_rate / 1.5, lowest)
+    if kl < 0.5 * kl_target:
+        return min(learning_rate * 1.5, highest)
+    return learning_rate
+
+
 def normalize_advantages(advantages: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
     return (advantages - advantages.mean()) / (advantages.std() + eps)
 
@@ -77,4 +95,5 @@ def ppo_losses(model, obs: torch.Tensor, actions: torch.Tensor, old_log_prob: to
     ratio = torch.exp(log_prob - old_log_prob).detach()
     clip_fraction = ((ratio - 1.0).abs() > config.clip).float().mean()
     return total, {"actor_loss": actor.detach(), "critic_loss": critic.detach(),
-                   "bounds_loss": bounds.detach(), "clip_fraction": clip_fraction}
+                   "bounds_loss": bounds.detach(), "clip_fraction": clip_fraction,
+                   "approx_kl": approx_kl(log_prob.detach(), old_log_prob)}
