@@ -153,7 +153,8 @@ def test_adaptive_learning_rate_moves_with_the_kl_and_survives_a_resume(tmp_path
     trainer = Trainer(config, tmp_path)
     stats = trainer.iterate()
     adapted = trainer.learner.policy_optimizer.param_groups[0]["lr"]
-    assert adapted == pytest.approx(1e-7 * 1.5 ** 4) and stats["ppo/learning_rate"] == adapted
+    assert adapted == pytest.approx(1e-7 * 1.5 ** 4)
+    assert stats["ppo/learning_rate"] == pytest.approx(1e-7 * (1 + 1.5 + 1.5 ** 2 + 1.5 ** 3) / 4)
     assert stats["ppo/approx_kl"] < 0.005
     checkpointing.save_training_state(tmp_path, trainer)
     resumed = Trainer(config, tmp_path)

@@ -83,6 +83,7 @@ class Learner:
             order = torch.randperm(total, generator=self.generator).to(dev)
             for start in range(0, total, cfg.ppo.minibatch):
                 idx = order[start:start + cfg.ppo.minibatch]
+                stats["ppo/learning_rate"].append(self.policy_optimizer.param_groups[0]["lr"])
                 with self.autocast():
                     loss, parts = ppo.ppo_losses(model, obs[idx], actions[idx], old_log_prob[idx],
                                                  old_values_n[idx], adv[idx], returns_n[idx], cfg.ppo)
@@ -100,7 +101,6 @@ class Learner:
             self._after_epochs(agent_amp)
         out = {k: float(torch.stack([torch.as_tensor(x, dtype=torch.float32) for x in v]).mean())
                for k, v in stats.items()}
-        out["ppo/learning_rate"] = self.policy_optimizer.param_groups[0]["lr"]
         out["reward/total"] = float(reward.mean())
         out["value/mean"] = float(values_raw.mean())
         return out
