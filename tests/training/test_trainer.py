@@ -199,6 +199,12 @@ def test_evaluation_protocol_on_a_trivial_policy():
     assert 0.0 <= result.mean_error_mm < 20.0
     assert result.max_penetration_mm == 0.0  # no furniture
     assert 0.0 <= result.mean_foot_sliding_mm_s < 10.0  # standing still
+    assert result.mean_time_to_fall_s == pytest.approx(1.0)  # never fell: the episode's length
+    assert result.mean_closest_m == pytest.approx(result.mean_error_mm / 1000.0)
+    # the zero action bends the knees to 80 degrees: every trial falls, each at its own time
+    falls = evaluate(lambda obs: np.zeros((len(obs), 28)), config, trials=4, seed=0, episode_seconds=3.0)
+    assert falls.fall_rate == 1.0 and 0.2 < falls.mean_time_to_fall_s < 2.5
+    assert falls.mean_closest_m < 0.2  # it starts on the target
 
 
 def test_evaluation_renders_its_first_trials(tmp_path):

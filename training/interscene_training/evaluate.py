@@ -8,7 +8,9 @@ fallen states generated with the test seed (getup_floor, whose distance is the r
 and which has no fall check). Per trial: success = the root came within the task's success radius (0.2 m for
 sit) of the target at any step; execution time = time of the first such step; error = the
 minimum root-target distance while inside the radius. Reported: success rate, mean execution time
-over successes (s), mean error over successes (mm), the share of trials that fell, and the
+over successes (s), mean error over successes (mm), the share of trials that fell, two graded
+progress figures (the mean over trials of the closest root-target distance reached, and of the
+time to the first fall, the episode length for trials that never fall), and the
 plausibility of the motion (`plausibility.py`: deepest penetration into the furniture, foot
 sliding). ``--furniture`` evaluates on any furniture list (`furniture_sets.py`: library ids, mesh
 files, the library's test split); ``--database`` gives the get-up tasks another start database
@@ -45,6 +47,8 @@ class EvalResult:
     max_penetration_mm: float = float("nan")  # over all trials
     penetration_over_2cm_rate: float = float("nan")  # trials that ever overlapped > 2 cm
     mean_foot_sliding_mm_s: float = float("nan")  # per second of foot-floor contact
+    mean_closest_m: float = float("nan")  # per trial: the smallest root-target distance reached
+    mean_time_to_fall_s: float = float("nan")  # per trial: first fall, or the episode if none
 
 
 def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trials: int, seed: int,
@@ -69,6 +73,8 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
         fell = np.zeros(trials, dtype=bool)
         first_time = np.full(trials, np.nan)
         min_error = np.full(trials, np.inf)
+        closest = np.full(trials, np.inf)
+        fall_time = np.full(trials, episode_seconds)
         for step in range(env.episode_steps):
             result = env.step(act(obs))
             meter.update(env.physics.character_batch().body_pos, active & ~result.done)
@@ -79,6 +85,8 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
             first_time[inside & ~success] = (step + 1) * env.dt
             success |= inside
             min_error[inside] = np.minimum(min_error[inside], result.target_distance[inside])
+            closest[active] = np.minimum(closest[active], result.target_distance[active])
+            fall_time[active & result.fell & ~fell] = (step + 1) * env.dt
             fell |= active & result.fell
             active &= ~result.done
             obs = result.obs
@@ -95,14 +103,17 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
     return EvalResult(trials, float(success.mean()), mean(first_time[success]),
                       mean(min_error[success]) * 1000.0, float(fell.mean()),
                       float(depth.mean() * 1000.0), float(depth.max() * 1000.0),
-                      float((depth > 0.02).mean()), float(meter.foot_sliding().mean() * 1000.0))
+                      float((depth > 0.02).mean()), float(meter.foot_sliding().mean() * 1000.0),
+                      float(closest.mean()), float(fall_time.mean()))
 
 
 METRICS = (("success_rate", "success", "{:.1%}"), ("mean_time_s", "time (s)", "{:.2f}"),
            ("mean_error_mm", "error (mm)", "{:.1f}"), ("fall_rate", "falls", "{:.1%}"),
            ("mean_max_penetration_mm", "max penetration (mm, mean)", "{:.1f}"),
            ("penetration_over_2cm_rate", "penetration > 2 cm", "{:.1%}"),
-           ("mean_foot_sliding_mm_s", "foot sliding (mm/s)", "{:.1f}"))
+           ("mean_foot_sliding_mm_s", "foot sliding (mm/s)", "{:.1f}"),
+           ("mean_closest_m", "closest to target (m, mean)", "{:.2f}"),
+           ("mean_time_to_fall_s", "time to fall (s, mean)", "{:.1f}"))
 
 
 def combine(results: list[dict]) -> dict:
