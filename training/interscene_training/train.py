@@ -26,8 +26,9 @@ from interscene_core.actions import STANDING_POSE_TARGETS, pd_target_to_action
 from interscene_core.humanoid import NUM_DOF
 
 from . import checkpointing, tasks
-from .config import (INIT_FROM_MUST_MATCH, RESUME_OVERRIDABLE, TrainConfig, add_config_arguments, apply_overrides,
-                     config_from_dict, config_to_dict, flatten, hidden_sizes, overrides_from_args)
+from .config import (INIT_FROM_MUST_MATCH, RESUME_OVERRIDABLE, TrainConfig, add_config_arguments,
+                     apply_overrides, config_from_dict, config_to_dict, flatten, hidden_sizes,
+                     overrides_from_args)
 from .demos import load_demos, pose_demos, standing_clip
 from .env import TaskEnv
 from .learner import Learner
@@ -90,9 +91,10 @@ class Trainer:
 
     def __init__(self, config: TrainConfig, run_dir: Path | None = None):
         self.config, self.run_dir = config, None if run_dir is None else Path(run_dir)
-        initial = None  # checked before anything is built; used only while the run has no checkpoint
-        if self.run_dir is not None and config.init_from and not checkpointing.latest_checkpoint(self.run_dir):
-            initial = initial_checkpoint(config)
+        # the run's own checkpoint, else (checked before anything is built) the --init-from source's
+        latest = None if self.run_dir is None else checkpointing.latest_checkpoint(self.run_dir)
+        if self.run_dir is not None and latest is None and config.init_from:
+            latest = initial_checkpoint(config)
         torch.manual_seed(config.seed)
         torch.set_num_threads(config.torch_threads)
         self.device = resolve_device(config.device)
@@ -118,12 +120,10 @@ class Trainer:
         if self.run_dir is not None:
             self.run_dir.mkdir(parents=True, exist_ok=True)
             (self.run_dir / "config.json").write_text(json.dumps(config_to_dict(config), indent=1))
-            latest = checkpointing.latest_checkpoint(self.run_dir) or initial
             if latest is not None:
                 checkpointing.load_training_state(latest, self)
                 log.info("resumed from %s (iteration %d, %d env steps)", latest, self.iteration,
                          self.env_steps)
-
 
     # -- counters -------------------------------------------------------------------------------
 
