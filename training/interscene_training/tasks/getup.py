@@ -107,7 +107,7 @@ class GetupTask(TargetWithIET, Task):
     def sample_starts(self, env_ids, rng) -> EpisodeStarts:
         env_ids = np.asarray(env_ids)
         n = len(env_ids)
-        pick = rng.integers(0, len(self.database), n)
+        pick = self._draw_states(n, rng)
         index = self.database.object_index[pick]
         yaw = rng.uniform(-np.pi, np.pi, n)
         turn = yaw_to_quat(yaw)
@@ -125,6 +125,14 @@ class GetupTask(TargetWithIET, Task):
                                                self._seat_points(index, position, yaw, qpos))
         self.iet_count[env_ids] = 0
         return EpisodeStarts(index, qpos, qvel, position, turn)
+
+    def _draw_states(self, n: int, rng) -> np.ndarray:
+        """(n,) database rows: uniform with replacement in training; in evaluation, consecutive
+        permutations of the whole database, so n trials use min(n, size) distinct states."""
+        size = len(self.database)
+        if not self.eval_mode:
+            return rng.integers(0, size, n)
+        return np.concatenate([rng.permutation(size) for _ in range(-(-n // size))])[:n]
 
     def _seat_points(self, index, position, yaw, qpos) -> np.ndarray:
         """(n, 2+) world points whose sideways offset the standing points keep: the start root."""
