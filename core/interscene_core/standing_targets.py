@@ -3,7 +3,8 @@ get-up training task and the scheduler (world frame, metres, vectorised over n o
 
 The target lies GETUP_STEP_OUT in front of the object's front face (the bounding-box side its
 facing points to), level sideways with the seat point the character sat on (the sofa end it
-used), at STANDING_ROOT_HEIGHT: the root height of the standing pose.
+used), at STANDING_ROOT_HEIGHT: the root height of the standing pose. A get-up (or a recovery)
+counts only when the character is also *upright*: its head at least UPRIGHT_HEAD_HEIGHT high.
 """
 
 from __future__ import annotations
@@ -17,6 +18,11 @@ STANDING_ROOT_HEIGHT = SPAWN_HEIGHT
 
 GETUP_STEP_OUT = 0.25
 """m from the object's front face to the get-up target."""
+
+UPRIGHT_HEAD_HEIGHT = 1.20
+"""m: the lowest head (body origin) height of an upright character, 0.15 m below the standing pose's
+1.35 m. The root can reach the get-up target with the body arched against a backrest (head
+~0.9-1.0 m); that is not standing."""
 
 
 def standing_points(bbox_corners, facing, origin, seat_xy) -> np.ndarray:

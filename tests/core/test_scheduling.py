@@ -21,6 +21,7 @@ from interscene_core.scheduling import (ACTION_RULES, CONTINUE, FELL, REPLAN, SU
                                         start_progress)
 from interscene_core.scheduling.skills import (ALL_SKILLS, SKILL_OF_ACTION, checkpoint_dir,
                                                deployable_skills, has_checkpoint)
+from interscene_core.standing_targets import UPRIGHT_HEAD_HEIGHT
 from interscene_core.state import CharacterState
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
@@ -53,14 +54,15 @@ def state_at(root, t: float = 0.0, head_height: float = 1.34) -> CharacterState:
                           np.zeros(NUM_DOF), np.zeros(NUM_DOF), body_pos, quat, zeros3, zeros3.copy())
 
 
-def run_rules(step, positions, t0=0.0, rules=StepRules()):
+def run_rules(step, positions, t0=0.0, rules=StepRules(), head=lambda t: 1.34):
     """Evaluate ``step`` on one state per control step at ``positions`` (callable t -> root xyz)
-    until a verdict other than CONTINUE or 60 s; returns (decision, sim time)."""
+    with the head at ``head(t)`` m until a verdict other than CONTINUE or 60 s; returns (decision,
+    sim time)."""
     progress = start_progress(step, t0)
     t = t0
     while t < t0 + 60.0:
         t += DT
-        decision = evaluate(step, progress, state_at(positions(t), t), t, rules)
+        decision = evaluate(step, progress, state_at(positions(t), t, head(t)), t, rules)
         progress = decision.progress
         if decision.verdict != CONTINUE:
             return decision, t
@@ -271,6 +273,21 @@ def test_a_fall_is_detected_except_while_recovering(living):
     assert evaluate(recover, start_progress(recover, 0.0), lying, 1.0).verdict == CONTINUE
     decision, t = run_rules(recover, lambda t: [0.3, 0.0, 0.15 if t < 2.0 else 0.85])
     assert decision.verdict == SUCCEEDED and t == pytest.approx(3.0, abs=1.5 * DT)
+
+
+def test_a_getup_counts_only_upright(living):
+    """The root at the get-up target with the head at 0.95 m (arched against the backrest) is not
+    standing: the step times out saying so; the head at 1.25 m from t = 4 s succeeds at 5 s."""
+    getup = expand([Step("getup", "chair_1")], living, Seat("chair_1", "sit"))[0]
+    at_target = lambda t: getup.target + [0.0, 0.05, 0.0]  # noqa: E731
+    decision, t = run_rules(getup, at_target, head=lambda t: 0.95)
+    assert decision.verdict == TIMED_OUT and t == pytest.approx(15.0, abs=1.5 * DT)
+    assert "not upright" in decision.reason and f"{UPRIGHT_HEAD_HEIGHT:.2f} m" in decision.reason
+    decision, t = run_rules(getup, at_target, head=lambda t: 0.95 if t < 4.0 else 1.25)
+    assert decision.verdict == SUCCEEDED and t == pytest.approx(5.0, abs=1.5 * DT)
+    sit = sit_step(living)  # sitting needs no upright head
+    decision, t = run_rules(sit, lambda t: sit.target, head=lambda t: 0.9)
+    assert decision.verdict == SUCCEEDED and t == pytest.approx(1.0, abs=1.5 * DT)
 
 
 def test_a_wait_succeeds_after_its_duration():

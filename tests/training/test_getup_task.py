@@ -8,13 +8,13 @@ import pytest
 from interscene_core.humanoid import SPAWN_HEIGHT
 from interscene_core.scene import load_scene, resolve_scene_file
 from interscene_core.scheduling import standing_point
-from interscene_core.standing_targets import GETUP_STEP_OUT, STANDING_ROOT_HEIGHT, standing_points
+from interscene_core.standing_targets import GETUP_STEP_OUT, STANDING_ROOT_HEIGHT, UPRIGHT_HEAD_HEIGHT, standing_points
 from interscene_training.config import TrainConfig
 from interscene_training.env import TaskEnv
 from interscene_training.object_pool import build_pool, sample_primitive_objects
 from interscene_training.seated_poses import (SeatContactProbe, SeatedPoseDatabase, object_from_record,
                                               object_record, to_object_frame)
-from interscene_training.tasks.getup import GetupTask, getup_task_reward
+from interscene_training.tasks.getup import FEET, HEAD, GetupTask, getup_task_reward, standing_heights
 from interscene_training.vec_env import VecPhysics
 
 
@@ -175,3 +175,31 @@ def test_evaluation_starts_cover_the_database_evenly(tmp_path):
     task.eval_mode = False
     draws = np.concatenate([task._draw_states(6, rng) for _ in range(20)])
     assert any(len(set(draws[k:k + 6])) < 6 for k in range(0, 120, 6))  # with replacement: repeats
+
+
+def test_getup_rewards_and_iet_judge_the_posture(tmp_path):
+    """At the target with the standing head and feet heights, r^G = 1; with the head at 0.95 m
+    (arched against a backrest) 0.5 + 0.3 + 0.2 exp(-10 * 0.4^2) = 0.8404, while the paper's near
+    reward cannot tell the two apart. IET counts only upright steps unless iet_upright is off."""
+    database, _ = small_database()
+    database.save(tmp_path / "db")
+    config = TrainConfig()
+    config.getup.database = str(tmp_path / "db")
+    config.getup.iet_steps = 1
+    config.env.num_envs = 2
+    task = GetupTask(config.getup, 2, "train")
+    env = TaskEnv(task, config.env, seed=0)
+    env.reset()
+    batch = env.batch
+    head, foot = standing_heights()
+    assert head == pytest.approx(1.35, abs=0.01) and UPRIGHT_HEAD_HEIGHT == pytest.approx(head - 0.15, abs=0.01)
+    batch.root_pos[:] = task.target
+    batch.body_pos[:, HEAD, 2] = [head, head - 0.4]
+    batch.body_pos[:, FEET, 2] = foot
+    np.testing.assert_allclose(task.reward(batch, batch.root_pos, 1 / 30), [1.0, 0.8 + 0.2 * np.exp(-1.6)], atol=1e-4)
+    task.config.reward = "near"
+    np.testing.assert_allclose(task.reward(batch, batch.root_pos, 1 / 30), [1.0, 1.0])
+    assert task.finished(batch).tolist() == [True, False]
+    task.config.iet_upright = False
+    assert task.iet_inside(batch).tolist() == [True, True]
+    env.close()

@@ -122,6 +122,12 @@ class GetupTaskConfig:
     iet_steps: int = option(30, "interaction early termination: steps within iet_radius that end the episode "
                                 "as finished (0 = off)")
     iet_radius: float = option(0.2, "distance (m) root-target counted as reached (IET and success)")
+    iet_upright: bool = option(True, "IET counts only steps with the head upright as well (at least "
+                                     "standing_targets.UPRIGHT_HEAD_HEIGHT high)")
+    reward: str = option("stand_up", "near: exp(-10 d^2) of the root only (the paper's seated get-up); "
+                                     "stand_up: r^G, root + feet + head height terms (the paper's get-up "
+                                     "from lying), which scores an arched pose against the backrest lower",
+                         choices=("near", "stand_up"))
     demo_kinds: str = option("getup", "clip kinds used as demonstrations (replaces --amp.demo-kinds)")
 
 

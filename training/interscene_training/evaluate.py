@@ -7,7 +7,9 @@ default starts; no reference-state init), deterministic actions (the policy mean
 fallen states generated with the test seed (getup_floor, whose distance is the root height error
 and which has no fall check). Per trial: success = the root came within the task's success radius (0.2 m for
 sit) of the target at any step; execution time = time of the first such step; error = the
-minimum root-target distance while inside the radius. Reported: success rate, mean execution time
+minimum root-target distance while inside the radius; for the get-ups also *upright success*: a
+step inside the radius with the head at least `standing_targets.UPRIGHT_HEAD_HEIGHT` (1.20 m) high, the
+scheduler's rule too, which an arched pose leaning on the backrest does not reach. Reported: success rate, mean execution time
 over successes (s), mean error over successes (mm), the share of trials that fell, two graded
 progress figures (the mean over trials of the closest root-target distance reached, and of the
 time to the first fall, the episode length for trials that never fall), and the
@@ -34,6 +36,7 @@ from .config import TrainConfig
 from .env import TaskEnv
 from .eval_video import TrialTrack, render_trials
 from .plausibility import PlausibilityMeter
+from .tasks.getup import HEAD
 
 
 @dataclass
@@ -49,6 +52,7 @@ class EvalResult:
     mean_foot_sliding_mm_s: float = float("nan")  # per second of foot-floor contact
     mean_closest_m: float = float("nan")  # per trial: the smallest root-target distance reached
     mean_time_to_fall_s: float = float("nan")  # per trial: first fall, or the episode if none
+    upright_success_rate: float | None = None  # get-ups: a success step with the head upright too
 
 
 def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trials: int, seed: int,
@@ -75,15 +79,20 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
         min_error = np.full(trials, np.inf)
         closest = np.full(trials, np.inf)
         fall_time = np.full(trials, episode_seconds)
+        upright_head = task.upright_head_height
+        upright = np.zeros(trials, dtype=bool)
         for step in range(env.episode_steps):
             result = env.step(act(obs))
-            meter.update(env.physics.character_batch().body_pos, active & ~result.done)
+            body_pos = env.physics.character_batch().body_pos
+            meter.update(body_pos, active & ~result.done)
             for i, track in enumerate(tracks):
                 if active[i] and not result.done[i]:
                     track.qpos.append(env.physics.datas[i].qpos.copy())
             inside = active & (result.target_distance < radius)
             first_time[inside & ~success] = (step + 1) * env.dt
             success |= inside
+            if upright_head is not None:
+                upright |= inside & (body_pos[:, HEAD, 2] >= upright_head)
             min_error[inside] = np.minimum(min_error[inside], result.target_distance[inside])
             closest[active] = np.minimum(closest[active], result.target_distance[active])
             fall_time[active & result.fell & ~fell] = (step + 1) * env.dt
@@ -104,10 +113,12 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
                       mean(min_error[success]) * 1000.0, float(fell.mean()),
                       float(depth.mean() * 1000.0), float(depth.max() * 1000.0),
                       float((depth > 0.02).mean()), float(meter.foot_sliding().mean() * 1000.0),
-                      float(closest.mean()), float(fall_time.mean()))
+                      float(closest.mean()), float(fall_time.mean()),
+                      None if upright_head is None else float(upright.mean()))
 
 
-METRICS = (("success_rate", "success", "{:.1%}"), ("mean_time_s", "time (s)", "{:.2f}"),
+METRICS = (("success_rate", "success", "{:.1%}"), ("upright_success_rate", "upright success", "{:.1%}"),
+           ("mean_time_s", "time (s)", "{:.2f}"),
            ("mean_error_mm", "error (mm)", "{:.1f}"), ("fall_rate", "falls", "{:.1%}"),
            ("mean_max_penetration_mm", "max penetration (mm, mean)", "{:.1f}"),
            ("penetration_over_2cm_rate", "penetration > 2 cm", "{:.1%}"),

@@ -6,7 +6,10 @@ being executed, :func:`evaluate` applies, in this order:
 1. **fall** (every action but ``recover``): the fall rule of episode_checks -> FELL;
 2. **completion**: the root stays within ``success_radius`` (0.2 m, the paper's threshold) of the
    step's target for the action's dwell time (the paper: "an action ends when the overlap time of
-   root and target exceeds a fixed time") -> SUCCEEDED; a wait succeeds after its duration;
+   root and target exceeds a fixed time") -> SUCCEEDED; a wait succeeds after its duration; getup
+   and recover count a step as inside only while the character is upright as well (head at least
+   ``standing_targets.UPRIGHT_HEAD_HEIGHT`` high), so an arched pose with the root at the target
+   is not a get-up;
 3. **time-out**: the action's time limit passed -> TIMED_OUT;
 4. **drift** (follow): the root is more than ``drift_radius`` from where its timed path says it
    should be now -> REPLAN (closed loop: the caller plans again from the current root position).
@@ -25,11 +28,14 @@ from typing import Callable
 import numpy as np
 
 from ..episode_checks import fall_reason
+from ..humanoid import BODY_NAMES
+from ..standing_targets import UPRIGHT_HEAD_HEIGHT
 from ..state import CharacterState
 from . import codes
 from .steps import ExecStep
 
 CONTINUE, SUCCEEDED, TIMED_OUT, REPLAN, FELL = "continue", "succeeded", "timed_out", "replan", "fell"
+_HEAD = BODY_NAMES.index("head")
 
 
 @dataclass(frozen=True)
@@ -56,6 +62,7 @@ class StepProgress:
     inside_since: float | None = None      # when the root last entered the success radius
     best_distance: float = math.inf
     replans: int = 0
+    reached_not_upright: bool = False      # getup / recover: the root was at the target, the head low
 
     def replanned(self, now: float) -> "StepProgress":
         return dataclasses.replace(self, path_start_time=now, replans=self.replans + 1)
@@ -95,6 +102,7 @@ class ActionRule:
     time_limit_s: Callable[[ExecStep, StepRules], float]
     checks_fall: bool = True
     tracks_path: bool = False
+    needs_upright: bool = False
 
 
 def _fixed(seconds: float) -> Callable[[ExecStep, StepRules], float]:
@@ -113,13 +121,19 @@ def _wait_limit(step: ExecStep, rules: StepRules) -> float:
 ACTION_RULES: dict[str, ActionRule] = {
     "sit": ActionRule(_distance_xyz, dwell_s=1.0, time_limit_s=_fixed(20.0)),
     "lie": ActionRule(_distance_xyz, dwell_s=1.0, time_limit_s=_fixed(20.0)),
-    "getup": ActionRule(_distance_xyz, dwell_s=1.0, time_limit_s=_fixed(15.0)),
+    "getup": ActionRule(_distance_xyz, dwell_s=1.0, time_limit_s=_fixed(15.0), needs_upright=True),
     "follow": ActionRule(_distance_xy, dwell_s=0.3, time_limit_s=_follow_limit, tracks_path=True),
     "wait": ActionRule(_distance_none, dwell_s=0.0, time_limit_s=_wait_limit),
-    "recover": ActionRule(_distance_height, dwell_s=1.0, time_limit_s=_fixed(15.0), checks_fall=False),
+    "recover": ActionRule(_distance_height, dwell_s=1.0, time_limit_s=_fixed(15.0), checks_fall=False,
+                          needs_upright=True),
 }
 """Action -> rule. sit / lie / getup: 3D root distance; follow: xy distance to the path end;
-recover: root height vs standing height; wait: no target (done after its duration)."""
+recover: root height vs standing height; wait: no target (done after its duration); getup and
+recover also need the head upright."""
+
+
+def head_height(state: CharacterState) -> float:
+    return float(np.asarray(state.body_pos)[_HEAD, 2])
 
 
 def start_progress(step: ExecStep, now: float) -> StepProgress:
@@ -151,6 +165,9 @@ def evaluate(step: ExecStep, progress: StepProgress, state: CharacterState, now:
     inside_since = progress.inside_since
     if not math.isnan(distance):
         inside = distance <= rules.success_radius
+        if inside and rule.needs_upright and head_height(state) < UPRIGHT_HEAD_HEIGHT:
+            inside = False
+            progress = dataclasses.replace(progress, reached_not_upright=True)
         inside_since = (inside_since if inside_since is not None else now) if inside else None
         progress = dataclasses.replace(progress, inside_since=inside_since,
                                        best_distance=min(progress.best_distance, distance))
@@ -165,6 +182,8 @@ def evaluate(step: ExecStep, progress: StepProgress, state: CharacterState, now:
     limit = rule.time_limit_s(step, rules)
     if elapsed > limit:
         closest = "" if math.isnan(distance) else f" (closest {progress.best_distance:.2f} m, now {distance:.2f} m)"
+        if progress.reached_not_upright:
+            closest += f"; the root reached the target only with the head below {UPRIGHT_HEAD_HEIGHT:.2f} m (not upright)"
         return Decision(TIMED_OUT, progress, distance, codes.STEP_TIMEOUT,
                         f"{step.describe()}: not done after {limit:.1f} s{closest}")
     if rule.tracks_path and step.path is not None:

@@ -104,6 +104,13 @@ class Task(ABC):
         """Root-target distance (m) that counts as success in evaluation."""
         return 0.2
 
+    @property
+    def upright_head_height(self) -> float | None:
+        """Get-up tasks: the lowest head height (m, body origin) at which a success also counts as
+        *upright* in evaluation (the root near the target is not enough: a character can reach it
+        arched against the backrest); None where it does not apply."""
+        return None
+
 
 class TargetWithIET:
     """Mixin for tasks with a per-environment root target ``self.target`` (n, 3) and interaction
@@ -129,8 +136,12 @@ class TargetWithIET:
     def success_radius(self) -> float:
         return self.config.iet_radius
 
+    def iet_inside(self, batch: CharacterBatch) -> np.ndarray:
+        """(n,) steps that count towards IET: the root within ``config.iet_radius`` of the target."""
+        return self.target_distance(batch) < self.config.iet_radius
+
     def finished(self, batch: CharacterBatch) -> np.ndarray:
-        self.iet_count += self.target_distance(batch) < self.config.iet_radius
+        self.iet_count += self.iet_inside(batch)
         if self.eval_mode or self.config.iet_steps <= 0:
             return np.zeros(self.num_envs, dtype=bool)
         return self.iet_count >= self.config.iet_steps

@@ -6,15 +6,21 @@ the test one for evaluation) turned with the object. Target: the standing point 
 `interscene_core.standing_targets` (0.25 m in front of the seat's front face, level sideways with
 where the character sits, at the standing root height 0.89 m), the same point the scheduler checks
 for completion. The policy sees the sit task's goal layout (bounding box corners, facing, target
-minus root) with this target. Reward: the near term only, exp(-10 |target - root|^2), as the paper
-says. Success: the root within `iet_radius` (0.2 m) of the target. IET as in the sit task.
+minus root) with this target. Reward (`config.reward`): "near", the near term only,
+exp(-10 |target - root|^2), as the paper says for this task, or "stand_up" (default), the paper's
+r^G of getting up from lying, whose feet and head height terms score an arched pose with the root
+at the target (head against the backrest, ~0.9-1.0 m) below standing: with "near" and a
+discriminator that tells policy from clips apart (style reward ~0.1), the first get-up run learned
+exactly that pose. Success: the root within `iet_radius` (0.2 m) of the target; IET as in the sit
+task, counting only upright steps (head at least `UPRIGHT_HEAD_HEIGHT`) with `iet_upright`.
 
 The getup_lying task (`GetupLyingTask`, paper Sec. "Learning to Lie Down") is the same from the
 lying states of a database sampled with ``--posture lie`` (sofas and beds). Its target is the
 standing point of the object with the object's *lie target* as the seat point: what the
 scheduler's getup step from lying carries (`scheduling.expansion.standing_point(info,
 info.lie_target)`), so the policy trains on the target it is given. Reward: r^G of the paper
-(`stand_up_reward`): root distance, feet height and head height against the standing pose.
+(`stand_up_reward`, the default `reward`): root distance, feet height and head height against the
+standing pose.
 """
 
 from __future__ import annotations
@@ -27,7 +33,7 @@ import numpy as np
 from interscene_core.features import OBJECT_STATE_LAYOUT, SIT_GOAL_LAYOUT, object_state_features, sit_goal_features
 from interscene_core.humanoid import BODY_NAMES, SPAWN_HEIGHT, build_humanoid_model
 from interscene_core.rotations import quat_mul, quat_rotate
-from interscene_core.standing_targets import standing_points
+from interscene_core.standing_targets import UPRIGHT_HEAD_HEIGHT, standing_points
 
 from ..config import GetupLyingTaskConfig, GetupTaskConfig
 from ..object_pool import ObjectPool, build_pool, object_to_world, yaw_to_quat
@@ -126,6 +132,10 @@ class GetupTask(TargetWithIET, Task):
         self.iet_count[env_ids] = 0
         return EpisodeStarts(index, qpos, qvel, position, turn)
 
+    @property
+    def upright_head_height(self) -> float:
+        return UPRIGHT_HEAD_HEIGHT
+
     def _draw_states(self, n: int, rng) -> np.ndarray:
         """(n,) database rows: uniform with replacement in training; in evaluation, consecutive
         permutations of the whole database, so n trials use min(n, size) distinct states."""
@@ -148,7 +158,17 @@ class GetupTask(TargetWithIET, Task):
                                      self.facing[env_ids])
 
     def reward(self, batch: CharacterBatch, prev_root_pos, dt: float) -> np.ndarray:
-        return getup_task_reward(batch.root_pos, self.target)
+        if self.config.reward == "near":
+            return getup_task_reward(batch.root_pos, self.target)
+        head, foot = standing_heights()
+        return stand_up_reward(batch.root_pos, batch.body_pos[:, HEAD, 2], batch.body_pos[:, FEET, 2],
+                               self.target, head, foot)
+
+    def iet_inside(self, batch: CharacterBatch) -> np.ndarray:
+        inside = super().iet_inside(batch)
+        if self.config.iet_upright:
+            inside &= batch.body_pos[:, HEAD, 2] >= UPRIGHT_HEAD_HEIGHT
+        return inside
 
 
 class GetupLyingTask(GetupTask):
@@ -163,11 +183,6 @@ class GetupLyingTask(GetupTask):
 
     def _seat_points(self, index, position, yaw, qpos) -> np.ndarray:
         return object_to_world(self._pool.lie_target[index], position, yaw)
-
-    def reward(self, batch: CharacterBatch, prev_root_pos, dt: float) -> np.ndarray:
-        head, foot = standing_heights()
-        return stand_up_reward(batch.root_pos, batch.body_pos[:, HEAD, 2], batch.body_pos[:, FEET, 2],
-                               self.target, head, foot)
 
 
 register_task("getup", lambda config, num_envs, split, demos: GetupTask(config.getup, num_envs, split))

@@ -36,7 +36,7 @@ from interscene_core.actions import clamp_to_joint_ranges
 from interscene_core.features import TARGET_GOAL_LAYOUT, target_goal_features
 from interscene_core.humanoid import BODY_NAMES, PhysicsConfig
 from interscene_core.rotations import quat_mul, quat_rotate
-from interscene_core.standing_targets import STANDING_ROOT_HEIGHT
+from interscene_core.standing_targets import STANDING_ROOT_HEIGHT, UPRIGHT_HEAD_HEIGHT
 
 from ..config import GetupFloorTaskConfig
 from ..demos import ClipStates
@@ -192,6 +192,10 @@ class GetupFloorTask(TargetWithIET, Task):
         head, foot = standing_heights()
         return stand_up_reward(batch.root_pos, batch.body_pos[:, HEAD, 2], batch.body_pos[:, FEET, 2],
                                self.target, head, foot, self.config.root_height_only)
+
+    @property
+    def upright_head_height(self) -> float:
+        return UPRIGHT_HEAD_HEIGHT
 
     def target_distance(self, batch: CharacterBatch) -> np.ndarray:
         """Root height error (m) against the standing height: the scheduler's recover rule."""
