@@ -4,6 +4,7 @@ and the `plan` command end to end through the scheduler (bag, video, summary, ex
 from __future__ import annotations
 
 import json
+import pathlib
 import subprocess
 import time
 
@@ -17,9 +18,11 @@ from rclpy.node import Node  # noqa: E402
 
 from interscene_core import graph_names as names  # noqa: E402
 from interscene_core.bagio import read_character_states, topic_message_counts  # noqa: E402
+from interscene_core.scene import load_scene, scene_path  # noqa: E402
 from interscene_sim.ros_common import STATE_QOS  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
+REPO = pathlib.Path(__file__).resolve().parents[2]
 
 
 class RateProbe(Node):
@@ -108,7 +111,36 @@ def test_plan_command_rejects_an_unknown_object_before_starting_anything(child_e
         assert result.returncode == 2
         assert name in result.stderr and "--plan" in result.stderr
         assert "UNKNOWN_OBJECT" in result.stderr
+    for start_on, words in (("coffee_table", "ACTION_NOT_AFFORDED"), ("lamp_9", "UNKNOWN_OBJECT"),
+                            ("chair_1", "cannot get up from 'sofa_1'")):
+        result = subprocess.run(["ros2", "run", "interscene_scheduler", "plan", "--start-on", start_on, "--plan",
+                                 "getup sofa_1", "--out-root", str(tmp_path)], env=child_env, capture_output=True,
+                                text=True, timeout=60)
+        assert result.returncode == 2 and words in result.stderr, result.stderr
     assert not (tmp_path / "latest").exists()
+
+
+def test_plan_command_starts_seated_and_runs_the_getup_policy(child_env, tmp_path):
+    """--start-on: the simulator starts the character seated on chair_1 (the bag's first state sits
+    on its sit target), the scheduler expands "get up" from there and runs the learned getup node.
+    Whether this checkpoint stands up is the evaluation's business: the step must end with a verdict."""
+    policies = tmp_path / "policies"
+    policies.mkdir()
+    (policies / "getup").symlink_to(REPO / "policies" / "getup")
+    result = subprocess.run(
+        ["ros2", "run", "interscene_scheduler", "plan", "--start-on", "chair_1", "--plan", "get up",
+         "--mode", "lockstep", "--no-video", "--policies-dir", str(policies), "--out-root", str(tmp_path)],
+        env=child_env, capture_output=True, text=True, timeout=240)
+    assert result.returncode in (0, 1), result.stdout + result.stderr
+    assert "starting chair_1:sit" in result.stdout
+    summary = json.loads(((tmp_path / "latest").resolve() / "summary.json").read_text())
+    assert summary["start_on"] == "chair_1:sit" and summary["skills"] == ["stand", "getup"]
+    step = summary["steps"][0]
+    assert len(summary["steps"]) == 1 and (step["action"], step["target"], step["not_run"]) == ("getup", "chair_1", False)
+    assert step["success"] or step["error_name"] in ("STEP_TIMEOUT", "FELL"), step
+    track = read_character_states((tmp_path / "latest").resolve() / "bag")
+    sit_target = load_scene(scene_path("living_room")).object_infos["chair_1"].sit_target
+    assert np.linalg.norm(track.root_pos[0] - sit_target) < 0.2
 
 
 def test_plan_command_attaches_to_a_running_graph(spawn, child_env, tmp_path):

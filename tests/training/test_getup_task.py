@@ -203,3 +203,23 @@ def test_getup_rewards_and_iet_judge_the_posture(tmp_path):
     task.config.iet_upright = False
     assert task.iet_inside(batch).tolist() == [True, True]
     env.close()
+
+
+def test_posture_templates_come_from_the_most_centred_states(tmp_path):
+    """export-postures keeps, per object, the state whose root is nearest the sit target in xy,
+    stored with the root relative to the target; the file loads as templates of this humanoid."""
+    from interscene_core.posture_starts import load_templates
+    from interscene_training.posture_export import export_postures
+
+    database, objects = small_database()
+    database.save(tmp_path / "db")
+    document = export_postures([str(tmp_path / "db")], 1, tmp_path / "templates.json")
+    assert document["sources"][0]["states"] == 6 and len(document["templates"]) == 2
+    templates = load_templates(tmp_path / "templates.json")
+    for index, (obj, kept) in enumerate(zip(objects, templates)):
+        target = np.asarray(obj.geometry.sit_target)
+        rows = np.flatnonzero(database.object_index == index)
+        best = rows[np.argmin(np.linalg.norm(database.qpos[rows, :2] - target[:2], axis=1))]
+        np.testing.assert_allclose(kept.qpos[0:3], database.qpos[best, 0:3] - target, atol=1e-6)
+        np.testing.assert_allclose(kept.qpos[7:], database.qpos[best, 7:], atol=1e-6)
+        assert kept.posture == "sit" and kept.category == obj.category

@@ -9,7 +9,8 @@ World frame: origin on the floor at the room centre, +z up, metres. Quaternions 
 * one static body per scene object, named after it, its box geoms named ``<object>/<part>``;
 * the humanoid (humanoid.add_humanoid), the only thing with joints, so qpos[0:7] is the root
   position and quaternion (w, x, y, z) and qpos[7:35] the 28 DoF;
-* keyframe ``start``: the character standing at the scene's start pose, all DoF at 0;
+* keyframe ``start``: the character standing at the scene's start pose, all DoF at 0, or, with
+  ``scene.start_on``, a seated (lying) posture template placed on that object (posture_starts.py);
 * cameras ``overview`` (fixed, above a corner, whole room), ``top`` (straight down, image up =
   +y) and ``follow`` (tracks the character's centre of mass with a fixed world offset).
 """
@@ -232,5 +233,21 @@ def compile_scene(scene: Scene) -> CompiledScene:
     if model.nq != qpos.size or model.jnt_qposadr[model.joint("root").id] != 0:
         raise RuntimeError(f"scene {scene.name!r}: the character must own qpos[0:{qpos.size}], "
                            f"got nq = {model.nq}")
+    if scene.start_on is not None:
+        qpos = _start_on_furniture(model, scene)
     qpos.setflags(write=False)
     return CompiledScene(model=model, scene=scene, objects=scene.object_infos, start_qpos=qpos)
+
+
+def _start_on_furniture(model: mujoco.MjModel, scene: Scene) -> np.ndarray:
+    """Set keyframe ``start`` to a posture template placed on ``scene.start_on``'s object; its qpos."""
+    from ..posture_starts import PostureStartError, choose_start  # it imports the scene package
+
+    start = scene.start_on
+    try:
+        qpos, qvel = choose_start(model, scene.object_infos[start.object_name], start.posture)
+    except PostureStartError as error:
+        raise SceneError(scene.source, "start_on", str(error)) from error
+    key = model.key("start").id
+    model.key_qpos[key], model.key_qvel[key] = qpos, qvel
+    return qpos

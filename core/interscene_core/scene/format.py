@@ -22,6 +22,7 @@ import yaml
 
 from .furniture import (CATEGORIES, ObjectInfo, convex_polygons_overlap, place_furniture,
                         point_polygon_distance, resolve_asset)
+from .start import StartOn, resolve_start_on
 
 CHARACTER_RADIUS = 0.3
 """Clearance radius (m) of a standing character: start poses, approach points and walk_to
@@ -122,6 +123,7 @@ class Scene:
     plans: Mapping[str, tuple[PlanStep, ...]]
     source: str
     object_infos: Mapping[str, ObjectInfo] = field(repr=False)
+    start_on: StartOn | None = None  # None: standing at `character`
 
 
 def parse_plan_step(text: str) -> PlanStep:
@@ -240,6 +242,18 @@ def _read_pose(r: _Reader, value: Any, path: str) -> Pose2D:
                   r.number(value.get("yaw_deg", 0.0), f"{path}.yaw_deg", -360.0, 360.0))
 
 
+def _read_start_on(r: _Reader, value: Any, infos: Mapping[str, ObjectInfo]) -> StartOn | None:
+    if value is None:
+        return None
+    value = r.mapping(value, "start_on", required=("object",), optional=("posture",))
+    name = r.string(value["object"], "start_on.object")
+    posture = r.string(value["posture"], "start_on.posture") if "posture" in value else None
+    try:
+        return resolve_start_on(infos, name, posture)
+    except ValueError as error:
+        r.fail("start_on", str(error))
+
+
 def _read_room(r: _Reader, value: Any) -> Room:
     value = r.mapping(value, "room", required=("size_x", "size_y"), optional=("walls",))
     walls = None
@@ -309,7 +323,7 @@ def parse_scene(data: Any, source: str = "<string>") -> Scene:
         except yaml.YAMLError as error:
             r.fail("(document)", f"invalid YAML: {error}")
     top = r.mapping(data, "", required=("name", "room", "objects", "character"),
-                    optional=("description", "plans"))
+                    optional=("description", "plans", "start_on"))
     name = r.string(top["name"], "name", identifier=True)
     description = r.string(top.get("description", ""), "description")
     room = _read_room(r, top["room"])
@@ -325,6 +339,7 @@ def parse_scene(data: Any, source: str = "<string>") -> Scene:
         infos.append(info)
     character = _read_pose(r, top["character"], "character")
     _check_layout(r, room, infos, character)
+    start_on = _read_start_on(r, top.get("start_on"), {i.name: i for i in infos})
     plans_raw = top.get("plans", {})
     if not isinstance(plans_raw, dict):
         r.fail("plans", f"expected a mapping of plan name to steps, got {type(plans_raw).__name__}")
@@ -344,10 +359,10 @@ def parse_scene(data: Any, source: str = "<string>") -> Scene:
         plans[plan_name] = tuple(parsed)
     scene = Scene(name=name, description=description, room=room,
                   objects=tuple(objects), character=character, plans=MappingProxyType(plans),
-                  source=source, object_infos=MappingProxyType({i.name: i for i in infos}))
+                  source=source, object_infos=MappingProxyType({i.name: i for i in infos}), start_on=start_on)
     for plan_name, steps in plans.items():
         try:
-            check_plan(scene, steps)
+            check_plan(scene, steps, start_on.object_name if start_on else None)
         except PlanError as error:
             r.fail(f"plans.{plan_name}[{error.step_index}]", f"{steps[error.step_index]}: {error.reason}")
     return scene

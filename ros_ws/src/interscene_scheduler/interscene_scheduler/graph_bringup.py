@@ -32,6 +32,7 @@ class GraphSpec:
     policies_dir: str = "policies"
     bag: Path | None = None
     scheduler_args: tuple[str, ...] = ()
+    start_on: str = ""  # OBJECT[:sit|lie]: the simulator (and scheduler) start the character there
 
     @property
     def state_subscribers(self) -> int:
@@ -58,8 +59,11 @@ def start_graph(spec: GraphSpec, logs: Path) -> ProcessGroup:
     for skill in spec.skills:
         checkpoint = () if skill == "stand" else ("--checkpoint", str(checkpoint_dir(skill, spec.policies_dir)))
         start(f"policy_{skill}", "interscene_policies", "policy", "--skill", skill, *checkpoint)
-    start("scheduler", "interscene_scheduler", "scheduler", "--scene", spec.scene_file, *spec.scheduler_args)
-    start("sim", "interscene_sim", "sim", "--scene", spec.scene_file, "--mode", spec.mode, "--start-paused")
+    start_on = ("--start-on", spec.start_on) if spec.start_on else ()
+    start("scheduler", "interscene_scheduler", "scheduler", "--scene", spec.scene_file, *start_on,
+          *spec.scheduler_args)
+    start("sim", "interscene_sim", "sim", "--scene", spec.scene_file, "--mode", spec.mode, "--start-paused",
+          *start_on)
     return group
 
 

@@ -13,6 +13,9 @@ to ``<out-root>/<timestamp>/`` with a ``latest`` link beside it.
 ';'-separated steps ("wait 2; walk_to 1 0"). It is checked against the scene before anything
 starts. ``--attach``: use a running graph (send the goal and wait; start, pause and record
 nothing; summary.json only). ``--seed``: the planner's RNG seed (reproducible paths).
+``--start-on OBJECT[:sit|lie]``: the character starts (and resets) seated or lying on that object,
+placed from a posture template (interscene_core.posture_starts), and the plan is checked and
+expanded from there.
 
 Exit status: 0 when every step succeeded, 1 when a step failed, 2 for a bad plan or option,
 3 when the graph did not come up.
@@ -31,8 +34,8 @@ from pathlib import Path
 import rclpy
 
 from interscene_core.config import option, parse_config
-from interscene_core.scene import Scene, SceneError, load_scene, resolve_scene_file
-from interscene_core.scheduling import (InstructionError, Step, deployable_skills, error_name, expand,
+from interscene_core.scene import Scene, SceneError, StartOnError, load_scene, resolve_scene_file, with_start_on
+from interscene_core.scheduling import (InstructionError, Seat, Step, codes, deployable_skills, error_name, expand,
                                         parse_text_instruction)
 
 from .episode_monitor import EpisodeMonitor
@@ -40,6 +43,10 @@ from .graph_bringup import STARTUP_TIMEOUT_S, GraphSpec, bring_up, start_graph
 from .instruction_messages import instruction_from_steps
 from .processes import ManagedProcess, ProcessGroup, ros2_run
 from .step_runner import InstructionClient, InstructionOutcome, StepResult
+
+
+START_ON_CODES = {"unknown_object": codes.UNKNOWN_OBJECT, "not_afforded": codes.ACTION_NOT_AFFORDED,
+                  "unknown_posture": codes.MALFORMED_INSTRUCTION}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,19 +63,28 @@ class PlanConfig:
     seed: int = option(1, "planner RNG seed (> 0: reproducible paths; 0: unseeded)")
     policies_dir: str = option("policies", "folder of learned policies (<dir>/<skill>/policy.json)")
     timeout: float = option(900.0, "wall s for the whole instruction before it is cancelled")
+    start_on: str = option("", "start seated or lying on an object, OBJECT[:sit|lie] (default: the scene's "
+                               "start_on, or standing); e.g. --start-on chair_1 --plan 'get up'")
 
 
 def resolve_plan(config: PlanConfig) -> tuple[str, Scene, str, list[Step]]:
     """(scene file, scene, plan name, user steps); SceneError naming --plan for a plan that cannot run."""
-    return resolve_scene_plan(config.scene, config.plan)
+    return resolve_scene_plan(config.scene, config.plan, start_on=config.start_on)
 
 
-def resolve_scene_plan(scene_arg: str, plan: str, option_name: str = "--plan") -> tuple[str, Scene, str, list[Step]]:
+def resolve_scene_plan(scene_arg: str, plan: str, option_name: str = "--plan",
+                       start_on: str = "") -> tuple[str, Scene, str, list[Step]]:
     """(scene file, scene, plan name or "inline", user steps) of a bundled scene name or scene
-    file and a plan name of that scene, inline text or ';'-separated steps; SceneError naming
-    ``option_name`` for a plan that cannot run (KeyError / FileNotFoundError for a bad scene)."""
+    file and a plan name of that scene, inline text or ';'-separated steps, for a character that
+    starts where ``start_on`` (OBJECT[:sit|lie]; "" = the scene's start) puts it; SceneError naming
+    ``option_name`` (or --start-on) for a plan that cannot run (KeyError / FileNotFoundError for a
+    bad scene)."""
     scene_file = resolve_scene_file(scene_arg)
-    scene = load_scene(scene_file)
+    try:
+        scene = with_start_on(load_scene(scene_file), start_on)
+    except StartOnError as error:
+        raise SceneError("command line", "--start-on", f"{error} [{error_name(START_ON_CODES[error.kind])}]") from error
+    seat = None if scene.start_on is None else Seat(scene.start_on.object_name, scene.start_on.posture)
     if plan in scene.plans:
         name, steps = plan, [Step.from_plan_step(s) for s in scene.plans[plan]]
     else:
@@ -81,7 +97,7 @@ def resolve_scene_plan(scene_arg: str, plan: str, option_name: str = "--plan") -
                                  f"'{plan}' (plans: {known})") from error
             raise SceneError("command line", option_name, f"{error} [{error_name(error.code)}]") from error
     try:
-        expand(steps, scene.object_infos)
+        expand(steps, scene.object_infos, seat)
     except InstructionError as error:
         raise SceneError("command line", option_name, f"{error} [{error_name(error.code)}]") from error
     return scene_file, scene, name, steps
@@ -104,7 +120,7 @@ def make_episode_dir(out_root: str) -> Path:
 
 def graph_spec(config: PlanConfig, scene_file: str, episode: Path, skills: tuple[str, ...]) -> GraphSpec:
     return GraphSpec(scene_file, tuple(skills), mode=config.mode, seed=config.seed,
-                     policies_dir=config.policies_dir, bag=episode / "bag")
+                     policies_dir=config.policies_dir, bag=episode / "bag", start_on=config.start_on)
 
 
 def render(episode: Path, scene_file: str, size: str) -> list[Path]:
@@ -167,7 +183,8 @@ def run(config: PlanConfig) -> int:
     episode = make_episode_dir(config.out_root)
     where = ("attached to the running graph" if config.attach
              else f"mode {config.mode}, policies: {', '.join(skills)}")
-    print(f"scene '{scene.name}', plan '{plan_name}' ({len(steps)} steps), {where} → {episode}")
+    start = f", starting {scene.start_on}" if scene.start_on else ""
+    print(f"scene '{scene.name}', plan '{plan_name}' ({len(steps)} steps){start}, {where} → {episode}")
     instruction = instruction_from_steps(steps, f"{plan_name}_{datetime.now():%H%M%S}",
                                          config.plan if plan_name == "inline" else "")
     outcome, exit_codes, problem = execute(config, instruction, skills, scene_file, episode)
@@ -179,6 +196,7 @@ def run(config: PlanConfig) -> int:
         print(f"failed [{error_name(outcome.error_code)}]: {outcome.error_msg}")
     outputs = render(episode, scene_file, config.video_size) if config.video and not config.attach else []
     summary = {"scene": scene.name, "scene_file": scene_file, "plan": plan_name, "mode": config.mode,
+               "start_on": None if scene.start_on is None else str(scene.start_on),
                "attach": config.attach, "seed": config.seed, "skills": list(skills),
                "succeeded": outcome.success, "error_code": outcome.error_code,
                "error_name": error_name(outcome.error_code), "error_msg": outcome.error_msg,

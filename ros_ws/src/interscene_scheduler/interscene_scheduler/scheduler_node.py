@@ -14,8 +14,10 @@ follow steps planned through PlanPath (async client), policies switched through 
 services, goals on POLICY_GOAL, the rules of scheduling.machine on every CharacterState. Status
 on SCHEDULER_STATUS on every change and at ``status_rate`` Hz; every failure carries a code and a
 reason. After an instruction the skill of its last step stays active (the character keeps sitting
-or standing). The character is assumed to stand when the scheduler starts and after a simulator
-reset while no instruction runs.
+or standing). When the scheduler starts, and after a simulator reset while no instruction runs, the
+character is where the simulated scene starts it: standing, or seated / lying on the object the
+simulator's SceneDescription names (start_on_object; the scheduler's own scene file until that
+message arrives).
 
 Single-threaded: callbacks and the instruction coroutine interleave on one executor; a 20 Hz timer
 keeps it waking so that time-outs fire without traffic. The action server has its own reentrant
@@ -41,7 +43,7 @@ from rclpy.node import Node
 from interscene_core import graph_names as names
 from interscene_policies.policy_node import POLICY_GOAL_QOS
 from interscene_core.config import option
-from interscene_core.scene import Scene, SceneError, load_scene, resolve_scene_file
+from interscene_core.scene import Scene, SceneError, StartOnError, load_scene, resolve_scene_file, with_start_on
 from interscene_core.scheduling import Seat, StepRules, codes
 from interscene_core.state import CharacterState
 from interscene_sim.conversions import msg_to_state, sim_time_msg, time_msg_seconds
@@ -62,6 +64,8 @@ class SchedulerConfig:
     """Rule-based action scheduler of InterScene: instructions in, policies switched."""
 
     scene: str = option("", "scene (bundled name or YAML); empty: the one the simulator publishes")
+    start_on: str = option("", "with --scene: the character starts on OBJECT[:sit|lie] (as the simulator's "
+                               "--start-on); the simulator's scene message overrides it")
     planner: str = option("", "planner id of PlanPath requests (empty: the planner's default)")
     walk_speed: float = option(0.0, "m/s of planned paths (0: the planner's default)")
     success_radius: float = option(0.2, "m: root-target distance that counts as reached")
@@ -88,7 +92,11 @@ class SchedulerNode(Node):
         self.scene: Scene | None = None
         self.scene_problem = ""
         if self.config.scene:
-            self.scene = load_scene(resolve_scene_file(self.config.scene))
+            scene_file = resolve_scene_file(self.config.scene)
+            try:
+                self.scene = with_start_on(load_scene(scene_file), self.config.start_on)
+            except StartOnError as error:
+                raise SceneError(scene_file, "--start-on", str(error)) from error
         self._state: CharacterState | None = None
         self._state_count = 0
         self._sim_status: SimStatus | None = None
@@ -97,7 +105,8 @@ class SchedulerNode(Node):
         self.current: InstructionRun | None = None
         self.last_run: InstructionRun | None = None
         self.queue: collections.deque[Instruction] = collections.deque()
-        self.seat: Seat | None = None
+        self.start_seat: Seat | None = _start_seat(self.scene)
+        self.seat: Seat | None = self.start_seat
         self._instruction_count = 0
         self._last_status_wall = 0.0
 
@@ -131,10 +140,10 @@ class SchedulerNode(Node):
         on its feet as far as the scheduler knows (as at start-up): the next instruction is expanded
         for a standing character."""
         self._target_times.clear()
-        if self.current is None and self.seat is not None:
-            self.get_logger().info(f"simulation reset while idle: the character is taken to stand "
-                                   f"(it was {self.seat.posture} on {self.seat.object_name})")
-            self.seat = None
+        if self.current is None and self.seat != self.start_seat:
+            self.get_logger().info(f"simulation reset while idle: the character is back at the scene start "
+                                   f"({_seat_text(self.start_seat)}; it was {_seat_text(self.seat)})")
+            self.seat = self.start_seat
 
     def _on_targets(self, msg: PDTargets) -> None:
         positions = np.asarray(msg.positions, dtype=float)
@@ -145,6 +154,12 @@ class SchedulerNode(Node):
         self._sim_status, self._sim_status_wall = msg, time.monotonic()
 
     def _on_scene(self, msg: SceneDescription) -> None:
+        announced = Seat(msg.start_on_object, msg.start_on_posture or "sit") if msg.start_on_object else None
+        if announced != self.start_seat:
+            if self.current is None and self.last_run is None and self.seat == self.start_seat:
+                self.seat = announced  # nothing has moved the character yet
+            self.start_seat = announced
+            self.get_logger().info(f"the simulator starts the character {_seat_text(announced)}")
         if self.config.scene or (self.scene is not None and self.scene.source == msg.source_file):
             return
         try:
@@ -325,3 +340,12 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+def _start_seat(scene: Scene | None) -> Seat | None:
+    start = None if scene is None else scene.start_on
+    return None if start is None else Seat(start.object_name, start.posture)
+
+
+def _seat_text(seat: Seat | None) -> str:
+    return "standing" if seat is None else f"{'seated' if seat.posture == 'sit' else 'lying'} on {seat.object_name}"

@@ -36,6 +36,8 @@ def scene_description_msg(compiled: CompiledScene) -> SceneDescription:
     msg.room_size_y = float(scene.room.size_y)
     msg.character_start = Pose2D(x=float(scene.character.x), y=float(scene.character.y),
                                  theta=float(scene.character.yaw_rad))
+    if scene.start_on is not None:
+        msg.start_on_object, msg.start_on_posture = scene.start_on.object_name, scene.start_on.posture
     msg.plan_names = list(scene.plans)
     msg.objects = [scene_object_msg(info) for info in compiled.objects.values()]
     return msg

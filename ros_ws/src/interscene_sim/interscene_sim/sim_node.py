@@ -32,7 +32,8 @@ from visualization_msgs.msg import MarkerArray
 from interscene_core import graph_names as names
 from interscene_core.config import option
 from interscene_core.humanoid import BODY_NAMES, humanoid_fingerprint
-from interscene_core.scene import compile_scene, load_scene, resolve_scene_file
+from interscene_core.scene import (SceneError, StartOnError, compile_scene, load_scene, resolve_scene_file,
+                                   with_start_on)
 from interscene_core.simulator import Simulator
 
 from .conversions import body_tf_msg, joint_state_msg, sim_time_msg, state_to_msg
@@ -47,6 +48,8 @@ class SimConfig:
     """MuJoCo simulator node of InterScene."""
 
     scene: str = option("living_room", "bundled scene name or path to a scene YAML file")
+    start_on: str = option("", "start (and reset) seated or lying on an object, OBJECT[:sit|lie], instead of "
+                               "the scene's own start (its start_on, or standing)")
     mode: str = option("realtime", "realtime: 30 Hz wall clock; lockstep: one step per PD target",
                        choices=("realtime", "lockstep"))
     target_timeout: float = option(0.05, "simulation s without a valid PD target before the sim reports holding "
@@ -61,7 +64,11 @@ class SimNode(Node):
         super().__init__("interscene_sim", context=context)
         self.config = apply_ros_parameters(self, config, explicit)
         scene_file = resolve_scene_file(self.config.scene)
-        self.compiled = compile_scene(load_scene(scene_file))
+        try:
+            scene = with_start_on(load_scene(scene_file), self.config.start_on)
+        except StartOnError as error:
+            raise SceneError(scene_file, "--start-on", str(error)) from error
+        self.compiled = compile_scene(scene)
         self.sim = Simulator(self.compiled.model)
         self.fingerprint = humanoid_fingerprint()
         self.parent_index = _body_parent_index(self.compiled.model)
@@ -102,6 +109,7 @@ class SimNode(Node):
         self.publish_state()
         self.get_logger().info(
             f"scene '{self.compiled.scene.name}' ({scene_file}), mode {self.config.mode}, "
+            f"{'starting ' + str(scene.start_on) + ', ' if scene.start_on else ''}"
             f"{'paused' if self.paused else 'running'}")
 
     # --- stepping -------------------------------------------------------------------------------
