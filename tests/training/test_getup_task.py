@@ -223,3 +223,11 @@ def test_posture_templates_come_from_the_most_centred_states(tmp_path):
         np.testing.assert_allclose(kept.qpos[0:3], database.qpos[best, 0:3] - target, atol=1e-6)
         np.testing.assert_allclose(kept.qpos[7:], database.qpos[best, 7:], atol=1e-6)
         assert kept.posture == "sit" and kept.category == obj.category
+
+
+def test_upright_gate_by_hand():
+    """exp(-40 max(0, 1.20 - head)^2): 1 at or above 1.20 m; a 0.25 m deficit keeps exp(-2.5)."""
+    from interscene_training.tasks.getup import upright_gate
+
+    np.testing.assert_allclose(upright_gate([1.35, UPRIGHT_HEAD_HEIGHT, UPRIGHT_HEAD_HEIGHT - 0.25]),
+                               [1.0, 1.0, np.exp(-2.5)])

@@ -126,8 +126,9 @@ class GetupTaskConfig:
                                      "standing_targets.UPRIGHT_HEAD_HEIGHT high)")
     reward: str = option("stand_up", "near: exp(-10 d^2) of the root only (the paper's seated get-up); "
                                      "stand_up: r^G, root + feet + head height terms (the paper's get-up "
-                                     "from lying), which scores an arched pose against the backrest lower",
-                         choices=("near", "stand_up"))
+                                     "from lying), which scores an arched pose against the backrest lower; "
+                                     "upright: r^G with the root term gated by the head height",
+                         choices=("near", "stand_up", "upright"))
     demo_kinds: str = option("getup", "clip kinds used as demonstrations (replaces --amp.demo-kinds)")
 
 

@@ -7,9 +7,11 @@ the test one for evaluation) turned with the object. Target: the standing point 
 where the character sits, at the standing root height 0.89 m), the same point the scheduler checks
 for completion. The policy sees the sit task's goal layout (bounding box corners, facing, target
 minus root) with this target. Reward (`config.reward`): "near", the near term only,
-exp(-10 |target - root|^2), as the paper says for this task, or "stand_up" (default), the paper's
+exp(-10 |target - root|^2), as the paper says for this task, "stand_up" (default), the paper's
 r^G of getting up from lying, whose feet and head height terms score an arched pose with the root
-at the target (head against the backrest, ~0.9-1.0 m) below standing: with "near" and a
+at the target (head against the backrest, ~0.9-1.0 m) below standing (0.84 against 1), or
+"upright", r^G with its root term gated by the head height (`upright_gate`: the arch keeps ~8 % of
+it, so it scores below sitting still): with "near" and a
 discriminator that tells policy from clips apart (style reward ~0.1), the first get-up run learned
 exactly that pose. Success: the root within `iet_radius` (0.2 m) of the target; IET as in the sit
 task, counting only upright steps (head at least `UPRIGHT_HEAD_HEIGHT`) with `iet_upright`.
@@ -64,8 +66,19 @@ def getup_task_reward(root_pos: np.ndarray, target: np.ndarray) -> np.ndarray:
     return np.exp(-10.0 * np.sum((np.asarray(target) - np.asarray(root_pos)) ** 2, axis=-1))
 
 
+UPRIGHT_GATE_SCALE = 40.0
+"""1/m^2 of `upright_gate`: a head 0.25 m below UPRIGHT_HEAD_HEIGHT keeps exp(-2.5) = 8 % of the root term."""
+
+
+def upright_gate(head_height) -> np.ndarray:
+    """(n,) exp(-40 max(0, UPRIGHT_HEAD_HEIGHT - head)^2): 1 for an upright head, small for an
+    arched pose's (~0.95 m); multiplies the root term of the "upright" get-up reward."""
+    deficit = np.maximum(0.0, UPRIGHT_HEAD_HEIGHT - np.asarray(head_height, dtype=np.float64))
+    return np.exp(-UPRIGHT_GATE_SCALE * deficit ** 2)
+
+
 def stand_up_reward(root_pos, head_height, foot_height, target, head_target: float, foot_target: float,
-                    root_height_only: bool = False) -> np.ndarray:
+                    root_height_only: bool = False, root_gate=1.0) -> np.ndarray:
     """The paper's get-up reward r^G per env ("Learning to Lie Down"):
 
     0.5 exp(-10 |target - root|^2) + 0.3 mean_feet exp(-10 (foot_target - foot_h)^2)
@@ -74,7 +87,8 @@ def stand_up_reward(root_pos, head_height, foot_height, target, head_target: flo
     root_pos, target (n, 3); head_height (n,), foot_height (n, 2) body-origin heights (m); the
     targets are the standing pose's (`standing_heights`). Each foot is rewarded on its own and the
     two terms averaged, so a foot held up costs half the feet term. With `root_height_only` the
-    root term measures only the height error (the scheduler's recover rule)."""
+    root term measures only the height error (the scheduler's recover rule); `root_gate` (scalar
+    or (n,)) multiplies the root term."""
     root_pos, target = np.asarray(root_pos, dtype=np.float64), np.asarray(target, dtype=np.float64)
     if root_height_only:
         root_error = (target[:, 2] - root_pos[:, 2]) ** 2
@@ -82,7 +96,7 @@ def stand_up_reward(root_pos, head_height, foot_height, target, head_target: flo
         root_error = np.sum((target - root_pos) ** 2, axis=-1)
     feet = np.exp(-10.0 * (foot_target - np.asarray(foot_height)) ** 2).mean(axis=-1)
     head = np.exp(-10.0 * (head_target - np.asarray(head_height)) ** 2)
-    return 0.5 * np.exp(-10.0 * root_error) + 0.3 * feet + 0.2 * head
+    return 0.5 * root_gate * np.exp(-10.0 * root_error) + 0.3 * feet + 0.2 * head
 
 
 class GetupTask(TargetWithIET, Task):
@@ -161,8 +175,10 @@ class GetupTask(TargetWithIET, Task):
         if self.config.reward == "near":
             return getup_task_reward(batch.root_pos, self.target)
         head, foot = standing_heights()
-        return stand_up_reward(batch.root_pos, batch.body_pos[:, HEAD, 2], batch.body_pos[:, FEET, 2],
-                               self.target, head, foot)
+        head_height = batch.body_pos[:, HEAD, 2]
+        gate = upright_gate(head_height) if self.config.reward == "upright" else 1.0
+        return stand_up_reward(batch.root_pos, head_height, batch.body_pos[:, FEET, 2],
+                               self.target, head, foot, root_gate=gate)
 
     def iet_inside(self, batch: CharacterBatch) -> np.ndarray:
         inside = super().iet_inside(batch)
