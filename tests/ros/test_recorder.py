@@ -214,7 +214,7 @@ def scene_cdr(typestore, name: str, source_file: str) -> bytes:
     msg = typestore.types[SCENE_TYPE](
         header=header(typestore, 0.0), name=name, source_file=source_file, room_size_x=1.0, room_size_y=1.0,
         objects=[], character_start=typestore.types["geometry_msgs/msg/Pose2D"](x=0.0, y=0.0, theta=0.0),
-        plan_names=[])
+        start_on_object="", start_on_posture="", plan_names=[])
     return typestore.serialize_cdr(msg, SCENE_TYPE)
 
 
