@@ -231,3 +231,19 @@ def test_upright_gate_by_hand():
 
     np.testing.assert_allclose(upright_gate([1.35, UPRIGHT_HEAD_HEIGHT, UPRIGHT_HEAD_HEIGHT - 0.25]),
                                [1.0, 1.0, np.exp(-2.5)])
+
+
+def test_saved_get_up_configs_from_before_the_reward_option_keep_their_reward():
+    """A run saved without getup.reward trained on r_near with IET on every step in the radius (a
+    lying run on r^G): resuming it must not switch to the new defaults."""
+    from interscene_training.config import config_from_dict, config_to_dict, upgrade_saved_config
+
+    saved = config_to_dict(TrainConfig())
+    for section in ("getup", "getup_lying"):
+        del saved[section]["reward"], saved[section]["iet_upright"]
+    config = config_from_dict(TrainConfig, upgrade_saved_config(saved))
+    assert (config.getup.reward, config.getup.iet_upright) == ("near", False)
+    assert (config.getup_lying.reward, config.getup_lying.iet_upright) == ("stand_up", False)
+    assert "reward" not in saved["getup"]  # the input is left alone
+    current = config_from_dict(TrainConfig, upgrade_saved_config(config_to_dict(TrainConfig())))
+    assert (current.getup.reward, current.getup.iet_upright) == ("stand_up", True)

@@ -9,6 +9,7 @@ Units: seconds, metres, radians unless a help text says otherwise.
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
@@ -323,6 +324,18 @@ def apply_overrides(config: Any, overrides: dict[str, Any]) -> Any:
 
 def config_to_dict(config: Any) -> dict:
     return dataclasses.asdict(config)
+
+
+def upgrade_saved_config(data: dict) -> dict:
+    """A run's saved config (`config_to_dict` output) written before a default changed, completed
+    with the values that run was trained with: get-up runs without ``reward`` trained on r_near
+    ("near", seated) or r^G ("stand_up", lying), with IET counting every step in the radius."""
+    data = copy.deepcopy(data)
+    for section, reward in (("getup", "near"), ("getup_lying", "stand_up")):
+        values = data.get(section)
+        if isinstance(values, dict) and "reward" not in values:
+            values.update(reward=reward, iet_upright=False)
+    return data
 
 
 def config_from_dict(cls: type, data: dict) -> Any:

@@ -28,7 +28,7 @@ from interscene_core.humanoid import NUM_DOF
 from . import checkpointing, tasks
 from .config import (INIT_FROM_MUST_MATCH, RESUME_OVERRIDABLE, TrainConfig, add_config_arguments,
                      apply_overrides, config_from_dict, config_to_dict, flatten, hidden_sizes,
-                     overrides_from_args)
+                     overrides_from_args, upgrade_saved_config)
 from .demos import load_demos, pose_demos, standing_clip
 from .env import TaskEnv
 from .learner import Learner
@@ -76,7 +76,8 @@ def initial_checkpoint(config: TrainConfig) -> Path:
     latest = checkpointing.latest_checkpoint(source_run)
     if latest is None:
         raise SystemExit(f"--init-from {source_run}: no checkpoint there")
-    source = flatten(config_from_dict(TrainConfig, json.loads((source_run / "config.json").read_text())))
+    source = flatten(config_from_dict(TrainConfig, upgrade_saved_config(
+        json.loads((source_run / "config.json").read_text()))))
     current = flatten(config)
     shaping = [k for k in current if k in INIT_FROM_MUST_MATCH or k.startswith("net.")]
     differ = sorted(k for k in shaping if source.get(k) != current[k])
@@ -230,7 +231,7 @@ def load_run_config(run_dir: Path, overrides: dict) -> TrainConfig:
     saved = run_dir / "config.json"
     if not saved.exists():
         return apply_overrides(TrainConfig(), overrides)
-    config = config_from_dict(TrainConfig, json.loads(saved.read_text()))
+    config = config_from_dict(TrainConfig, upgrade_saved_config(json.loads(saved.read_text())))
     current = flatten(config)
     refused = sorted(k for k, v in overrides.items() if k not in RESUME_OVERRIDABLE and current.get(k) != v)
     if refused:
