@@ -204,8 +204,8 @@ class Trainer:
                 stats = self.iterate()
                 bar.update(self.env_steps - before)
                 summary = {k.split("/")[-1]: f"{stats[k]:.3g}" for k in (
-                    "episode/success", "episode/task_return", "episode/length", "reward/style",
-                    "perf/env_steps_per_s") if k in stats}
+                    "episode/success", "episode/finished", "episode/task_return", "episode/length",
+                    "reward/style", "perf/env_steps_per_s") if k in stats}
                 bar.set_postfix(summary)
                 if not progress and self.iteration % (10 * cfg.log_every) == 0:
                     log.info("iteration %d, %d env steps: %s", self.iteration, self.env_steps,
