@@ -25,7 +25,8 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
-from .humanoid import BODY_NAMES, humanoid_fingerprint
+from .furniture_contact import SUPPORT_OF_POSTURE, FurnitureContact
+from .humanoid import humanoid_fingerprint
 from .rotations import quat_mul
 
 if TYPE_CHECKING:  # the scene compiler imports this module
@@ -34,11 +35,8 @@ if TYPE_CHECKING:  # the scene compiler imports this module
 TEMPLATE_FILE = Path(__file__).parent / "postures" / "templates.json"
 FORMAT = "interscene-posture-templates"
 POSTURES = ("sit", "lie")
-SUPPORT_BODIES = {"sit": ("pelvis", "right_thigh", "left_thigh"), "lie": ("pelvis", "torso")}
 MAX_PENETRATION = 0.01
 """m: the deepest character-furniture overlap a placed template may have (the databases' limit)."""
-CONTACT_MARGIN = 0.005
-"""m: a support body within this distance of the furniture counts as touching it."""
 
 
 class PostureStartError(ValueError):
@@ -109,22 +107,6 @@ def ranked_templates(templates, info: ObjectInfo, posture: str) -> list[PostureT
     return sorted(own, key=lambda t: (t.category != info.category, abs(t.seat_height - height)))
 
 
-def furniture_contact(model: mujoco.MjModel, data: mujoco.MjData, object_name: str,
-                      support: tuple[str, ...]) -> tuple[float, bool]:
-    """(deepest overlap m >= 0 between the character and body `object_name`, whether a geom of a
-    `support` body is within CONTACT_MARGIN of it) for the contacts of `data` (after mj_forward)."""
-    body = np.asarray(model.geom_bodyid)
-    character = np.isin(body, [model.body(n).id for n in BODY_NAMES])
-    supporting = np.isin(body, [model.body(n).id for n in support])
-    furniture = body == model.body(object_name).id
-    n = data.ncon
-    g1, g2, dist = data.contact.geom1[:n], data.contact.geom2[:n], data.contact.dist[:n]
-    pair = (character[g1] & furniture[g2]) | (furniture[g1] & character[g2])
-    depth = float(max(0.0, -dist[pair].min())) if pair.any() else 0.0
-    touching = bool((pair & (supporting[g1] | supporting[g2]) & (dist < CONTACT_MARGIN)).any())
-    return depth, touching
-
-
 def choose_start(model: mujoco.MjModel, info: ObjectInfo, posture: str, templates=None,
                  max_penetration: float = MAX_PENETRATION) -> tuple[np.ndarray, np.ndarray]:
     """(qpos (35,), qvel (34,)) of the best-fitting template placed on `info` in `model` (a compiled
@@ -138,12 +120,13 @@ def choose_start(model: mujoco.MjModel, info: ObjectInfo, posture: str, template
     if not candidates:
         raise PostureStartError(f"no {posture} posture template to start on {info.name!r}")
     data = mujoco.MjData(model)
+    contact = FurnitureContact(model, info.name, SUPPORT_OF_POSTURE[posture])
     best = math.inf
     for template in candidates:
         qpos, qvel = place_template(template, target, info.yaw_rad)
         data.qpos[:35], data.qvel[:34] = qpos, qvel
         mujoco.mj_forward(model, data)
-        depth, touching = furniture_contact(model, data, info.name, SUPPORT_BODIES[posture])
+        depth, touching = contact.read(data)
         if touching and depth <= max_penetration:
             return qpos, qvel
         best = min(best, depth) if touching else best

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from interscene_core.humanoid import BODY_NAMES
-from interscene_core.posture_starts import (PostureStartError, PostureTemplate, furniture_contact, load_templates,
-                                            place_template, ranked_templates)
+from interscene_core.furniture_contact import SUPPORT_OF_POSTURE, FurnitureContact
+from interscene_core.posture_starts import (PostureStartError, PostureTemplate, load_templates, place_template,
+                                            ranked_templates)
 from interscene_core.scene import (SceneError, StartOn, StartOnError, compile_scene, load_scene, parse_scene,
                                    scene_path, with_start_on)
 from interscene_core.simulator import Simulator
@@ -51,9 +52,8 @@ def test_the_bundled_templates_seat_the_character_and_it_stays(living, start):
     compiled = compile_scene(scene)
     info = compiled.objects[scene.start_on.object_name]
     target = info.sit_target if scene.start_on.posture == "sit" else info.lie_target
-    support = ("pelvis", "right_thigh", "left_thigh") if scene.start_on.posture == "sit" else ("pelvis", "torso")
     data = compiled.make_data()
-    depth, touching = furniture_contact(compiled.model, data, info.name, support)
+    depth, touching = FurnitureContact(compiled.model, info.name, SUPPORT_OF_POSTURE[scene.start_on.posture]).read(data)
     assert touching and depth <= 0.01
     assert np.linalg.norm(data.qpos[0:3] - target) < 0.2
     np.testing.assert_allclose(compiled.start_qpos, data.qpos[:35])

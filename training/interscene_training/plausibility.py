@@ -16,45 +16,32 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from interscene_core.furniture_contact import CONTACT_MARGIN, FurnitureContact
 from interscene_core.humanoid import BODY_NAMES
 
 from .object_pool import OBJECT_BODY
 from .vec_env import VecPhysics
 
-CONTACT_MARGIN = 0.005
-"""m: a foot closer than this to the floor counts as touching it."""
 FOOT_BODIES = ("right_foot", "left_foot")
 
 
-class ContactProbe:
+class ContactProbe(FurnitureContact):
     """Reads the contacts of one MuJoCo data of a pool model (all pool models share geom ids):
     the deepest character-furniture overlap (m, >= 0), whether a geom of `support_bodies` touches
-    the furniture, and which feet (FOOT_BODIES order) touch the floor."""
+    the furniture (`interscene_core.furniture_contact`), and which feet (FOOT_BODIES order) touch
+    the floor."""
 
     def __init__(self, model: mujoco.MjModel, support_bodies: tuple[str, ...] = ()):
-        body_of_geom = np.asarray(model.geom_bodyid)
-
-        def geoms_of(names) -> np.ndarray:
-            return np.isin(body_of_geom, [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in names])
-
-        self._character = geoms_of(BODY_NAMES)
-        self._object = geoms_of((OBJECT_BODY,))
-        self._support = geoms_of(support_bodies)
+        super().__init__(model, OBJECT_BODY, support_bodies)
         self._floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
         self._foot_of_geom = np.full(model.ngeom, -1)
         for k, name in enumerate(FOOT_BODIES):
-            self._foot_of_geom[geoms_of((name,))] = k
+            self._foot_of_geom[self.geoms_of((name,))] = k
 
     def read(self, data: mujoco.MjData) -> tuple[float, bool, np.ndarray]:
+        depth, supported = super().read(data)
         feet = np.zeros(len(FOOT_BODIES), dtype=bool)
-        count = data.ncon
-        if count == 0:
-            return 0.0, False, feet
-        contact = data.contact
-        g1, g2, dist = contact.geom1[:count], contact.geom2[:count], contact.dist[:count]
-        with_object = (self._character[g1] & self._object[g2]) | (self._object[g1] & self._character[g2])
-        depth = float(max(0.0, -dist[with_object].min())) if with_object.any() else 0.0
-        supported = bool((with_object & (self._support[g1] | self._support[g2]) & (dist < CONTACT_MARGIN)).any())
+        g1, g2, dist = self.contacts(data)
         on_floor = ((g1 == self._floor) | (g2 == self._floor)) & (dist < CONTACT_MARGIN)
         for foot in np.concatenate((self._foot_of_geom[g1[on_floor]], self._foot_of_geom[g2[on_floor]])):
             if foot >= 0:

@@ -41,6 +41,7 @@ import numpy as np
 
 from interscene_core.humanoid import BODY_NAMES, humanoid_fingerprint
 from interscene_core.rotations import quat_mul, quat_rotate
+from interscene_core.furniture_contact import LYING_SUPPORT, SEAT_SUPPORT
 from interscene_core.scene.furniture import BoxPart, FurnitureGeometry
 
 from .object_pool import PoolObject, yaw_to_quat
@@ -52,10 +53,7 @@ VERSION = 1
 
 POSTURES = ("sit", "lie")
 
-SEAT_BODIES = ("pelvis", "right_thigh", "left_thigh")
-"""The bodies whose contact with the furniture counts as sitting on it."""
-LYING_BODIES = ("pelvis", "torso")
-"""The bodies whose contact with the furniture counts as lying on it."""
+SEAT_BODIES, LYING_BODIES = SEAT_SUPPORT, LYING_SUPPORT  # interscene_core.furniture_contact
 
 
 @dataclass(frozen=True)

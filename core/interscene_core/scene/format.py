@@ -22,7 +22,8 @@ import yaml
 
 from .furniture import (CATEGORIES, ObjectInfo, convex_polygons_overlap, place_furniture,
                         point_polygon_distance, resolve_asset)
-from .start import StartOn, resolve_start_on
+from .errors import SceneError
+from .start import StartOn, StartOnError, resolve_start_on
 
 CHARACTER_RADIUS = 0.3
 """Clearance radius (m) of a standing character: start poses, approach points and walk_to
@@ -30,14 +31,6 @@ points must keep this distance from every footprint and from the room boundary."
 
 ACTIONS = ("sit", "lie", "getup", "walk_to", "wait")
 _OBJECT_ACTIONS = ("sit", "lie", "getup")
-
-
-class SceneError(ValueError):
-    """A scene file problem; ``str()`` is ``<file>: <field path>: <reason>``."""
-
-    def __init__(self, source: str, field_path: str, reason: str):
-        super().__init__(f"{source}: {field_path}: {reason}")
-        self.source, self.field_path, self.reason = source, field_path, reason
 
 
 class PlanError(ValueError):
@@ -250,8 +243,8 @@ def _read_start_on(r: _Reader, value: Any, infos: Mapping[str, ObjectInfo]) -> S
     posture = r.string(value["posture"], "start_on.posture") if "posture" in value else None
     try:
         return resolve_start_on(infos, name, posture)
-    except ValueError as error:
-        r.fail("start_on", str(error))
+    except StartOnError as error:
+        r.fail("start_on", error.reason)
 
 
 def _read_room(r: _Reader, value: Any) -> Room:

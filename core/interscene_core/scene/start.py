@@ -13,6 +13,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Mapping
 
+from .errors import SceneError
 from .furniture import ObjectInfo
 
 if TYPE_CHECKING:
@@ -21,11 +22,12 @@ if TYPE_CHECKING:
 STARTING_POSTURES = ("sit", "lie")
 
 
-class StartOnError(ValueError):
-    """A start_on that cannot be: ``kind`` is "unknown_object", "not_afforded" or "unknown_posture"."""
+class StartOnError(SceneError):
+    """A start_on that cannot be: ``kind`` is "unknown_object", "not_afforded" or "unknown_posture";
+    ``str()`` names ``source`` (the scene file, or "command line") and the ``--start-on`` option."""
 
-    def __init__(self, kind: str, reason: str):
-        super().__init__(reason)
+    def __init__(self, kind: str, reason: str, source: str = "command line"):
+        super().__init__(source, "--start-on", reason)
         self.kind = kind
 
 
@@ -67,6 +69,10 @@ def parse_start_on(text: str, infos: Mapping[str, ObjectInfo]) -> StartOn | None
 
 
 def with_start_on(scene: Scene, text: str) -> Scene:
-    """`scene` with its start replaced by ``OBJECT[:POSTURE]`` (``""``: keep the scene's own)."""
-    start_on = parse_start_on(text, scene.object_infos)
+    """`scene` with its start replaced by ``OBJECT[:POSTURE]`` (``""``: keep the scene's own);
+    StartOnError naming the scene file if it cannot be."""
+    try:
+        start_on = parse_start_on(text, scene.object_infos)
+    except StartOnError as error:
+        raise StartOnError(error.kind, error.reason, scene.source) from None
     return scene if start_on is None else dataclasses.replace(scene, start_on=start_on)

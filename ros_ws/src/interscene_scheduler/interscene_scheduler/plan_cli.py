@@ -83,7 +83,8 @@ def resolve_scene_plan(scene_arg: str, plan: str, option_name: str = "--plan",
     try:
         scene = with_start_on(load_scene(scene_file), start_on)
     except StartOnError as error:
-        raise SceneError("command line", "--start-on", f"{error} [{error_name(START_ON_CODES[error.kind])}]") from error
+        raise SceneError("command line", "--start-on",
+                         f"{error.reason} [{error_name(START_ON_CODES[error.kind])}]") from error
     seat = None if scene.start_on is None else Seat(scene.start_on.object_name, scene.start_on.posture)
     if plan in scene.plans:
         name, steps = plan, [Step.from_plan_step(s) for s in scene.plans[plan]]

@@ -43,7 +43,7 @@ from rclpy.node import Node
 from interscene_core import graph_names as names
 from interscene_policies.policy_node import POLICY_GOAL_QOS
 from interscene_core.config import option
-from interscene_core.scene import Scene, SceneError, StartOnError, load_scene, resolve_scene_file, with_start_on
+from interscene_core.scene import Scene, SceneError, load_scene, resolve_scene_file, with_start_on
 from interscene_core.scheduling import Seat, StepRules, codes
 from interscene_core.state import CharacterState
 from interscene_sim.conversions import msg_to_state, sim_time_msg, time_msg_seconds
@@ -92,11 +92,7 @@ class SchedulerNode(Node):
         self.scene: Scene | None = None
         self.scene_problem = ""
         if self.config.scene:
-            scene_file = resolve_scene_file(self.config.scene)
-            try:
-                self.scene = with_start_on(load_scene(scene_file), self.config.start_on)
-            except StartOnError as error:
-                raise SceneError(scene_file, "--start-on", str(error)) from error
+            self.scene = with_start_on(load_scene(resolve_scene_file(self.config.scene)), self.config.start_on)
         self._state: CharacterState | None = None
         self._state_count = 0
         self._sim_status: SimStatus | None = None

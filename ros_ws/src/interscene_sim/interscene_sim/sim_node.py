@@ -32,8 +32,7 @@ from visualization_msgs.msg import MarkerArray
 from interscene_core import graph_names as names
 from interscene_core.config import option
 from interscene_core.humanoid import BODY_NAMES, humanoid_fingerprint
-from interscene_core.scene import (SceneError, StartOnError, compile_scene, load_scene, resolve_scene_file,
-                                   with_start_on)
+from interscene_core.scene import compile_scene, load_scene, resolve_scene_file, with_start_on
 from interscene_core.simulator import Simulator
 
 from .conversions import body_tf_msg, joint_state_msg, sim_time_msg, state_to_msg
@@ -64,10 +63,7 @@ class SimNode(Node):
         super().__init__("interscene_sim", context=context)
         self.config = apply_ros_parameters(self, config, explicit)
         scene_file = resolve_scene_file(self.config.scene)
-        try:
-            scene = with_start_on(load_scene(scene_file), self.config.start_on)
-        except StartOnError as error:
-            raise SceneError(scene_file, "--start-on", str(error)) from error
+        scene = with_start_on(load_scene(scene_file), self.config.start_on)
         self.compiled = compile_scene(scene)
         self.sim = Simulator(self.compiled.model)
         self.fingerprint = humanoid_fingerprint()
