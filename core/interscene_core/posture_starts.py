@@ -11,6 +11,8 @@ R(yaw) offset, orientation turned by the object's yaw, velocities zero. :func:`c
 the templates of the posture in order of fit (same category first, then the nearest seat height)
 on a compiled model and keeps the first whose deepest overlap with the furniture is within
 ``max_penetration`` while a seat body (pelvis or thighs; pelvis or torso lying) touches it.
+:func:`varied_start` draws starts around it for repeated trials (another fitting template, the
+target moved by a few cm, the template turned by a few degrees), each checked the same way.
 """
 
 from __future__ import annotations
@@ -107,29 +109,94 @@ def ranked_templates(templates, info: ObjectInfo, posture: str) -> list[PostureT
     return sorted(own, key=lambda t: (t.category != info.category, abs(t.seat_height - height)))
 
 
-def choose_start(model: mujoco.MjModel, info: ObjectInfo, posture: str, templates=None,
-                 max_penetration: float = MAX_PENETRATION) -> tuple[np.ndarray, np.ndarray]:
-    """(qpos (35,), qvel (34,)) of the best-fitting template placed on `info` in `model` (a compiled
-    scene holding body `info.name`); PostureStartError naming the object when none fits."""
+def _check_posture(info: ObjectInfo, posture: str) -> np.ndarray:
     if posture not in POSTURES:
         raise PostureStartError(f"unknown posture {posture!r} (expected one of {', '.join(POSTURES)})")
     target = posture_target(info, posture)
     if target is None or posture not in info.affordances:
         raise PostureStartError(f"{info.name!r} ({info.category}) does not afford {posture!r}")
+    return target
+
+
+class _FitCheck:
+    """Deepest overlap with the object and whether a support body touches it, for a placed qpos."""
+
+    def __init__(self, model: mujoco.MjModel, info: ObjectInfo, posture: str, max_penetration: float):
+        self.model, self.data = model, mujoco.MjData(model)
+        self.contact = FurnitureContact(model, info.name, SUPPORT_OF_POSTURE[posture])
+        self.max_penetration = max_penetration
+
+    def read(self, qpos: np.ndarray) -> tuple[float, bool]:
+        self.data.qpos[:35], self.data.qvel[:34] = qpos, 0.0
+        mujoco.mj_forward(self.model, self.data)
+        return self.contact.read(self.data)
+
+    def fits(self, qpos: np.ndarray) -> bool:
+        depth, touching = self.read(qpos)
+        return touching and depth <= self.max_penetration
+
+
+def choose_start(model: mujoco.MjModel, info: ObjectInfo, posture: str, templates=None,
+                 max_penetration: float = MAX_PENETRATION) -> tuple[np.ndarray, np.ndarray]:
+    """(qpos (35,), qvel (34,)) of the best-fitting template placed on `info` in `model` (a compiled
+    scene holding body `info.name`); PostureStartError naming the object when none fits."""
+    target = _check_posture(info, posture)
     candidates = ranked_templates(load_templates() if templates is None else templates, info, posture)
     if not candidates:
         raise PostureStartError(f"no {posture} posture template to start on {info.name!r}")
-    data = mujoco.MjData(model)
-    contact = FurnitureContact(model, info.name, SUPPORT_OF_POSTURE[posture])
+    check = _FitCheck(model, info, posture, max_penetration)
     best = math.inf
     for template in candidates:
         qpos, qvel = place_template(template, target, info.yaw_rad)
-        data.qpos[:35], data.qvel[:34] = qpos, qvel
-        mujoco.mj_forward(model, data)
-        depth, touching = contact.read(data)
+        depth, touching = check.read(qpos)
         if touching and depth <= max_penetration:
             return qpos, qvel
         best = min(best, depth) if touching else best
     detail = f"the closest overlaps it by {1000 * best:.0f} mm" if math.isfinite(best) else "none touches it"
     raise PostureStartError(f"no {posture} template fits {info.name!r} ({len(candidates)} tried: {detail}; "
                             f"limit {1000 * max_penetration:.0f} mm)")
+
+
+@dataclass(frozen=True)
+class StartVariation:
+    """How a varied start differs from the best-fitting one: ``template`` is the rank of the
+    template used among the fitting ones (0 = the one :func:`choose_start` picks); ``dx``, ``dy``
+    (m) move the posture target in the object's frame (+x = the object's facing) and ``dyaw_deg``
+    turns the placed template about it; all zero when no varied placement fitted."""
+
+    template: int
+    dx: float
+    dy: float
+    dyaw_deg: float
+
+    def to_json(self) -> dict:
+        return {"template": self.template, "dx_m": round(self.dx, 4), "dy_m": round(self.dy, 4),
+                "dyaw_deg": round(self.dyaw_deg, 3)}
+
+
+def varied_start(model: mujoco.MjModel, info: ObjectInfo, posture: str, rng: np.random.Generator,
+                 xy_range: float = 0.03, yaw_range_deg: float = 10.0, choices: int = 4, tries: int = 16,
+                 templates=None, max_penetration: float = MAX_PENETRATION
+                 ) -> tuple[np.ndarray, np.ndarray, StartVariation]:
+    """A start on `info` varied by `rng` (for repeated trials from different states): one of the
+    `choices` best-ranked templates that fit, its target moved by up to ±`xy_range` m along the
+    object's axes and turned by up to ±`yaw_range_deg`; the first of `tries` draws that still fits
+    (overlap ≤ `max_penetration`, a support body touching), else the unvaried best start.
+    (qpos (35,), qvel (34,), the variation); PostureStartError as :func:`choose_start`."""
+    target = _check_posture(info, posture)
+    check = _FitCheck(model, info, posture, max_penetration)
+    ranked = ranked_templates(load_templates() if templates is None else templates, info, posture)
+    fitting = [t for t in ranked if check.fits(place_template(t, target, info.yaw_rad)[0])][:max(1, choices)]
+    if not fitting:
+        choose_start(model, info, posture, ranked, max_penetration)  # raises with the closest overlap
+    c, s = math.cos(info.yaw_rad), math.sin(info.yaw_rad)
+    for _ in range(tries):
+        rank = int(rng.integers(len(fitting)))
+        dx, dy = rng.uniform(-xy_range, xy_range, 2)
+        dyaw = float(rng.uniform(-yaw_range_deg, yaw_range_deg))
+        moved = target + np.array([c * dx - s * dy, s * dx + c * dy, 0.0])
+        qpos, qvel = place_template(fitting[rank], moved, info.yaw_rad + math.radians(dyaw))
+        if check.fits(qpos):
+            return qpos, qvel, StartVariation(rank, float(dx), float(dy), dyaw)
+    qpos, qvel = place_template(fitting[0], target, info.yaw_rad)
+    return qpos, qvel, StartVariation(0, 0.0, 0.0, 0.0)

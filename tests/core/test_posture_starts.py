@@ -3,6 +3,7 @@
 import json
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -114,3 +115,49 @@ def test_a_start_that_no_template_fits_is_a_scene_error(living, monkeypatch):
     monkeypatch.setattr(posture_starts, "load_templates", lambda path=None: floating)
     with pytest.raises(SceneError, match=r"start_on: no sit template fits 'chair_1' \(1 tried: none touches it"):
         compile_scene(with_start_on(living, "chair_1"))
+
+
+def test_varied_starts_move_within_the_ranges_and_still_fit(living):
+    """Varied starts (for repeated evaluation trials): seeded, spread over templates and offsets
+    within ±3 cm / ±10°, each one touching the chair without overlap over 1 cm; the offsets are in
+    the object's frame (the chair faces -y: yaw -90°)."""
+    from interscene_core.posture_starts import choose_start, varied_start
+
+    compiled = compile_scene(with_start_on(living, "chair_1"))
+    info = compiled.objects["chair_1"]
+    contact = FurnitureContact(compiled.model, "chair_1", SUPPORT_OF_POSTURE["sit"])
+    data = compiled.make_data()
+    best, _ = choose_start(compiled.model, info, "sit")
+    starts = [varied_start(compiled.model, info, "sit", np.random.default_rng(seed)) for seed in range(12)]
+    again = varied_start(compiled.model, info, "sit", np.random.default_rng(3))
+    np.testing.assert_array_equal(again[0], starts[3][0])
+    variations = [v for _, _, v in starts]
+    assert len({v.template for v in variations}) >= 2 and all(0 <= v.template < 4 for v in variations)
+    assert all(abs(v.dx) <= 0.03 and abs(v.dy) <= 0.03 and abs(v.dyaw_deg) <= 10.0 for v in variations)
+    assert max(abs(v.dyaw_deg) for v in variations) > 3.0
+    for qpos, qvel, variation in starts:
+        data.qpos[:35], data.qvel[:] = qpos, 0.0
+        mujoco.mj_forward(compiled.model, data)
+        depth, touching = contact.read(data)
+        assert touching and depth <= 0.01 and not qvel.any()
+        if variation.template == 0:  # the best template, moved: the root moved by R(yaw)(dx, dy)
+            c, s = math.cos(info.yaw_rad), math.sin(info.yaw_rad)
+            turn = math.radians(variation.dyaw_deg)
+            offset = best[0:3] - np.asarray(info.sit_target)
+            turned = np.array([math.cos(turn) * offset[0] - math.sin(turn) * offset[1],
+                               math.sin(turn) * offset[0] + math.cos(turn) * offset[1], offset[2]])
+            shift = np.array([c * variation.dx - s * variation.dy, s * variation.dx + c * variation.dy, 0.0])
+            np.testing.assert_allclose(qpos[0:3], np.asarray(info.sit_target) + turned + shift, atol=1e-9)
+
+
+def test_varied_start_falls_back_to_the_best_start_when_no_variation_fits(living):
+    from interscene_core.posture_starts import choose_start, varied_start
+
+    compiled = compile_scene(with_start_on(living, "chair_1"))
+    info = compiled.objects["chair_1"]
+    best, _ = choose_start(compiled.model, info, "sit")
+    qpos, _, variation = varied_start(compiled.model, info, "sit", np.random.default_rng(0), xy_range=2.0,
+                                      yaw_range_deg=0.0, tries=3, choices=1)
+    # 2 m shifts leave the chair: every draw fails, so the unvaried best template comes back
+    assert variation.to_json() == {"template": 0, "dx_m": 0.0, "dy_m": 0.0, "dyaw_deg": 0.0}
+    np.testing.assert_array_equal(qpos, best)

@@ -17,7 +17,7 @@ eval_trials = pytest.importorskip("interscene_scheduler.eval_trials", reason="ne
 eval_report = pytest.importorskip("interscene_scheduler.eval_report", reason="needs the built ROS 2 workspace")
 
 from interscene_core.rotations import heading_angle  # noqa: E402
-from interscene_core.scene import Pose2D  # noqa: E402
+from interscene_core.scene import Pose2D, SceneError  # noqa: E402
 
 Perturbation, TrialSpec, next_trial, trial_seed = (eval_trials.Perturbation, eval_trials.TrialSpec,
                                                    eval_trials.next_trial, eval_trials.trial_seed)
@@ -43,6 +43,33 @@ def test_perturbation_is_seeded_bounded_and_applied_to_the_start_pose():
     assert qpos.shape == (35,) and np.allclose(qpos[:2], (1.1, -1.05)) and np.allclose(qpos[7:], 0.0)
     assert math.isclose(float(heading_angle(qpos[3:7])), math.radians(80.0), abs_tol=1e-9)
     assert p.to_json() == {"dx_m": 0.1, "dy_m": -0.05, "dyaw_deg": -10.0}
+
+
+def test_trials_on_furniture_start_varied_on_the_object_from_the_scene_or_the_option():
+    from interscene_core.scene import compile_scene, load_scene, scene_path, with_start_on
+
+    scene_eval = pytest.importorskip("interscene_scheduler.scene_eval")
+    config = scene_eval.EvalConfig(scenes="living_room,office", plan="get up", trials=2, start_on="chair_1")
+    trials, scenes = scene_eval.build_trials(config)
+    assert {t.start_on for t in trials} == {"chair_1:sit"} and scenes["office"]["start_on"] == "chair_1:sit"
+    assert trials[0].to_command(60.0)["start_on"] == "chair_1:sit"
+    assert scenes["living_room"]["plans"]["inline"]["steps"] == ["getup"]  # user steps; the scheduler expands
+    standing, _ = scene_eval.build_trials(scene_eval.EvalConfig(scenes="office", plans="plan_0", trials=1))
+    assert standing[0].start_on == ""
+    text = scene_eval.start_text({"a": {"start_on": ""}, "b": {"start_on": "sofa_1:lie"}})
+    assert "standing at the scene's start pose moved by up to ±0.15 m" in text and "(a)" in text
+    assert "on furniture (b on sofa_1:lie): one of the 4 best-fitting posture templates" in text
+    with pytest.raises(SceneError, match=r"--start-on: 'coffee_table' \(table\) affords neither.*NOT_AFFORDED"):
+        scene_eval.build_trials(scene_eval.EvalConfig(scenes="living_room", plan="wait 1", start_on="coffee_table"))
+
+    compiled = compile_scene(with_start_on(load_scene(scene_path("living_room")), "sofa_1:lie"))
+    qpos, variation = eval_trials.furniture_start(compiled, trial_seed(1, "living_room", 0))
+    again, _ = eval_trials.furniture_start(compiled, trial_seed(1, "living_room", 0))
+    other, _ = eval_trials.furniture_start(compiled, trial_seed(1, "living_room", 1))
+    np.testing.assert_array_equal(qpos, again)
+    assert not np.array_equal(qpos, other) and variation["start_on"] == "sofa_1:lie"
+    assert abs(variation["dx_m"]) <= 0.03 and abs(variation["dyaw_deg"]) <= 10.0
+    assert np.linalg.norm(qpos[0:3] - compiled.objects["sofa_1"].lie_target) < 0.3
 
 
 def test_next_trial_keeps_a_worker_on_its_scene_then_balances():
@@ -186,10 +213,40 @@ def test_evaluate_runs_trials_in_two_workers_and_writes_results_and_table(child_
 
 
 @pytest.mark.ros
+@pytest.mark.slow
+def test_evaluate_starts_seated_trials_on_the_chair(child_env, tmp_path):
+    """--start-on: the graph starts the character on chair_1 and every trial resets it there, in
+    its own varied posture. The scheduler knows it is seated: waiting there is the sit policy's
+    job, and with no checkpoints that step reports the missing sit policy."""
+    from interscene_core.scene import load_scene, scene_path
+
+    out = tmp_path / "eval"
+    result = evaluate(["--scenes", "living_room", "--plan", "wait 1", "--start-on", "chair_1", "--trials", "2",
+                       "--workers", "1", "--out", str(out), "--policies-dir", str(tmp_path / "no_policies")],
+                      child_env)
+    assert result.returncode == 0, result.stdout + result.stderr
+    results = json.loads((out / "results.json").read_text())
+    target = np.asarray(load_scene(scene_path("living_room")).object_infos["chair_1"].sit_target)
+    trials = results["trials"]
+    assert len(trials) == 2 and not any(t["success"] for t in trials)
+    for t in trials:
+        assert [(s["action"], s["error_name"]) for s in t["steps"]] == [("wait", "POLICY_UNAVAILABLE")]
+        assert "wait 1 s (sit): no policy node for skill 'sit'" in t["steps"][0]["reason"]
+    assert [t["perturbation"]["start_on"] for t in trials] == ["chair_1:sit"] * 2
+    assert trials[0]["perturbation"] != trials[1]["perturbation"]
+    for t in trials:
+        assert np.linalg.norm(np.array([t["start_pose"]["x"], t["start_pose"]["y"]]) - target[:2]) < 0.25
+        assert np.linalg.norm(np.asarray(t["end_root"]) - target) < 0.2, "the character should be on the chair"
+    assert results["scenes"]["living_room"]["start_on"] == "chair_1:sit"
+    assert "on furniture (living_room on chair_1:sit)" in (out / "table.md").read_text()
+
+
+@pytest.mark.ros
 def test_evaluate_rejects_unknown_scenes_and_plans(child_env, tmp_path):
     for args, text in ((["--scenes", "living_room,no_such_room"], "no bundled scene 'no_such_room'"),
                        (["--scenes", "office", "--plans", "stand_still"], "scene 'office' has no plan 'stand_still'"),
-                       (["--plan", "sit on the lamp"], "UNKNOWN_OBJECT")):
+                       (["--plan", "sit on the lamp"], "UNKNOWN_OBJECT"),
+                       (["--scenes", "office", "--plan", "wait 1", "--start-on", "lamp"], "unknown object 'lamp'")):
         result = evaluate([*args, "--out", str(tmp_path / "eval")], child_env, timeout=60)
         assert result.returncode == 2 and text in result.stderr, result.stdout + result.stderr
     assert not (tmp_path / "eval").exists()

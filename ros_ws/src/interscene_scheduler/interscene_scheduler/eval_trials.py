@@ -3,6 +3,12 @@
 A trial is (scene, plan, trial index); with the evaluation seed it fixes everything the
 evaluation chooses: the trial seed and from it the start-pose perturbation. The trial seed does
 not depend on the plan, so every plan of a scene is tried from the same N start poses.
+
+A character standing at the scene's start pose is moved by up to ±0.15 m and turned by up to
+±15° (:class:`Perturbation`). One that starts seated or lying on furniture (the scene's
+``start_on`` or ``evaluate --start-on``) gets one of the four best-fitting posture templates, its
+target moved by up to ±3 cm along the object's axes and turned by up to ±10°, kept only where it
+still fits the object (:func:`furniture_start`, `interscene_core.posture_starts.varied_start`).
 """
 
 from __future__ import annotations
@@ -13,10 +19,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from interscene_core.scene import Pose2D, start_qpos_for
+from interscene_core.posture_starts import varied_start
+from interscene_core.scene import CompiledScene, Pose2D, start_qpos_for
 
 XY_RANGE_M = 0.15
 YAW_RANGE_DEG = 15.0
+FURNITURE_XY_RANGE_M = 0.03
+FURNITURE_YAW_RANGE_DEG = 10.0
+FURNITURE_TEMPLATE_CHOICES = 4
 
 
 def trial_seed(seed: int, scene_name: str, trial_index: int) -> int:
@@ -51,9 +61,21 @@ class Perturbation:
         return {"dx_m": round(self.dx, 4), "dy_m": round(self.dy, 4), "dyaw_deg": round(self.dyaw_deg, 3)}
 
 
+def furniture_start(compiled: CompiledScene, seed: int) -> tuple[np.ndarray, dict]:
+    """The qpos (35,) of a trial that starts on ``compiled.scene.start_on``'s object, varied by the
+    trial seed, and the variation as JSON (template rank, dx / dy in the object frame, dyaw).
+    PostureStartError when no template fits the object."""
+    start = compiled.scene.start_on
+    qpos, _, variation = varied_start(compiled.model, compiled.objects[start.object_name], start.posture,
+                                      np.random.default_rng(seed), FURNITURE_XY_RANGE_M, FURNITURE_YAW_RANGE_DEG,
+                                      FURNITURE_TEMPLATE_CHOICES)
+    return qpos, {"start_on": str(start), **variation.to_json()}
+
+
 @dataclass(frozen=True)
 class TrialSpec:
-    """One trial to run: ``scene`` is the key the evaluation knows the scene by (its name)."""
+    """One trial to run: ``scene`` is the key the evaluation knows the scene by (its name);
+    ``start_on`` is OBJECT:POSTURE when the character starts on furniture, else ""."""
 
     scene: str
     scene_file: str
@@ -61,11 +83,12 @@ class TrialSpec:
     plan_text: str
     trial_index: int
     seed: int
+    start_on: str = ""
 
     def to_command(self, timeout_s: float) -> dict:
         return {"cmd": "trial", "scene": self.scene, "scene_file": self.scene_file, "plan": self.plan,
                 "plan_text": self.plan_text, "trial_index": self.trial_index, "trial_seed": self.seed,
-                "timeout_s": timeout_s}
+                "start_on": self.start_on, "timeout_s": timeout_s}
 
 
 def next_trial(pending: list[TrialSpec], current_scene: str | None, busy_scenes: list[str]) -> TrialSpec | None:

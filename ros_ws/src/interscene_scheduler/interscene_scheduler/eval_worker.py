@@ -10,7 +10,8 @@ up, ``{"event": "bringup_failed", "reason", "log_tail"}`` (then the worker exits
 Everything else (the scheduler's feedback, rclpy) goes to stderr, which the parent logs.
 
 A trial: pause the simulator, reset it to the scene's start pose moved by the trial's
-perturbation, send the plan as an ExecuteInstruction goal, wait until the scheduler executes the
+perturbation (or, for a graph that starts the character on furniture, to the trial's varied
+seated or lying posture there: eval_trials.furniture_start), send the plan as an ExecuteInstruction goal, wait until the scheduler executes the
 first step (its policy is switched on while the simulator is paused), resume the simulator and
 reset it again to the same pose (the first state the active policy answers is the start state),
 wait for the result (cancelled after the trial's wall time-out), pause. A graph that failed a
@@ -21,24 +22,29 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import rclpy
 from interscene_msgs.msg import SchedulerStatus
 from interscene_msgs.srv import ResetSim
 
 from interscene_core import graph_names as names
+from interscene_core.posture_starts import PostureStartError
+from interscene_core.rotations import heading_angle
+from interscene_core.scene import compile_scene
 from interscene_core.scheduling import codes, error_name
 
 from .episode_monitor import EpisodeMonitor
-from .eval_trials import Perturbation
+from .eval_trials import Perturbation, furniture_start
 from .graph_bringup import GraphSpec, start_graph, wait_graph
 from .instruction_messages import instruction_from_steps
-from .plan_cli import resolve_scene_plan
+from .plan_cli import load_scene_starting, resolve_scene_plan
 from .processes import ProcessGroup
 from .step_runner import FeedbackPrinter, InstructionClient
 
@@ -55,10 +61,11 @@ class Worker:
         self.reset_client = self.monitor.create_client(ResetSim, names.SIM_RESET)
         self.group: ProcessGroup | None = None
         self.spec: GraphSpec | None = None
-        self.graph_scene = None  # scene file of the running graph
+        self.graph_scene = None  # (scene file, start_on) of the running graph
         self.broken = False
         self.active_skills: set[str] = set()
-        self.plans: dict[tuple[str, str], tuple] = {}
+        self.plans: dict[tuple[str, str, str], tuple] = {}
+        self.compiled: dict[tuple[str, str], object] = {}  # (scene file, start_on) -> CompiledScene
         self.graphs = 0
         self.failed_bring_up = False
 
@@ -68,7 +75,7 @@ class Worker:
             self.group.stop_all()
         self.group, self.graph_scene, self.broken = None, None, False
 
-    def bring_up(self, scene: str, scene_file: str) -> str:
+    def bring_up(self, scene: str, scene_file: str, start_on: str = "") -> str:
         self.stop_graph()
         self.graphs += 1
         domain = os.environ.get("ROS_DOMAIN_ID", "0")
@@ -77,7 +84,8 @@ class Worker:
         bag = logs / "bag" if self.args.record else None
         self.spec = GraphSpec(scene_file, self.skills, mode="lockstep", seed=self.args.seed,
                               policies_dir=self.args.policies_dir, bag=bag,
-                              scheduler_args=("--discovery-timeout", str(self.args.discovery_timeout)))
+                              scheduler_args=("--discovery-timeout", str(self.args.discovery_timeout)),
+                              start_on=start_on)
         started = time.monotonic()
         self.group = start_graph(self.spec, logs)
         self.emit({"event": "started", "pgids": [p.process.pid for p in self.group.processes]})
@@ -90,7 +98,7 @@ class Worker:
             self.emit({"event": "bringup_failed", "scene": scene, "reason": problem, "log_tail": tails})
             self.failed_bring_up = True
             return problem
-        self.graph_scene = scene_file
+        self.graph_scene = (scene_file, start_on)
         self.emit({"event": "graph", "scene": scene, "bringup_s": round(time.monotonic() - started, 2),
                    "logs": str(logs)})
         return ""
@@ -105,22 +113,40 @@ class Worker:
         return "" if future.result().success else future.result().message
 
     # --- one trial ------------------------------------------------------------------------------
-    def resolve(self, scene_file: str, plan_text: str):
-        key = (scene_file, plan_text)
+    def resolve(self, scene_file: str, plan_text: str, start_on: str):
+        key = (scene_file, plan_text, start_on)
         if key not in self.plans:
-            self.plans[key] = resolve_scene_plan(scene_file, plan_text)
+            self.plans[key] = resolve_scene_plan(scene_file, plan_text, start_on=start_on)
         return self.plans[key]
 
+    def start_state(self, cmd: dict, scene) -> tuple[np.ndarray, dict, float]:
+        """The trial's start qpos (35,), its perturbation as JSON and the start yaw (deg)."""
+        if not cmd.get("start_on"):
+            perturbation = Perturbation.from_seed(cmd["trial_seed"])
+            return (perturbation.start_qpos(scene.character), perturbation.to_json(),
+                    scene.character.yaw_deg + perturbation.dyaw_deg)
+        key = (cmd["scene_file"], cmd["start_on"])
+        if key not in self.compiled:
+            self.compiled[key] = compile_scene(load_scene_starting(*key)[1])
+        qpos, variation = furniture_start(self.compiled[key], cmd["trial_seed"])
+        return qpos, variation, math.degrees(heading_angle(qpos[3:7]))
+
     def run_trial(self, cmd: dict) -> dict:
-        _, scene, plan_name, steps = self.resolve(cmd["scene_file"], cmd["plan_text"])
-        perturbation = Perturbation.from_seed(cmd["trial_seed"])
-        qpos = perturbation.start_qpos(scene.character)
+        start_on = cmd.get("start_on", "")
+        _, scene, plan_name, steps = self.resolve(cmd["scene_file"], cmd["plan_text"], start_on)
+        try:
+            qpos, perturbation, start_yaw = self.start_state(cmd, scene)
+        except PostureStartError as error:
+            return {"scene": cmd["scene"], "plan": cmd["plan"], "trial_index": cmd["trial_index"],
+                    "trial_seed": cmd["trial_seed"], "worker": self.args.worker_id, "timed_out": False,
+                    "success": False, "error_code": codes.UNKNOWN, "error_name": error_name(codes.UNKNOWN),
+                    "error_msg": f"evaluation: no start on {start_on}: {error}", "steps": [], "sim_s": 0.0}
         instruction_id = f"{cmd['scene']}/{cmd['plan']}/{cmd['trial_index']}"
         instruction = instruction_from_steps(steps, instruction_id, cmd["plan_text"] if plan_name == "inline" else "")
         record = {"scene": cmd["scene"], "plan": cmd["plan"], "trial_index": cmd["trial_index"],
-                  "trial_seed": cmd["trial_seed"], "perturbation": perturbation.to_json(),
+                  "trial_seed": cmd["trial_seed"], "perturbation": perturbation,
                   "start_pose": {"x": round(float(qpos[0]), 4), "y": round(float(qpos[1]), 4),
-                                 "yaw_deg": round(scene.character.yaw_deg + perturbation.dyaw_deg, 3)},
+                                 "yaw_deg": round(float(start_yaw), 3)},
                   "worker": self.args.worker_id, "timed_out": False}
         printer = FeedbackPrinter(stream=sys.stderr)
         self.client.printer = printer
@@ -168,8 +194,9 @@ class Worker:
         """Run one command; False once the worker should exit."""
         if cmd.get("cmd") != "trial":
             return False
-        if self.graph_scene != cmd["scene_file"] or self.broken:
-            if self.bring_up(cmd["scene"], cmd["scene_file"]):
+        start_on = cmd.get("start_on", "")
+        if self.graph_scene != (cmd["scene_file"], start_on) or self.broken:
+            if self.bring_up(cmd["scene"], cmd["scene_file"], start_on):
                 return False
         self.emit({"event": "result", "trial": self.run_trial(cmd)})
         return True

@@ -72,6 +72,19 @@ def resolve_plan(config: PlanConfig) -> tuple[str, Scene, str, list[Step]]:
     return resolve_scene_plan(config.scene, config.plan, start_on=config.start_on)
 
 
+def load_scene_starting(scene_arg: str, start_on: str = "") -> tuple[str, Scene]:
+    """(scene file, scene) of a bundled scene name or scene file with the character starting where
+    ``start_on`` (OBJECT[:sit|lie]; "" = the scene's start) puts it; SceneError naming --start-on
+    with the scheduler's error name for a start that cannot be (KeyError / FileNotFoundError for a
+    bad scene)."""
+    scene_file = resolve_scene_file(scene_arg)
+    try:
+        return scene_file, with_start_on(load_scene(scene_file), start_on)
+    except StartOnError as error:
+        raise SceneError("command line", "--start-on",
+                         f"{error.reason} [{error_name(START_ON_CODES[error.kind])}]") from error
+
+
 def resolve_scene_plan(scene_arg: str, plan: str, option_name: str = "--plan",
                        start_on: str = "") -> tuple[str, Scene, str, list[Step]]:
     """(scene file, scene, plan name or "inline", user steps) of a bundled scene name or scene
@@ -79,12 +92,7 @@ def resolve_scene_plan(scene_arg: str, plan: str, option_name: str = "--plan",
     starts where ``start_on`` (OBJECT[:sit|lie]; "" = the scene's start) puts it; SceneError naming
     ``option_name`` (or --start-on) for a plan that cannot run (KeyError / FileNotFoundError for a
     bad scene)."""
-    scene_file = resolve_scene_file(scene_arg)
-    try:
-        scene = with_start_on(load_scene(scene_file), start_on)
-    except StartOnError as error:
-        raise SceneError("command line", "--start-on",
-                         f"{error.reason} [{error_name(START_ON_CODES[error.kind])}]") from error
+    scene_file, scene = load_scene_starting(scene_arg, start_on)
     seat = None if scene.start_on is None else Seat(scene.start_on.object_name, scene.start_on.posture)
     if plan in scene.plans:
         name, steps = plan, [Step.from_plan_step(s) for s in scene.plans[plan]]

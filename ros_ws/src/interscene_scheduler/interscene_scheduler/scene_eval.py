@@ -6,7 +6,10 @@ For each scene (bundled names or scene files, default the three bundled scenes) 
 (eval_worker; one ROS domain and one graph per scene each; eval_pool dispatches). A trial starts
 from the scene's start pose moved by a perturbation drawn from its trial seed (eval_trials: root
 xy +-0.15 m, yaw +-15 deg; the seed is a function of the evaluation seed, the scene and the trial
-index), so any trial is reproduced by the same scene, plan, --seed and --first-trial.
+index), so any trial is reproduced by the same scene, plan, --seed and --first-trial. A scene
+whose character starts on furniture (its ``start_on``, or ``--start-on OBJECT[:sit|lie]`` for
+every scene) starts each trial seated or lying there instead, in a posture varied by the seed
+(eval_trials.furniture_start).
 
 Output in ``--out`` (default runs/scene_eval/<timestamp>): results.json (configuration, git
 commit, the policies with their checkpoint sha256, workers, every trial with per-step results,
@@ -33,13 +36,14 @@ from datetime import datetime
 from pathlib import Path
 
 from interscene_core.config import option, parse_config
-from interscene_core.scene import SceneError, load_scene, resolve_scene_file
+from interscene_core.scene import SceneError, compile_scene
 from interscene_core.scheduling import checkpoint_dir, deployable_skills
 
 from .eval_pool import WorkerPool
 from .eval_report import aggregate, overall, render_table
-from .eval_trials import XY_RANGE_M, YAW_RANGE_DEG, TrialSpec, trial_seed
-from .plan_cli import resolve_scene_plan
+from .eval_trials import (FURNITURE_TEMPLATE_CHOICES, FURNITURE_XY_RANGE_M, FURNITURE_YAW_RANGE_DEG, XY_RANGE_M,
+                          YAW_RANGE_DEG, TrialSpec, trial_seed)
+from .plan_cli import load_scene_starting, resolve_scene_plan
 
 DEFAULT_SCENES = "living_room,office,bedroom_suite"
 
@@ -51,6 +55,8 @@ class EvalConfig:
     scenes: str = option(DEFAULT_SCENES, "comma-separated bundled scene names or scene YAML files")
     plans: str = option("", "comma-separated plan names, each in every scene (empty: every plan of each scene)")
     plan: str = option("", "one inline plan (text or ';'-separated steps) run in every scene instead of --plans")
+    start_on: str = option("", "OBJECT[:sit|lie]: every trial of every scene starts seated or lying on that object "
+                               "(default: each scene's start_on, or standing); e.g. --start-on chair_1 --plan 'get up'")
     trials: int = option(10, "trials per plan")
     first_trial: int = option(0, "index of the first trial (reproduce trial i: --first-trial i --trials 1)")
     seed: int = option(1, "evaluation seed (start-pose perturbations; also the planner's RNG seed)")
@@ -72,20 +78,24 @@ def build_trials(config: EvalConfig) -> tuple[list[TrialSpec], dict]:
         raise ValueError("give either --plans or --plan, not both")
     scenes: dict[str, dict] = {}
     for scene_arg in [s.strip() for s in config.scenes.split(",") if s.strip()]:
-        scene_file = resolve_scene_file(scene_arg)
-        scene = load_scene(scene_file)
+        scene_file, scene = load_scene_starting(scene_arg, config.start_on)
         if scene.name in scenes:
             raise ValueError(f"scene '{scene.name}' is given twice (--scenes)")
+        if scene.start_on is not None:
+            compile_scene(scene)  # SceneError now when no posture fits the object, not in a worker
         plans = {}
         for plan in _plans_of(config, scene):
-            _, _, name, steps = resolve_scene_plan(scene_file, plan, "--plan" if config.plan else "--plans")
+            _, _, name, steps = resolve_scene_plan(scene_file, plan, "--plan" if config.plan else "--plans",
+                                                   start_on=config.start_on)
             plans[name] = {"text": plan, "steps": [str(s) for s in steps]}
         if not plans:
             raise ValueError(f"scene '{scene.name}' has no plans (give --plan)")
-        scenes[scene.name] = {"file": os.path.abspath(scene_file), "plans": plans}
+        scenes[scene.name] = {"file": os.path.abspath(scene_file), "plans": plans,
+                              "start_on": "" if scene.start_on is None else str(scene.start_on)}
     if not scenes:
         raise ValueError("no scene given (--scenes)")
-    trials = [TrialSpec(name, info["file"], plan, spec["text"], index, trial_seed(config.seed, name, index))
+    trials = [TrialSpec(name, info["file"], plan, spec["text"], index, trial_seed(config.seed, name, index),
+                        info["start_on"])
               for name, info in scenes.items()
               for index in range(config.first_trial, config.first_trial + config.trials)
               for plan, spec in info["plans"].items()]
@@ -133,7 +143,23 @@ def out_dir(config: EvalConfig) -> Path:
     return out
 
 
-def header(config: EvalConfig, commit: dict, used: dict, trials: int, wall_s: float, when: datetime) -> list[str]:
+def start_text(scenes: dict) -> str:
+    """The header's sentence on where trials start (standing and / or on furniture)."""
+    standing = [name for name, info in scenes.items() if not info["start_on"]]
+    seated = [f"{name} on {info['start_on']}" for name, info in scenes.items() if info["start_on"]]
+    parts = []
+    if standing:
+        parts.append(f"standing at the scene's start pose moved by up to ±{XY_RANGE_M:g} m in x and y and "
+                     f"±{YAW_RANGE_DEG:g}° in yaw" + (f" ({', '.join(standing)})" if seated else ""))
+    if seated:
+        parts.append(f"on furniture ({', '.join(seated)}): one of the {FURNITURE_TEMPLATE_CHOICES} best-fitting "
+                     f"posture templates, moved by up to ±{100 * FURNITURE_XY_RANGE_M:g} cm along the object's axes "
+                     f"and ±{FURNITURE_YAW_RANGE_DEG:g}° in yaw where it still fits")
+    return "Start poses: " + "; ".join(parts) + "."
+
+
+def header(config: EvalConfig, commit: dict, used: dict, trials: int, wall_s: float, when: datetime,
+           scenes: dict) -> list[str]:
     policies = ", ".join(f"{s} ({info['weights_sha256'][:12]})" if info.get("weights_sha256")
                          else f"{s} (no checkpoint)" for s, info in used.items())
     version = (commit["commit"] or "unknown")[:12] + (" + local changes" if commit.get("dirty") else "")
@@ -141,8 +167,7 @@ def header(config: EvalConfig, commit: dict, used: dict, trials: int, wall_s: fl
             f"{when:%Y-%m-%d %H:%M}, commit {version}; {trials} trials, {config.trials} per plan "
             f"(indices {config.first_trial}..{config.first_trial + config.trials - 1}), seed {config.seed}, "
             f"lockstep, {config.workers} workers, {wall_s:.0f} s wall.",
-            f"Start poses: the scene's, moved by up to ±{XY_RANGE_M:g} m in x and y and ±{YAW_RANGE_DEG:g}° in yaw. "
-            f"Policies: {policies}."]
+            f"{start_text(scenes)} Policies: {policies}."]
 
 
 def run(config: EvalConfig, argv: list[str]) -> int:
@@ -184,12 +209,15 @@ def run(config: EvalConfig, argv: list[str]) -> int:
     order = [(name, plan) for name, info in scenes.items() for plan in info["plans"]]
     rows = aggregate(pool.trials, order)
     trials = sorted(pool.trials, key=lambda t: (order.index((t["scene"], t["plan"])), t["trial_index"]))
-    table = render_table(rows, header(config, commit, used, len(trials), wall_s, started_at))
+    table = render_table(rows, header(config, commit, used, len(trials), wall_s, started_at, scenes))
     results = {"command": ["ros2", "run", "interscene_scheduler", "evaluate", *argv],
                "config": dataclasses.asdict(config), "git": commit,
                "started": started_at.isoformat(timespec="seconds"),
                "wall_s": round(wall_s, 2), "mode": "lockstep", "skills": used, "scenes": scenes,
-               "perturbation": {"xy_range_m": XY_RANGE_M, "yaw_range_deg": YAW_RANGE_DEG},
+               "perturbation": {"xy_range_m": XY_RANGE_M, "yaw_range_deg": YAW_RANGE_DEG,
+                                "furniture": {"xy_range_m": FURNITURE_XY_RANGE_M,
+                                              "yaw_range_deg": FURNITURE_YAW_RANGE_DEG,
+                                              "template_choices": FURNITURE_TEMPLATE_CHOICES}},
                "workers": pool.describe(), "aborted": pool.abort, "interrupted": code == 130,
                "rows": [r.to_json() for r in rows], "overall": overall(rows), "trials": trials}
     (out / "results.json").write_text(json.dumps(results, indent=2))
