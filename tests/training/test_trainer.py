@@ -137,6 +137,13 @@ def test_init_from_continues_another_run_with_new_learner_options(tmp_path):
     assert [g["lr"] for g in forked.learner.policy_optimizer.param_groups] == [3e-4]
     forked.iterate()
     assert forked.learner.minibatch_count == source.learner.minibatch_count + 4 * 64 // 16
+    quieter = small_config()
+    quieter.env.num_envs, quieter.ppo.horizon = 8, 8
+    quieter.net.log_std, quieter.init_from = -3.9, str(tmp_path / "source")  # exploration noise may change
+    calmer = Trainer(quieter, tmp_path / "quieter")
+    assert torch.allclose(calmer.model.log_std, torch.full((28,), -3.9))
+    assert torch.equal(calmer.model.actor.output_layer.weight, source.model.actor.output_layer.weight)
+    calmer.env.close()
     other = small_config()
     other.net.actor, other.init_from = "32,32", str(tmp_path / "source")
     with pytest.raises(SystemExit, match="net.actor"):

@@ -244,8 +244,8 @@ class TrainConfig:
     motions: str = option("data/motions/clips", "folder of prepared motion clips ('' = none)")
     init_from: str = option("", "start a new run from the latest checkpoint of this run directory "
                                 "(weights, normalisers, optimiser moments, counters) with this "
-                                "run's learner options, e.g. other learning rates or minibatches; "
-                                "networks and observations must match")
+                                "run's learner options, e.g. other learning rates, minibatches or "
+                                "action noise (net.log_std); networks and observations must match")
     env: EnvConfig = section(EnvConfig)
     sit: SitTaskConfig = section(SitTaskConfig)
     reach: ReachTaskConfig = section(ReachTaskConfig)
@@ -267,6 +267,9 @@ RESUME_OVERRIDABLE = frozenset({
 
 INIT_FROM_MUST_MATCH = frozenset({"task", "env.disc_frames", "amp.object_conditioning"})
 """With every `net.*` field: what a run started with --init-from must share with its source."""
+
+INIT_FROM_MAY_CHANGE = frozenset({"net.log_std"})
+"""`net.*` fields that shape no network: a run started with --init-from uses its own value."""
 
 
 def hidden_sizes(text: str) -> tuple[int, ...]:

@@ -26,7 +26,7 @@ from interscene_core.actions import STANDING_POSE_TARGETS, pd_target_to_action
 from interscene_core.humanoid import NUM_DOF
 
 from . import checkpointing, tasks
-from .config import (INIT_FROM_MUST_MATCH, RESUME_OVERRIDABLE, TrainConfig, add_config_arguments,
+from .config import (INIT_FROM_MAY_CHANGE, INIT_FROM_MUST_MATCH, RESUME_OVERRIDABLE, TrainConfig, add_config_arguments,
                      apply_overrides, config_from_dict, config_to_dict, flatten, hidden_sizes,
                      overrides_from_args, upgrade_saved_config)
 from .demos import load_demos, pose_demos, standing_clip
@@ -79,7 +79,7 @@ def initial_checkpoint(config: TrainConfig) -> Path:
     source = flatten(config_from_dict(TrainConfig, upgrade_saved_config(
         json.loads((source_run / "config.json").read_text()))))
     current = flatten(config)
-    shaping = [k for k in current if k in INIT_FROM_MUST_MATCH or k.startswith("net.")]
+    shaping = [k for k in current if (k in INIT_FROM_MUST_MATCH or k.startswith("net.")) and k not in INIT_FROM_MAY_CHANGE]
     differ = sorted(k for k in shaping if source.get(k) != current[k])
     if differ:
         raise SystemExit(f"--init-from {source_run}: its networks or observations differ in "
@@ -123,6 +123,7 @@ class Trainer:
             (self.run_dir / "config.json").write_text(json.dumps(config_to_dict(config), indent=1))
             if latest is not None:
                 checkpointing.load_training_state(latest, self)
+                self.model.log_std.fill_(net.log_std)  # the exploration noise is this run's (--init-from may change it)
                 log.info("resumed from %s (iteration %d, %d env steps)", latest, self.iteration,
                          self.env_steps)
 
