@@ -180,7 +180,8 @@ class NetworkConfig:
     actor: str = option("512,256", "actor hidden layer sizes")
     critic: str = option("512,256", "critic hidden layer sizes")
     discriminator: str = option("512,256", "discriminator hidden layer sizes")
-    log_std: float = option(-2.9, "fixed log standard deviation of the Gaussian policy (std 0.055)")
+    log_std: float = option(-3.9, "fixed log standard deviation of the Gaussian policy (std 0.02; the paper's "
+                                  "-2.9, std 0.055, did not learn to balance here: docs/training.md)")
     standing_init: bool = option(True, "start the actor's mean at the standing pose's action (its output "
                                        "bias) instead of 0, which targets 80 deg knees and falls in ~1 s")
 
