@@ -17,19 +17,24 @@ DEFAULT_TAGS = ("episode/task_return", "episode/success", "episode/length", "epi
 
 
 def read_scalars(run_dir: str | Path, tags) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """{tag: (env steps, values)} of a run directory (its ``tb/`` folder and config.json)."""
+    """{tag: (env steps, values)} of a run directory (its ``tb/`` folder), sorted by step.
+
+    A resumed run writes a new event file whose first steps repeat the last ones logged after its
+    checkpoint; TensorBoard's default would then purge the earlier file's points from that step on
+    (and, where the step counter went back, most of the run). Here nothing is purged: every
+    point is kept and, for a step logged twice, the later write wins."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     run_dir = Path(run_dir)
-    events = EventAccumulator(str(run_dir / "tb"), size_guidance={"scalars": 0})
+    events = EventAccumulator(str(run_dir / "tb"), size_guidance={"scalars": 0}, purge_orphaned_data=False)
     events.Reload()
     available = set(events.Tags()["scalars"])
     out = {}
     for tag in tags:
         if tag in available:
-            scalars = events.Scalars(tag)
-            out[tag] = (np.array([s.step for s in scalars], dtype=float),
-                        np.array([s.value for s in scalars], dtype=float))
+            latest = {s.step: s.value for s in sorted(events.Scalars(tag), key=lambda s: s.wall_time)}
+            steps = sorted(latest)
+            out[tag] = (np.array(steps, dtype=float), np.array([latest[k] for k in steps], dtype=float))
     return out
 
 

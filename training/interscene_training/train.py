@@ -153,7 +153,8 @@ class Trainer:
         if self._writer is None and self.run_dir is not None:
             from torch.utils.tensorboard import SummaryWriter
 
-            self._writer = SummaryWriter(str(self.run_dir / "tb"), purge_step=self.iteration + 1)
+            # scalars are logged against env steps: a resumed run hides only what came after its checkpoint
+            self._writer = SummaryWriter(str(self.run_dir / "tb"), purge_step=self.env_steps + 1)
         return self._writer
 
     def iterate(self) -> dict[str, float]:
