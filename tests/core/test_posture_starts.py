@@ -134,7 +134,7 @@ def test_varied_starts_move_within_the_ranges_and_still_fit(living):
     variations = [v for _, _, v in starts]
     assert len({v.template for v in variations}) >= 2 and all(0 <= v.template < 4 for v in variations)
     assert all(abs(v.dx) <= 0.03 and abs(v.dy) <= 0.03 and abs(v.dyaw_deg) <= 10.0 for v in variations)
-    assert max(abs(v.dyaw_deg) for v in variations) > 3.0
+    assert max(abs(v.dyaw_deg) for v in variations) > 3.0 and any(v.template == 0 for v in variations)
     for qpos, qvel, variation in starts:
         data.qpos[:35], data.qvel[:] = qpos, 0.0
         mujoco.mj_forward(compiled.model, data)

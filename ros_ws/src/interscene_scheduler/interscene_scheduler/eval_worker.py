@@ -35,7 +35,6 @@ from interscene_msgs.msg import SchedulerStatus
 from interscene_msgs.srv import ResetSim
 
 from interscene_core import graph_names as names
-from interscene_core.posture_starts import PostureStartError
 from interscene_core.rotations import heading_angle
 from interscene_core.scene import compile_scene
 from interscene_core.scheduling import codes, error_name
@@ -134,13 +133,7 @@ class Worker:
     def run_trial(self, cmd: dict) -> dict:
         start_on = cmd.get("start_on", "")
         _, scene, plan_name, steps = self.resolve(cmd["scene_file"], cmd["plan_text"], start_on)
-        try:
-            qpos, perturbation, start_yaw = self.start_state(cmd, scene)
-        except PostureStartError as error:
-            return {"scene": cmd["scene"], "plan": cmd["plan"], "trial_index": cmd["trial_index"],
-                    "trial_seed": cmd["trial_seed"], "worker": self.args.worker_id, "timed_out": False,
-                    "success": False, "error_code": codes.UNKNOWN, "error_name": error_name(codes.UNKNOWN),
-                    "error_msg": f"evaluation: no start on {start_on}: {error}", "steps": [], "sim_s": 0.0}
+        qpos, perturbation, start_yaw = self.start_state(cmd, scene)  # build_trials checked the start fits
         instruction_id = f"{cmd['scene']}/{cmd['plan']}/{cmd['trial_index']}"
         instruction = instruction_from_steps(steps, instruction_id, cmd["plan_text"] if plan_name == "inline" else "")
         record = {"scene": cmd["scene"], "plan": cmd["plan"], "trial_index": cmd["trial_index"],
