@@ -247,6 +247,11 @@ class TrainConfig:
                                 "(weights, normalisers, optimiser moments, counters) with this "
                                 "run's learner options, e.g. other learning rates, minibatches or "
                                 "action noise (net.log_std); networks and observations must match")
+    transfer_from: str = option("", "start a new run of this task from the latest checkpoint of "
+                                    "another task's run directory: actor, critic and discriminator "
+                                    "weights where their inputs are shared (the character state, "
+                                    "the stacked frames), new goal inputs at zero; hidden sizes "
+                                    "must match (see transfer.py)")
     env: EnvConfig = section(EnvConfig)
     sit: SitTaskConfig = section(SitTaskConfig)
     reach: ReachTaskConfig = section(ReachTaskConfig)

@@ -25,7 +25,7 @@ from interscene_core.features import DISCRIMINATOR_FRAME_SIZE
 from interscene_core.actions import STANDING_POSE_TARGETS, pd_target_to_action
 from interscene_core.humanoid import NUM_DOF
 
-from . import checkpointing, tasks
+from . import checkpointing, tasks, transfer
 from .config import (INIT_FROM_MAY_CHANGE, INIT_FROM_MUST_MATCH, RESUME_OVERRIDABLE, TrainConfig, add_config_arguments,
                      apply_overrides, config_from_dict, config_to_dict, flatten, hidden_sizes,
                      overrides_from_args, upgrade_saved_config)
@@ -87,15 +87,36 @@ def initial_checkpoint(config: TrainConfig) -> Path:
     return latest
 
 
+def transfer_checkpoint(config: TrainConfig) -> Path:
+    """The latest checkpoint of `config.transfer_from`, after checking that its networks fit."""
+    source_run = Path(config.transfer_from)
+    latest = checkpointing.latest_checkpoint(source_run)
+    if latest is None:
+        raise SystemExit(f"--transfer-from {source_run}: no checkpoint there")
+    source = flatten(config_from_dict(TrainConfig, upgrade_saved_config(
+        json.loads((source_run / "config.json").read_text()))))
+    current = flatten(config)
+    shaping = ("net.actor", "net.critic", "net.discriminator", "env.disc_frames")
+    differ = sorted(k for k in shaping if source.get(k) != current[k])
+    if differ:
+        raise SystemExit(f"--transfer-from {source_run}: its networks differ in {', '.join(differ)}")
+    return latest
+
+
 class Trainer:
     """Owns env, networks, learner and counters of one run (see module docstring)."""
 
     def __init__(self, config: TrainConfig, run_dir: Path | None = None):
         self.config, self.run_dir = config, None if run_dir is None else Path(run_dir)
         # the run's own checkpoint, else (checked before anything is built) the --init-from source's
+        if config.init_from and config.transfer_from:
+            raise SystemExit("--init-from and --transfer-from exclude each other")
         latest = None if self.run_dir is None else checkpointing.latest_checkpoint(self.run_dir)
         if self.run_dir is not None and latest is None and config.init_from:
             latest = initial_checkpoint(config)
+        transfer_source = None
+        if self.run_dir is not None and latest is None and config.transfer_from:
+            transfer_source = transfer_checkpoint(config)
         torch.manual_seed(config.seed)
         torch.set_num_threads(config.torch_threads)
         self.device = resolve_device(config.device)
@@ -118,6 +139,13 @@ class Trainer:
         self.cpu_seconds = 0.0  # process CPU time (all threads) spent in iterations
         self.last_stats: dict[str, float] = {}
         self._writer = None
+        self._shared_statistics = None  # a transfer's normaliser statistics, put back after the warm-up
+        self.transferred_from: dict | None = None  # the transfer source's run, task and counters
+        if transfer_source is not None:
+            self._shared_statistics = transfer.apply_transfer(transfer_source, self)
+            self.transferred_from = self._shared_statistics.source
+            log.info("transferred from %s (task %s, %d env steps)", transfer_source,
+                     self.transferred_from["task"], self.transferred_from["env_steps"])
         if self.run_dir is not None:
             self.run_dir.mkdir(parents=True, exist_ok=True)
             (self.run_dir / "config.json").write_text(json.dumps(config_to_dict(config), indent=1))
@@ -132,20 +160,29 @@ class Trainer:
     def counters(self) -> dict:
         return {"iteration": self.iteration, "env_steps": self.env_steps,
                 "wall_seconds": self.wall_seconds, "cpu_seconds": self.cpu_seconds,
-                "minibatch_count": self.learner.minibatch_count}
+                "minibatch_count": self.learner.minibatch_count,
+                "transferred_from": self.transferred_from}
 
     def restore_counters(self, counters: dict) -> None:
         self.iteration, self.env_steps = counters["iteration"], counters["env_steps"]
         self.wall_seconds = counters["wall_seconds"]
         self.cpu_seconds = counters.get("cpu_seconds", 0.0)  # absent in older checkpoints
         self.learner.minibatch_count = counters["minibatch_count"]
+        self.transferred_from = counters.get("transferred_from")
 
     def training_stats(self) -> dict:
         return {"iterations": self.iteration, "env_steps": self.env_steps,
                 "wall_hours": round(self.wall_seconds / 3600, 3),
                 "cpu_hours": round(self.cpu_seconds / 3600, 5), "seed": self.config.seed,
+                **({"transferred_from": self._source_summary()} if self.transferred_from else {}),
                 "last": {k: round(v, 5) for k, v in self.last_stats.items()},
                 "config": flatten(self.config)}
+
+    def _source_summary(self) -> dict:
+        source = self.transferred_from
+        return {"run": source["run"], "checkpoint": source["checkpoint"], "task": source["task"],
+                "env_steps": source["env_steps"],
+                "cpu_hours": round(source.get("cpu_seconds", 0.0) / 3600, 5)}
 
     # -- loop -----------------------------------------------------------------------------------
 
@@ -161,6 +198,8 @@ class Trainer:
         """One rollout + one learning update; returns the logged statistics."""
         if self.iteration == 0 and self.env_steps == 0:
             self.learner.warm_up(self.collector.collect())
+            if self._shared_statistics is not None:
+                transfer.restore_shared_statistics(self, self._shared_statistics)
         start, cpu_start = time.perf_counter(), time.process_time()
         rollout = self.collector.collect()
         collected = time.perf_counter()

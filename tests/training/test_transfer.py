@@ -1,0 +1,89 @@
+"""Transfer between tasks: first-layer columns remapped by slice, the rest copied, normaliser
+statistics of shared slices kept through the warm-up."""
+
+import pytest
+import torch
+
+from interscene_core.checkpoint import load_policy
+from interscene_core.features import POLICY_CHARACTER_SIZE
+from interscene_training import checkpointing
+from interscene_training.train import Trainer
+from interscene_training.transfer import remap_input_weight, shared_columns
+
+from test_trainer import small_config
+
+
+def test_shared_columns_follow_slice_names_and_sizes():
+    source = [("a", 2), ("b", 1), ("c", 2)]
+    target = [("c", 2), ("x", 3), ("a", 2), ("b", 2)]  # b has another size: not shared
+    assert shared_columns(source, target) == ([0, 1, 5, 6], [3, 4, 0, 1])
+
+
+def test_remap_input_weight_copies_shared_columns_and_zeroes_new_ones():
+    weight = torch.arange(10.0).reshape(2, 5)  # inputs a0 a1 b0 c0 c1
+    out = remap_input_weight(weight, [("a", 2), ("b", 1), ("c", 2)], [("c", 2), ("new", 1), ("a", 2)])
+    assert out.tolist() == [[3.0, 4.0, 0.0, 0.0, 1.0], [8.0, 9.0, 0.0, 5.0, 6.0]]
+    with pytest.raises(ValueError, match="inputs"):
+        remap_input_weight(weight, [("a", 2)], [("a", 2)])
+
+
+def _follow_config(source_dir):
+    config = small_config()
+    config.task, config.transfer_from = "follow", str(source_dir)
+    config.env.num_envs, config.ppo.horizon = 8, 8
+    config.follow.rsi_probability = 0.0
+    return config
+
+
+def test_transfer_from_another_task_keeps_the_character_state_part(tmp_path):
+    source_config = small_config()
+    source_config.env.num_envs, source_config.ppo.horizon = 8, 8
+    source = Trainer(source_config, tmp_path / "reach")
+    source.iterate()
+    source.iterate()
+    checkpointing.save_training_state(tmp_path / "reach", source)
+    source.env.close()
+
+    follow = Trainer(_follow_config(tmp_path / "reach"), tmp_path / "follow")
+    n = POLICY_CHARACTER_SIZE
+    for mine, theirs in ((follow.model.actor, source.model.actor), (follow.model.critic, source.model.critic)):
+        first, first_source = mine.layers[0].weight, theirs.layers[0].weight
+        assert first.shape[1] == n + 20 and first_source.shape[1] == n + 3
+        assert torch.equal(first[:, :n], first_source[:, :n])
+        assert not first[:, n:].any()
+        for a, b in zip(mine.layers[1:], theirs.layers[1:]):
+            assert torch.equal(a.weight, b.weight) and torch.equal(a.bias, b.bias)
+    assert follow.env_steps == 0
+    follow.iterate()  # warm-up + one update: the shared statistics survive the warm-up
+    norm, source_norm = follow.model.obs_norm, source.model.obs_norm
+    assert float(norm.count) >= float(source_norm.count)
+    drift = (norm.mean[:n] - source_norm.mean[:n]).abs().max()
+    assert drift < 0.2 * (source_norm.var[:n].sqrt().max() + 1)  # one batch against the source's count
+    assert norm.var[n:].ne(1.0).all()  # the goal's statistics come from this run's rollouts
+    checkpointing.save_training_state(tmp_path / "follow", follow)
+    follow.env.close()
+    resumed = Trainer(_follow_config(tmp_path / "reach"), tmp_path / "follow")
+    assert resumed.transferred_from["task"] == "reach" and resumed.env_steps == follow.env_steps
+    resumed.env.close()
+    training = load_policy(tmp_path / "follow" / "policy.json", skill="follow").contract["training"]
+    assert training["transferred_from"]["run"] == "reach"
+    assert training["transferred_from"]["env_steps"] == source.env_steps
+
+
+def test_transfer_refuses_other_hidden_sizes_and_init_from(tmp_path):
+    source_config = small_config()
+    source_config.env.num_envs, source_config.ppo.horizon = 8, 8
+    source = Trainer(source_config, tmp_path / "reach")
+    source.iterate()
+    checkpointing.save_training_state(tmp_path / "reach", source)
+    source.env.close()
+    wider = _follow_config(tmp_path / "reach")
+    wider.net.actor = "32,32"
+    with pytest.raises(SystemExit, match="net.actor"):
+        Trainer(wider, tmp_path / "wider")
+    both = _follow_config(tmp_path / "reach")
+    both.init_from = str(tmp_path / "reach")
+    with pytest.raises(SystemExit, match="exclude"):
+        Trainer(both, tmp_path / "both")
+    with pytest.raises(SystemExit, match="no checkpoint"):
+        Trainer(_follow_config(tmp_path / "nothing"), tmp_path / "none")

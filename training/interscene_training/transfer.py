@@ -1,0 +1,152 @@
+"""Start a run of one task from the networks of another task's run (``--transfer-from``).
+
+Every policy observation begins with the same 223-dim character state and every discriminator
+input with the same stacked frames; only the task goal (and the discriminator's object state)
+differ between tasks. A transfer therefore copies, from the source run's latest checkpoint:
+
+* the actor's and critic's hidden and output layers as they are, and of their first layer the
+  input columns of every observation slice that source and target share (same name and size,
+  e.g. the whole character state); columns of slices new to the target start at zero, so the
+  transferred policy first acts as the source did, ignoring the new goal until it learns to use it;
+* the discriminator likewise (the stacked frames shared, object state columns only where both have
+  it) and its frame normaliser;
+* the observation normaliser's statistics of the shared slices, with the source's sample count
+  (so they move as slowly as they would have in the source run). The statistics of new slices come
+  from the warm-up rollout of the new run (`restore_shared_statistics`, called after it).
+
+Not copied: optimiser moments, the value normaliser, RNG states and counters (the run counts its
+own env steps; the source's are recorded in the training statistics). Hidden sizes and the
+discriminator's frame count must match; the exploration noise is the new run's.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from safetensors.torch import load_file
+
+from interscene_core.features import (DISCRIMINATOR_FRAME_SIZE, OBJECT_STATE_LAYOUT, POLICY_CHARACTER_LAYOUT,
+                                      layout_size, layout_to_json)
+
+Blocks = list[tuple[str, int]]
+"""An input layout as (slice name, size) pairs, in input order."""
+
+
+def _blocks(layout_json) -> Blocks:
+    return [(entry["name"], int(entry["size"])) for entry in layout_json]
+
+
+def shared_columns(source: Blocks, target: Blocks) -> tuple[list[int], list[int]]:
+    """(target columns, source columns) of the slices both layouts hold with the same name and
+    size, column by column in target order."""
+    offsets, at = {}, 0
+    for name, size in source:
+        offsets[(name, size)] = at
+        at += size
+    target_cols, source_cols, at = [], [], 0
+    for name, size in target:
+        if (name, size) in offsets:
+            start = offsets[(name, size)]
+            target_cols.extend(range(at, at + size))
+            source_cols.extend(range(start, start + size))
+        at += size
+    return target_cols, source_cols
+
+
+def remap_input_weight(weight: torch.Tensor, source: Blocks, target: Blocks) -> torch.Tensor:
+    """First-layer weight (out, source inputs) -> (out, target inputs): shared slices copied, the
+    columns of the target's other slices zero."""
+    if weight.shape[1] != sum(size for _, size in source):
+        raise ValueError(f"weight has {weight.shape[1]} inputs, the source layout {sum(s for _, s in source)}")
+    out = torch.zeros((weight.shape[0], sum(size for _, size in target)), dtype=weight.dtype)
+    target_cols, source_cols = shared_columns(source, target)
+    out[:, target_cols] = weight[:, source_cols]
+    return out
+
+
+@dataclass
+class SharedStatistics:
+    """What `restore_shared_statistics` puts back after the warm-up: per normaliser, the target
+    columns and the source's mean and variance there."""
+
+    obs_columns: list[int]
+    obs_mean: torch.Tensor
+    obs_var: torch.Tensor
+    obs_count: float
+    frame_mean: torch.Tensor | None
+    frame_var: torch.Tensor | None
+    frame_count: float
+    source: dict  # run, task, env_steps, cpu_hours of the source checkpoint
+
+
+def _copy_mlp(prefix: str, tensors: dict, mlp, source: Blocks, target: Blocks) -> None:
+    with torch.no_grad():
+        for k, layer in enumerate(mlp.layers):
+            weight, bias = tensors[f"{prefix}.layers.{k}.weight"], tensors[f"{prefix}.layers.{k}.bias"]
+            if k == 0:
+                weight = remap_input_weight(weight, source, target)
+            if weight.shape != layer.weight.shape:
+                raise SystemExit(f"--transfer-from: {prefix} layer {k} is {tuple(weight.shape)} there, "
+                                 f"{tuple(layer.weight.shape)} here (hidden sizes must match)")
+            layer.weight.copy_(weight)
+            layer.bias.copy_(bias)
+
+
+def _discriminator_blocks(frames: int, context_size: int) -> Blocks:
+    blocks = [("stacked_frames", frames * DISCRIMINATOR_FRAME_SIZE)]
+    if context_size:
+        if context_size != layout_size(OBJECT_STATE_LAYOUT):
+            raise SystemExit(f"--transfer-from: unknown discriminator context of size {context_size}")
+        blocks += [(s.name, s.size) for s in OBJECT_STATE_LAYOUT]
+    return blocks
+
+
+def apply_transfer(folder: Path, trainer) -> SharedStatistics:
+    """Load the transferable parts of checkpoint `folder` into a freshly built `trainer`."""
+    folder = Path(folder)
+    tensors = load_file(str(folder / "state.safetensors"))
+    contract = json.loads((folder / "policy.json").read_text())
+    meta = json.loads((folder / "state.json").read_text())
+    source_obs = _blocks(contract["observation"]["layout"])
+    target_obs = _blocks(layout_to_json(POLICY_CHARACTER_LAYOUT + trainer.env.task.goal_layout))
+    model = trainer.model
+    _copy_mlp("model.actor", tensors, model.actor, source_obs, target_obs)
+    _copy_mlp("model.critic", tensors, model.critic, source_obs, target_obs)
+    obs_cols, src_cols = shared_columns(source_obs, target_obs)
+    stats = SharedStatistics(obs_cols, tensors["model.obs_norm.mean"][src_cols].clone(),
+                             tensors["model.obs_norm.var"][src_cols].clone(),
+                             float(tensors["model.obs_norm.count"]), None, None, 0.0,
+                             {"run": folder.parent.parent.name, "checkpoint": folder.name,
+                              "task": contract.get("skill"), **meta["counters"]})
+    disc = trainer.disc
+    if disc is not None and "disc.mlp.layers.0.weight" in tensors:
+        source_inputs = tensors["disc.mlp.layers.0.weight"].shape[1]
+        stacked = disc.frames * DISCRIMINATOR_FRAME_SIZE
+        if source_inputs < stacked or tensors["disc.frame_norm.mean"].numel() != DISCRIMINATOR_FRAME_SIZE:
+            raise SystemExit("--transfer-from: the source discriminator stacks other frames "
+                             "(env.disc_frames must match)")
+        _copy_mlp("disc.mlp", tensors, disc.mlp, _discriminator_blocks(disc.frames, source_inputs - stacked),
+                  _discriminator_blocks(disc.frames, disc.context_size))
+        stats.frame_mean = tensors["disc.frame_norm.mean"].clone()
+        stats.frame_var = tensors["disc.frame_norm.var"].clone()
+        stats.frame_count = float(tensors["disc.frame_norm.count"])
+    restore_shared_statistics(trainer, stats)  # the warm-up rollout already sees them
+    return stats
+
+
+def restore_shared_statistics(trainer, stats: SharedStatistics) -> None:
+    """Put the source's normaliser statistics back on the shared columns (after a warm-up, which
+    set every column from the new task's rollout)."""
+    norm = trainer.model.obs_norm
+    with torch.no_grad():
+        norm.mean[stats.obs_columns] = stats.obs_mean.to(norm.mean)
+        norm.var[stats.obs_columns] = stats.obs_var.to(norm.var)
+        norm.count.fill_(max(float(norm.count), stats.obs_count))
+        if trainer.disc is not None and stats.frame_mean is not None:
+            frame = trainer.disc.frame_norm
+            frame.mean.copy_(stats.frame_mean)
+            frame.var.copy_(stats.frame_var)
+            frame.count.fill_(max(float(frame.count), stats.frame_count))
