@@ -340,3 +340,20 @@ def test_evaluation_of_a_standing_policy_on_paths_that_stop_at_once(tmp_path, ca
     table = (tmp_path / "eval.md").read_text()
     assert "| polyline | all | 4 |" in table and "mean error (m)" in table
     assert "arrived_rate" in capsys.readouterr().out
+
+
+def test_follow_evaluation_renders_its_first_trials_per_path_set(tmp_path):
+    import imageio_ffmpeg
+
+    config = follow_config()
+    stand = lambda obs: np.tile(STAND, (len(obs), 1))  # noqa: E731
+    video = tmp_path / "follow.mp4"
+    evaluate_follow(stand, config, trials=3, seed=0, paths="polyline", episode_seconds=0.5,
+                    video_trials=2, video_path=video)
+    frames, _ = imageio_ffmpeg.count_frames_and_secs(str(video))
+    assert frames == 2 * 15  # start state + 14 steps before the time-out, per trial
+    net = ActorCritic(243, 28, (16,), (8,), log_std=-2.9, initial_action=STAND)
+    export_policy(tmp_path / "follow", "follow", net, {"env_steps": 1})
+    main(["eval", "--policy", str(tmp_path / "follow.json"), "--trials", "1", "--episode-seconds", "0.2",
+          "--num-threads", "1", "--video", str(tmp_path / "sample.mp4"), "--video-trials", "1"])
+    assert sorted(p.name for p in tmp_path.glob("sample_*.mp4")) == ["sample_polyline.mp4", "sample_random.mp4"]

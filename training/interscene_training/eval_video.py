@@ -2,7 +2,8 @@
 
 Trials are recorded as MuJoCo qpos rows (root position m, root quaternion w, x, y, z, 28 DoF rad)
 at the control rate plus the object's pose, and rendered one after another into one H.264 MP4
-with a camera aimed between the character and the object from a distance that keeps both in view
+with a camera aimed between the character and the object (or a per-frame focus point, e.g. where a
+path says the character should be) from a distance that keeps both in view
 (a brightened headlight, no shadows, so a CPU renders a frame in tens of ms). Needs ``MUJOCO_GL=egl`` or
 ``osmesa`` on a machine without a display.
 """
@@ -28,6 +29,7 @@ class TrialTrack:
     object_quat: np.ndarray
     qpos: list = field(default_factory=list)
     label: str = ""
+    focus: list = field(default_factory=list)  # per qpos row, a world xy (m) to keep in view instead of the object
 
 
 def render_trials(tracks: list[TrialTrack], out_mp4: str | Path, fps: float = 30.0,
@@ -50,12 +52,13 @@ def render_trials(tracks: list[TrialTrack], out_mp4: str | Path, fps: float = 30
             camera.type = mujoco.mjtCamera.mjCAMERA_FREE
             camera.distance, camera.elevation, camera.azimuth = distance, -20.0, 135.0
             with mujoco.Renderer(model, height=height, width=width) as renderer:
-                for row in track.qpos:
+                for k, row in enumerate(track.qpos):
                     data.qpos[:] = row
                     data.mocap_pos[0], data.mocap_quat[0] = track.object_pos, track.object_quat
                     mujoco.mj_forward(model, data)
-                    middle = 0.5 * (np.asarray(row[:2]) + np.asarray(track.object_pos[:2]))
-                    separation = float(np.linalg.norm(np.asarray(row[:2]) - track.object_pos[:2]))
+                    other = np.asarray(track.focus[k] if k < len(track.focus) else track.object_pos[:2])
+                    middle = 0.5 * (np.asarray(row[:2]) + other)
+                    separation = float(np.linalg.norm(np.asarray(row[:2]) - other))
                     camera.lookat[:] = (middle[0], middle[1], 0.6)
                     camera.distance = max(distance, 1.2 * separation + 1.5)
                     renderer.update_scene(data, camera=camera)

@@ -11,7 +11,8 @@ Per set: the mean and 95th percentile of the per-step tracking error (xy distanc
 to where the path says it should be at that step, pooled over every step of every trial until
 it ends), the share of trials whose root ends within `follow.success_radius` (0.3 m) of the
 path's final point, the share that fell, and the share that were ever farther than
-`follow.max_distance` (1 m) from the path (the training's far-off end).
+`follow.max_distance` (1 m) from the path (the training's far-off end). With `--video X.mp4` the
+first trials of the first seed are rendered per path set, to `X_random.mp4` and `X_polyline.mp4`.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import numpy as np
 from . import tasks
 from .config import TrainConfig, apply_overrides
 from .env import TaskEnv
+from .eval_video import TrialTrack, render_trials
 
 PATH_SETS = ("random", "polyline")
 
@@ -43,8 +45,11 @@ class FollowEvalResult:
 
 def evaluate_follow(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trials: int, seed: int,
                     paths: str = "random", episode_seconds: float = 20.0,
-                    split: str = "test") -> FollowEvalResult:
-    """Run `trials` follow episodes on one path set with `act(obs (n, O)) -> actions (n, 28)`."""
+                    split: str = "test", video_trials: int = 0,
+                    video_path: str | Path | None = None) -> FollowEvalResult:
+    """Run `trials` follow episodes on one path set with `act(obs (n, O)) -> actions (n, 28)`; with
+    `video_trials` and `video_path`, the first trials are also rendered to that MP4 (the camera
+    keeps the character and the path's current point in view)."""
     if paths not in PATH_SETS:
         raise ValueError(f"unknown path set '{paths}'; known: {', '.join(PATH_SETS)}")
     config = apply_overrides(config, {"task": "follow",
@@ -56,10 +61,21 @@ def evaluate_follow(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig
     fell = np.zeros(trials, dtype=bool)
     lost = np.zeros(trials, dtype=bool)
     arrived = np.zeros(trials, dtype=bool)
+    tracks: list[TrialTrack] = []
     try:
         obs = env.reset()
+        for i in range(min(video_trials, trials) if video_path else 0):
+            data = env.physics.datas[i]
+            tracks.append(TrialTrack(env.physics.models[env.physics.model_index[i]], data.mocap_pos[0].copy(),
+                                     data.mocap_quat[0].copy(), [data.qpos.copy()],
+                                     focus=[task.current_point()[i].copy()]))
         for _ in range(env.episode_steps):
             result = env.step(act(obs))
+            point = task.current_point()
+            for i, track in enumerate(tracks):
+                if active[i] and not result.done[i]:
+                    track.qpos.append(env.physics.datas[i].qpos.copy())
+                    track.focus.append(point[i].copy())
             distance = result.target_distance
             errors.append(distance[active & np.isfinite(distance)])
             lost |= active & (distance > config.follow.max_distance)
@@ -72,6 +88,8 @@ def evaluate_follow(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig
                 break
     finally:
         env.close()
+    if tracks:
+        render_trials(tracks, video_path, fps=1.0 / env.dt)
     pooled = np.concatenate(errors) if errors else np.zeros(0)
     mean = float(pooled.mean()) if len(pooled) else float("nan")
     p95 = float(np.percentile(pooled, 95)) if len(pooled) else float("nan")
@@ -115,8 +133,11 @@ def follow_eval_command(policy, args) -> None:
     rows = []
     for paths in PATH_SETS:
         for seed in (int(s) for s in args.seeds.split(",")):
+            video = None
+            if getattr(args, "video", "") and seed == int(args.seeds.split(",")[0]):
+                video = Path(args.video).with_name(f"{Path(args.video).stem}_{paths}{Path(args.video).suffix}")
             result = evaluate_follow(policy.action_mean, config, args.trials, seed, paths,
-                                     args.episode_seconds, args.split)
+                                     args.episode_seconds, args.split, getattr(args, "video_trials", 0), video)
             row = {k: (None if isinstance(v, float) and np.isnan(v) else v) for k, v in asdict(result).items()}
             rows.append(row | {"seed": seed})
             print(json.dumps(rows[-1]))
@@ -125,7 +146,8 @@ def follow_eval_command(policy, args) -> None:
     training = policy.contract.get("training", {})
     report = {"policy": str(args.policy), "skill": policy.skill, "split": args.split,
               "episode_seconds": args.episode_seconds, "summary": totals, "results": rows,
-              "training": {k: training.get(k) for k in ("env_steps", "iterations", "wall_hours", "seed")}}
+              "training": {k: training.get(k) for k in ("env_steps", "iterations", "wall_hours", "cpu_hours",
+                                                        "seed", "transferred_from")}}
     if getattr(args, "json", ""):
         Path(args.json).write_text(json.dumps(report, indent=1))
     if getattr(args, "md", ""):
