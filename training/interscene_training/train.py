@@ -70,37 +70,33 @@ def build_demos(config: TrainConfig):
     return demos
 
 
-def initial_checkpoint(config: TrainConfig) -> Path:
-    """The latest checkpoint of `config.init_from`, after checking that its networks fit this run."""
-    source_run = Path(config.init_from)
+def _source_checkpoint(option: str, source_run: Path, config: TrainConfig, shaping, what: str) -> Path:
+    """The latest checkpoint of the run `source_run` named by `option`, after checking that the
+    `shaping` fields of its config equal this run's (SystemExit naming those that differ)."""
     latest = checkpointing.latest_checkpoint(source_run)
     if latest is None:
-        raise SystemExit(f"--init-from {source_run}: no checkpoint there")
+        raise SystemExit(f"{option} {source_run}: no checkpoint there")
     source = flatten(config_from_dict(TrainConfig, upgrade_saved_config(
         json.loads((source_run / "config.json").read_text()))))
     current = flatten(config)
-    shaping = [k for k in current if (k in INIT_FROM_MUST_MATCH or k.startswith("net.")) and k not in INIT_FROM_MAY_CHANGE]
-    differ = sorted(k for k in shaping if source.get(k) != current[k])
+    differ = sorted(k for k in current if k in shaping and source.get(k) != current[k])
     if differ:
-        raise SystemExit(f"--init-from {source_run}: its networks or observations differ in "
-                         f"{', '.join(differ)}")
+        raise SystemExit(f"{option} {source_run}: its {what} differ in {', '.join(differ)}")
     return latest
+
+
+def initial_checkpoint(config: TrainConfig) -> Path:
+    """The latest checkpoint of `config.init_from`: same task, networks and observations."""
+    shaping = {k for k in flatten(config) if (k in INIT_FROM_MUST_MATCH or k.startswith("net."))
+               and k not in INIT_FROM_MAY_CHANGE}
+    return _source_checkpoint("--init-from", Path(config.init_from), config, shaping,
+                              "networks or observations")
 
 
 def transfer_checkpoint(config: TrainConfig) -> Path:
-    """The latest checkpoint of `config.transfer_from`, after checking that its networks fit."""
-    source_run = Path(config.transfer_from)
-    latest = checkpointing.latest_checkpoint(source_run)
-    if latest is None:
-        raise SystemExit(f"--transfer-from {source_run}: no checkpoint there")
-    source = flatten(config_from_dict(TrainConfig, upgrade_saved_config(
-        json.loads((source_run / "config.json").read_text()))))
-    current = flatten(config)
-    shaping = ("net.actor", "net.critic", "net.discriminator", "env.disc_frames")
-    differ = sorted(k for k in shaping if source.get(k) != current[k])
-    if differ:
-        raise SystemExit(f"--transfer-from {source_run}: its networks differ in {', '.join(differ)}")
-    return latest
+    """The latest checkpoint of `config.transfer_from`: same hidden sizes and stacked frames."""
+    return _source_checkpoint("--transfer-from", Path(config.transfer_from), config,
+                              {"net.actor", "net.critic", "net.discriminator", "env.disc_frames"}, "networks")
 
 
 class Trainer:
