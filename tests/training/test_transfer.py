@@ -54,20 +54,35 @@ def test_transfer_from_another_task_keeps_the_character_state_part(tmp_path):
         for a, b in zip(mine.layers[1:], theirs.layers[1:]):
             assert torch.equal(a.weight, b.weight) and torch.equal(a.bias, b.bias)
     assert follow.env_steps == 0
-    follow.iterate()  # warm-up + one update: the shared statistics survive the warm-up
+    learn, warm_up, warm_rollouts = follow.learner.update, follow.learner.warm_up, []
+    follow.learner.update = lambda rollout: {}  # the warm-up alone: no learning update moves the statistics
+    follow.learner.warm_up = lambda rollout: (warm_rollouts.append(rollout), warm_up(rollout))[1]
+    follow.iterate()
     norm, source_norm = follow.model.obs_norm, source.model.obs_norm
-    assert float(norm.count) >= float(source_norm.count)
-    drift = (norm.mean[:n] - source_norm.mean[:n]).abs().max()
-    assert drift < 0.2 * (source_norm.var[:n].sqrt().max() + 1)  # one batch against the source's count
-    assert norm.var[n:].ne(1.0).all()  # the goal's statistics come from this run's rollouts
+    assert torch.equal(norm.mean[:n], source_norm.mean[:n]) and torch.equal(norm.var[:n], source_norm.var[:n])
+    assert float(norm.count) == float(source_norm.count)  # the warm-up's batch (64) is smaller
+    # the goal's statistics are the warm-up rollout's alone (not merged into a fresh normaliser's 0 / 1)
+    goal = warm_rollouts[0].obs.reshape(-1, warm_rollouts[0].obs.shape[-1])[:, n:].float()
+    warm_var, warm_mean = torch.var_mean(goal, dim=0, unbiased=False)
+    assert torch.allclose(norm.mean[n:], warm_mean.double(), atol=1e-6)
+    assert torch.allclose(norm.var[n:], warm_var.double(), atol=1e-6)
+    follow.learner.update = learn
+    follow.iterate()
     checkpointing.save_training_state(tmp_path / "follow", follow)
     follow.env.close()
     resumed = Trainer(_follow_config(tmp_path / "reach"), tmp_path / "follow")
     assert resumed.transferred_from["task"] == "reach" and resumed.env_steps == follow.env_steps
     resumed.env.close()
     training = load_policy(tmp_path / "follow" / "policy.json", skill="follow").contract["training"]
-    assert training["transferred_from"]["run"] == "reach"
-    assert training["transferred_from"]["env_steps"] == source.env_steps
+    assert training["transferred_from"] == {"run": "reach", "checkpoint": "iter_00000002", "task": "reach",
+                                            "env_steps": source.env_steps,
+                                            "cpu_hours": round(source.cpu_seconds / 3600, 5)}
+    # a transfer of a transferred run keeps the chain on record
+    chained = small_config()
+    chained.transfer_from, chained.env.num_envs, chained.ppo.horizon = str(tmp_path / "follow"), 8, 8
+    back = Trainer(chained, tmp_path / "reach_again")
+    assert back.transferred_from["run"] == "follow" and back.transferred_from["transferred_from"]["run"] == "reach"
+    back.env.close()
 
 
 def test_transfer_refuses_other_hidden_sizes_and_init_from(tmp_path):

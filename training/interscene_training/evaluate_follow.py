@@ -64,14 +64,14 @@ def evaluate_follow(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig
     tracks: list[TrialTrack] = []
     try:
         obs = env.reset()
+        start_point = task.current_point()
         for i in range(min(video_trials, trials) if video_path else 0):
             data = env.physics.datas[i]
             tracks.append(TrialTrack(env.physics.models[env.physics.model_index[i]], data.mocap_pos[0].copy(),
-                                     data.mocap_quat[0].copy(), [data.qpos.copy()],
-                                     focus=[task.current_point()[i].copy()]))
+                                     data.mocap_quat[0].copy(), [data.qpos.copy()], focus=[start_point[i].copy()]))
         for _ in range(env.episode_steps):
             result = env.step(act(obs))
-            point = task.current_point()
+            point = task.current_point() if tracks else None
             for i, track in enumerate(tracks):
                 if active[i] and not result.done[i]:
                     track.qpos.append(env.physics.datas[i].qpos.copy())
@@ -131,11 +131,13 @@ def follow_eval_command(policy, args) -> None:
     config = TrainConfig()
     config.task, config.env.num_threads = "follow", args.num_threads
     rows = []
+    seeds = [int(s) for s in args.seeds.split(",")]
+    video_stem = Path(args.video) if getattr(args, "video", "") else None
     for paths in PATH_SETS:
-        for seed in (int(s) for s in args.seeds.split(",")):
+        for seed in seeds:
             video = None
-            if getattr(args, "video", "") and seed == int(args.seeds.split(",")[0]):
-                video = Path(args.video).with_name(f"{Path(args.video).stem}_{paths}{Path(args.video).suffix}")
+            if video_stem is not None and seed == seeds[0]:
+                video = video_stem.with_name(f"{video_stem.stem}_{paths}{video_stem.suffix}")
             result = evaluate_follow(policy.action_mean, config, args.trials, seed, paths,
                                      args.episode_seconds, args.split, getattr(args, "video_trials", 0), video)
             row = {k: (None if isinstance(v, float) and np.isnan(v) else v) for k, v in asdict(result).items()}

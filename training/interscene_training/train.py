@@ -104,9 +104,9 @@ class Trainer:
 
     def __init__(self, config: TrainConfig, run_dir: Path | None = None):
         self.config, self.run_dir = config, None if run_dir is None else Path(run_dir)
-        # the run's own checkpoint, else (checked before anything is built) the --init-from source's
         if config.init_from and config.transfer_from:
             raise SystemExit("--init-from and --transfer-from exclude each other")
+        # the run's own checkpoint, else (checked before anything is built) the --init-from source's
         latest = None if self.run_dir is None else checkpointing.latest_checkpoint(self.run_dir)
         if self.run_dir is not None and latest is None and config.init_from:
             latest = initial_checkpoint(config)
@@ -136,7 +136,7 @@ class Trainer:
         self.last_stats: dict[str, float] = {}
         self._writer = None
         self._shared_statistics = None  # a transfer's normaliser statistics, put back after the warm-up
-        self.transferred_from: dict | None = None  # the transfer source's run, task and counters
+        self.transferred_from: dict | None = None  # transfer.source_record of the transfer source
         if transfer_source is not None:
             self._shared_statistics = transfer.apply_transfer(transfer_source, self)
             self.transferred_from = self._shared_statistics.source
@@ -170,15 +170,9 @@ class Trainer:
         return {"iterations": self.iteration, "env_steps": self.env_steps,
                 "wall_hours": round(self.wall_seconds / 3600, 3),
                 "cpu_hours": round(self.cpu_seconds / 3600, 5), "seed": self.config.seed,
-                **({"transferred_from": self._source_summary()} if self.transferred_from else {}),
+                **({"transferred_from": self.transferred_from} if self.transferred_from else {}),
                 "last": {k: round(v, 5) for k, v in self.last_stats.items()},
                 "config": flatten(self.config)}
-
-    def _source_summary(self) -> dict:
-        source = self.transferred_from
-        return {"run": source["run"], "checkpoint": source["checkpoint"], "task": source["task"],
-                "env_steps": source["env_steps"],
-                "cpu_hours": round(source.get("cpu_seconds", 0.0) / 3600, 5)}
 
     # -- loop -----------------------------------------------------------------------------------
 

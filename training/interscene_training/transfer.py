@@ -15,7 +15,7 @@ differ between tasks. A transfer therefore copies, from the source run's latest 
   from the warm-up rollout of the new run (`restore_shared_statistics`, called after it).
 
 Not copied: optimiser moments, the value normaliser, RNG states and counters (the run counts its
-own env steps; the source's are recorded in the training statistics). Hidden sizes and the
+own env steps; `source_record` goes into the training statistics). Hidden sizes and the
 discriminator's frame count must match; the exploration noise is the new run's.
 """
 
@@ -29,14 +29,10 @@ import torch
 from safetensors.torch import load_file
 
 from interscene_core.features import (DISCRIMINATOR_FRAME_SIZE, OBJECT_STATE_LAYOUT, POLICY_CHARACTER_LAYOUT,
-                                      layout_size, layout_to_json)
+                                      layout_size)
 
 Blocks = list[tuple[str, int]]
 """An input layout as (slice name, size) pairs, in input order."""
-
-
-def _blocks(layout_json) -> Blocks:
-    return [(entry["name"], int(entry["size"])) for entry in layout_json]
 
 
 def shared_columns(source: Blocks, target: Blocks) -> tuple[list[int], list[int]]:
@@ -79,7 +75,7 @@ class SharedStatistics:
     frame_mean: torch.Tensor | None
     frame_var: torch.Tensor | None
     frame_count: float
-    source: dict  # run, task, env_steps, cpu_hours of the source checkpoint
+    source: dict  # `source_record` of the source checkpoint
 
 
 def _copy_mlp(prefix: str, tensors: dict, mlp, source: Blocks, target: Blocks) -> None:
@@ -104,14 +100,26 @@ def _discriminator_blocks(frames: int, context_size: int) -> Blocks:
     return blocks
 
 
+def source_record(folder: Path, task: str | None, counters: dict) -> dict:
+    """What a transferred run records of its source checkpoint `folder`: run directory name,
+    checkpoint, task, env steps, CPU-hours, and the source's own transfer source if it had one
+    (so the compute behind a chain of transfers stays on record)."""
+    record = {"run": folder.parent.parent.name, "checkpoint": folder.name, "task": task,
+              "env_steps": counters["env_steps"],
+              "cpu_hours": round(counters.get("cpu_seconds", 0.0) / 3600, 5)}
+    if counters.get("transferred_from"):
+        record["transferred_from"] = counters["transferred_from"]
+    return record
+
+
 def apply_transfer(folder: Path, trainer) -> SharedStatistics:
     """Load the transferable parts of checkpoint `folder` into a freshly built `trainer`."""
     folder = Path(folder)
     tensors = load_file(str(folder / "state.safetensors"))
     contract = json.loads((folder / "policy.json").read_text())
     meta = json.loads((folder / "state.json").read_text())
-    source_obs = _blocks(contract["observation"]["layout"])
-    target_obs = _blocks(layout_to_json(POLICY_CHARACTER_LAYOUT + trainer.env.task.goal_layout))
+    source_obs = [(entry["name"], int(entry["size"])) for entry in contract["observation"]["layout"]]
+    target_obs = [(s.name, s.size) for s in POLICY_CHARACTER_LAYOUT + trainer.env.task.goal_layout]
     model = trainer.model
     _copy_mlp("model.actor", tensors, model.actor, source_obs, target_obs)
     _copy_mlp("model.critic", tensors, model.critic, source_obs, target_obs)
@@ -119,8 +127,7 @@ def apply_transfer(folder: Path, trainer) -> SharedStatistics:
     stats = SharedStatistics(obs_cols, tensors["model.obs_norm.mean"][src_cols].clone(),
                              tensors["model.obs_norm.var"][src_cols].clone(),
                              float(tensors["model.obs_norm.count"]), None, None, 0.0,
-                             {"run": folder.parent.parent.name, "checkpoint": folder.name,
-                              "task": contract.get("skill"), **meta["counters"]})
+                             source_record(folder, contract.get("skill"), meta["counters"]))
     disc = trainer.disc
     if disc is not None and "disc.mlp.layers.0.weight" in tensors:
         source_inputs = tensors["disc.mlp.layers.0.weight"].shape[1]
@@ -133,20 +140,28 @@ def apply_transfer(folder: Path, trainer) -> SharedStatistics:
         stats.frame_mean = tensors["disc.frame_norm.mean"].clone()
         stats.frame_var = tensors["disc.frame_norm.var"].clone()
         stats.frame_count = float(tensors["disc.frame_norm.count"])
-    restore_shared_statistics(trainer, stats)  # the warm-up rollout already sees them
+    # The warm-up rollout normalises with the source's statistics; the counts stay 0, so the
+    # warm-up's update sets every column from the new task's data (then restore_shared_statistics).
+    _put_statistics(trainer, stats, with_counts=False)
     return stats
 
 
 def restore_shared_statistics(trainer, stats: SharedStatistics) -> None:
-    """Put the source's normaliser statistics back on the shared columns (after a warm-up, which
-    set every column from the new task's rollout)."""
+    """Put the source's normaliser statistics and sample counts back on the shared columns (after
+    a warm-up, which set every column from the new task's rollout)."""
+    _put_statistics(trainer, stats, with_counts=True)
+
+
+def _put_statistics(trainer, stats: SharedStatistics, with_counts: bool) -> None:
     norm = trainer.model.obs_norm
     with torch.no_grad():
         norm.mean[stats.obs_columns] = stats.obs_mean.to(norm.mean)
         norm.var[stats.obs_columns] = stats.obs_var.to(norm.var)
-        norm.count.fill_(max(float(norm.count), stats.obs_count))
+        if with_counts:
+            norm.count.fill_(max(float(norm.count), stats.obs_count))
         if trainer.disc is not None and stats.frame_mean is not None:
             frame = trainer.disc.frame_norm
             frame.mean.copy_(stats.frame_mean)
             frame.var.copy_(stats.frame_var)
-            frame.count.fill_(max(float(frame.count), stats.frame_count))
+            if with_counts:
+                frame.count.fill_(max(float(frame.count), stats.frame_count))
