@@ -1,5 +1,7 @@
 """Vectorised environment and sit task: fresh observations, resets, falls, IET, rewards, starts."""
 
+import json
+
 import mujoco
 import numpy as np
 import pytest
@@ -7,13 +9,14 @@ import pytest
 from interscene_core import features as F
 from interscene_core.actions import pd_target_to_action
 from interscene_core.humanoid import SPAWN_HEIGHT
+from interscene_core.rotations import heading_angle
 from interscene_core.scene.furniture import point_polygon_distance
 from interscene_core.state import character_state_from_mjdata
 from interscene_training.config import TrainConfig
 from interscene_training.env import TaskEnv
 from interscene_training.object_pool import object_to_world
 from interscene_training.tasks import make_task
-from interscene_training.tasks.sit import sit_task_reward
+from interscene_training.tasks.sit import approach_starts, sit_task_reward
 
 STAND = pd_target_to_action(np.zeros(28))  # the actions holding all hinges at 0
 
@@ -97,6 +100,35 @@ def test_starts_are_in_the_ring_clear_of_the_object():
     env.close()
 
 
+def test_approach_start_points_hand_values():
+    rng = np.random.default_rng(0)
+    points = approach_starts(3, rng, np.array([0.25, 0.4, 1.0]), radius=0.0)
+    np.testing.assert_allclose(points, [[0.85, 0.0], [1.0, 0.0], [1.6, 0.0]])  # front + 0.6 m, on +x
+    points = approach_starts(2000, rng, np.zeros(2000), radius=0.3)
+    offset = np.hypot(points[:, 0] - 0.6, points[:, 1])
+    assert offset.max() <= 0.3 + 1e-12
+    assert abs(np.mean(offset < 0.15) - 0.25) < 0.04  # uniform over the disc's area: 1/4 inside r/2
+
+
+def test_approach_starts_face_the_target_in_front_of_the_object():
+    env = make_env(num_envs=64, approach_share=1.0, approach_radius=0.3, approach_heading_deg=45.0)
+    env.reset()
+    task, root = env.task, env.batch.root_pos
+    for i in range(64):
+        index, yaw = task.object_index[i], task.object_yaw[i]
+        front_x = task.pool.footprint[index][:, 0].max()
+        approach = object_to_world(np.array([[[front_x + 0.6, 0.0, 0.0]]]), task.object_pos[i:i + 1],
+                                   task.object_yaw[i:i + 1])[0, 0, :2]
+        assert np.linalg.norm(root[i, :2] - approach) <= 0.3 + 1e-6
+        to_target = task.target[i, :2] - root[i, :2]
+        bearing = np.arctan2(to_target[1], to_target[0])
+        turn = np.angle(np.exp(1j * (heading_angle(env.batch.root_quat[i:i + 1])[0] - bearing)))
+        assert abs(turn) <= np.radians(45.0) + 1e-6
+        facing = np.array([np.cos(yaw), np.sin(yaw)])
+        assert np.dot(root[i, :2] - task.object_pos[i, :2], facing) > front_x  # in front of the face
+    env.close()
+
+
 def test_interaction_early_termination_counts_steps_near_the_target():
     env = make_env(num_envs=2, iet_steps=3)
     env.reset()
@@ -131,3 +163,26 @@ def test_sit_reward_hand_values():
     away = np.array([[0.0, 0, 0, 1.0]])  # heading -x
     r = sit_task_reward(prev, root, away, target, np.array([[0.0, 0.0]]), 1 / 30)
     assert r[0] == pytest.approx(0.7 * np.exp(-10 * (3.05**2 + 0.35**2)) + 0.3 * 0.5 * np.exp(-0.5 * 3.05**2))
+
+
+def test_eval_command_starts_sit_trials_at_the_approach_points(tmp_path):
+    from interscene_training.checkpointing import export_policy
+    from interscene_training.evaluate import eval_command
+    from interscene_training.networks import ActorCritic
+
+    env = make_env(num_envs=1, threads=1)
+    size = env.obs_size
+    env.close()
+    net = ActorCritic(size, 28, (16,), (8,), log_std=-2.9, initial_action=STAND)
+    policy = export_policy(tmp_path / "sit", "sit", net, {"env_steps": 1})
+    closest = {}
+    for starts in ("ring", "approach"):
+        out = tmp_path / f"{starts}.json"
+        eval_command(["--policy", str(policy), "--trials", "16", "--episode-seconds", "0.1",
+                      "--num-threads", "1", "--starts", starts, "--json", str(out)])
+        report = json.loads(out.read_text())
+        assert report["starts"] == starts and report["summary"]["trials"] == 16
+        closest[starts] = report["summary"]["mean_closest_m"]
+    # approach points lie 0.6 m + the disc's 0.3 m in front of a face less than ~0.5 m from the seat
+    # centre; ring starts are 1-5 m from the object (mean radius over the area ~3.4 m)
+    assert closest["approach"] < 1.5 < closest["ring"]

@@ -47,6 +47,12 @@ class SitTaskConfig:
     min_distance: float = option(1.0, "closest character start to the object origin (m)")
     max_distance: float = option(5.0, "farthest character start to the object origin (m)")
     clearance: float = option(0.3, "minimum start distance (m) from the object's footprint")
+    approach_share: float = option(0.0, "share of the non-RSI starts near the object's approach point "
+                                        "(where the scheduler's follow step hands over) instead of the ring")
+    approach_radius: float = option(0.3, "approach starts: uniform over a disc of this radius (m) around "
+                                         "the approach point")
+    approach_heading_deg: float = option(45.0, "approach starts: heading within +- this angle (deg) of "
+                                               "facing the target")
     rsi_probability: float = option(0.5, "share of resets from a sit clip frame (needs sit clips)")
     iet_steps: int = option(30, "interaction early termination: steps within iet_radius that end an "
                                 "episode (0 = off; paper best 30, release 60)")

@@ -3,7 +3,8 @@ environment.
 
 Objects from the *test* split, the character 1-5 m away at a random bearing and yaw (the task's
 default starts; no reference-state init), deterministic actions (the policy mean), IET off,
-20 s episodes. The get-up tasks start from their test databases (getup, getup_lying) or from
+20 s episodes; ``--starts approach`` starts sit / lie trials near the object's approach point
+instead (the scheduler's hand-over from its follow step, not the paper's protocol). The get-up tasks start from their test databases (getup, getup_lying) or from
 fallen states generated with the test seed (getup_floor, whose distance is the root height error
 and which has no fall check). Per trial: success = the root came within the task's success radius (0.2 m for
 sit) of the target at any step; execution time = time of the first such step; error = the
@@ -168,6 +169,10 @@ def eval_command(argv) -> None:
                              "'<category>:<mesh file>', comma-separated")
     parser.add_argument("--database", default="", help="getup / getup_lying: the seated (lying) pose database "
                                                         "the trials start from (default: the task's test database)")
+    parser.add_argument("--starts", default="ring", choices=("ring", "approach"),
+                        help="sit / lie: where trials start: 'ring' (paper protocol: 1-5 m around the object, "
+                             "random bearing and heading) or 'approach' (near the object's approach point, "
+                             "heading towards it, where the scheduler's follow step hands over)")
     parser.add_argument("--json", default="", help="also write the results to this file")
     parser.add_argument("--md", default="", help="also write a markdown table to this file")
     parser.add_argument("--video", default="", help="render the first trials of the first seed to this MP4")
@@ -183,6 +188,10 @@ def eval_command(argv) -> None:
     section = getattr(config, policy.skill, None)
     if section is not None and hasattr(section, "furniture"):
         section.furniture = args.furniture
+    if args.starts == "approach":
+        if not hasattr(section, "approach_share"):
+            raise SystemExit(f"--starts approach: the {policy.skill} task has no approach starts")
+        section.approach_share = 1.0
     if args.database:
         if not hasattr(section, "test_database"):
             raise SystemExit(f"--database: the {policy.skill} task starts from no database")
@@ -198,12 +207,14 @@ def eval_command(argv) -> None:
     total = combine(results)
     training = policy.contract.get("training", {})
     report = {"policy": str(args.policy), "skill": policy.skill, "furniture": args.furniture,
-              "split": args.split, "episode_seconds": args.episode_seconds, "summary": total,
+              "split": args.split, "starts": args.starts, "episode_seconds": args.episode_seconds,
+              "summary": total,
               "results": results, "training": {k: training.get(k) for k in
                                                ("env_steps", "iterations", "wall_hours", "cpu_hours", "seed")}}
     print(json.dumps({"summary": total}))
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=1))
     if args.md:
-        title = f"{policy.skill}: {args.furniture} furniture, {args.split} split, {total['trials']} trials"
+        title = (f"{policy.skill}: {args.furniture} furniture, {args.split} split, {args.starts} starts, "
+                 f"{total['trials']} trials")
         Path(args.md).write_text(markdown_table(results, total, title))

@@ -4,7 +4,9 @@ lie target of a sofa or bed with the head down at the target's height.
 
 World frame per environment: the object stands at the origin with a random yaw; the character
 starts 1-5 m away (uniform over the ring's area) at a random bearing and yaw, clear of the
-object's footprint, in the default pose; or, with `rsi_probability`, from a frame of a sit (lie)
+object's footprint, in the default pose; with `approach_share`, instead near the object's approach
+point (`approach_starts`: where the scheduler's follow step hands over to sit) heading roughly
+towards the target; or, with `rsi_probability`, from a frame of a sit (lie)
 clip with its fitted object (reference state init), the whole frame turned by a random yaw.
 Reward (released sit code, see `sit_task_reward`), interaction early termination (IET) with a step
 parameter, off in evaluation. The lie task's reward differs only in its near term
@@ -19,6 +21,7 @@ from interscene_core.features import (OBJECT_STATE_LAYOUT, SIT_GOAL_LAYOUT, obje
                                       sit_goal_features)
 from interscene_core.humanoid import BODY_NAMES
 from interscene_core.rotations import heading_angle
+from interscene_core.scene import APPROACH_DISTANCE
 
 from ..config import LieTaskConfig, SitTaskConfig
 from ..furniture_sets import furniture_objects
@@ -81,6 +84,14 @@ def ring_positions(n: int, rng: np.random.Generator, r_min: float, r_max: float)
     radius = np.sqrt(rng.uniform(r_min**2, r_max**2, n))
     angle = rng.uniform(-np.pi, np.pi, n)
     return np.stack((radius * np.cos(angle), radius * np.sin(angle)), axis=-1)
+
+
+def approach_starts(n: int, rng: np.random.Generator, front_x: np.ndarray, radius: float) -> np.ndarray:
+    """(n, 2) object-frame points uniform over the disc of `radius` (m) around each object's approach
+    point (front_x (n,) + APPROACH_DISTANCE, 0): front_x the object's front face (footprint max x)."""
+    r = radius * np.sqrt(rng.uniform(0.0, 1.0, n))
+    angle = rng.uniform(-np.pi, np.pi, n)
+    return np.stack((np.asarray(front_x) + APPROACH_DISTANCE + r * np.cos(angle), r * np.sin(angle)), axis=-1)
 
 
 class SitTask(TargetWithIET, Task):
@@ -146,10 +157,26 @@ class SitTask(TargetWithIET, Task):
                 break
             xy[blocked] = ring_positions(int(blocked.sum()), rng, self.config.min_distance,
                                          self.config.max_distance)
-        qpos, qvel = standing_starts(xy, rng.uniform(-np.pi, np.pi, n))
+        heading = rng.uniform(-np.pi, np.pi, n)
+        near = rng.random(n) < self.config.approach_share
+        if near.any():
+            xy[near], heading[near] = self._approach_starts(env_ids[near], index[near], yaw[near], rng)
+        qpos, qvel = standing_starts(xy, heading)
         if self.character_starts is not None:
             qpos, qvel = self.character_starts(index, yaw, rng)
         return EpisodeStarts(index, qpos, qvel, position, yaw_to_quat(yaw))
+
+    def _approach_starts(self, env_ids, index, yaw, rng) -> tuple[np.ndarray, np.ndarray]:
+        """World xy (n, 2) near the approach points of objects `index` at the origin with `yaw`
+        (objects already set for env_ids), headings (n,) rad towards the target +- the noise."""
+        front_x = self._pool.footprint[index][:, :, 0].max(axis=1)
+        local = approach_starts(len(index), rng, front_x, self.config.approach_radius)
+        c, s = np.cos(yaw), np.sin(yaw)
+        xy = np.stack((c * local[:, 0] - s * local[:, 1], s * local[:, 0] + c * local[:, 1]), axis=-1)
+        to_target = self.target[env_ids, :2] - xy
+        noise = np.radians(self.config.approach_heading_deg)
+        heading = np.arctan2(to_target[:, 1], to_target[:, 0]) + rng.uniform(-noise, noise, len(index))
+        return xy, heading
 
     def _reference_starts(self, env_ids, rng) -> EpisodeStarts:
         ref = self.reference.sample(len(env_ids), rng)
