@@ -305,8 +305,22 @@ def test_a_tracked_path_completes_at_its_end():
     step = straight_follow()                                      # 3 s at 1 m/s
     decision, t = run_rules(step, lambda t: [min(t, 3.0) - 0.1, 0.05, 0.88])
     assert decision.verdict == SUCCEEDED
-    # Within 0.2 m of the end from t = 2.9 s, then 0.3 s of dwell.
-    assert t == pytest.approx(3.2, abs=1.5 * DT)
+    # Within the 0.3 m arrival radius once 3.1 - t <= sqrt(0.3^2 - 0.05^2) = 0.2958, i.e. from
+    # t = 2.804 s, then 0.3 s of dwell.
+    assert t == pytest.approx(3.104, abs=1.5 * DT)
+    assert "within 0.3 m" in decision.reason
+
+
+def test_follow_arrives_within_its_own_radius(living):
+    """0.25 m from the end completes a follow step (arrival radius 0.3 m) but not a sit step (0.2 m)."""
+    step = straight_follow()
+    decision, _ = run_rules(step, lambda t: [min(t, 3.0) - 0.25, 0.0, 0.88])
+    assert decision.verdict == SUCCEEDED
+    decision, _ = run_rules(step, lambda t: [min(t, 3.0) - 0.25, 0.0, 0.88], rules=StepRules(arrival_radius=0.2))
+    assert decision.verdict == TIMED_OUT
+    sit = sit_step(living)
+    decision, _ = run_rules(sit, lambda t: sit.target + [0.0, 0.25, 0.0])
+    assert decision.verdict == TIMED_OUT
 
 
 def test_drifting_from_the_timed_path_asks_for_a_replan():

@@ -4,8 +4,8 @@ Times are simulation seconds (CharacterState.time), distances world-frame metres
 being executed, :func:`evaluate` applies, in this order:
 
 1. **fall** (every action but ``recover``): the fall rule of episode_checks -> FELL;
-2. **completion**: the root stays within ``success_radius`` (0.2 m, the paper's threshold) of the
-   step's target for the action's dwell time (the paper: "an action ends when the overlap time of
+2. **completion**: the root stays within ``success_radius`` (0.2 m, the paper's threshold; follow:
+   ``arrival_radius``, 0.3 m) of the step's target for the action's dwell time (the paper: "an action ends when the overlap time of
    root and target exceeds a fixed time") -> SUCCEEDED; a wait succeeds after its duration; getup
    and recover count a step as inside only while the character is upright as well (head at least
    ``standing_targets.UPRIGHT_HEAD_HEIGHT`` high), so an arched pose with the root at the target
@@ -43,6 +43,8 @@ class StepRules:
     """Thresholds shared by all actions (m, s)."""
 
     success_radius: float = 0.2        # the paper's success threshold
+    arrival_radius: float = 0.3        # follow: the follow policy's arrival radius (training and
+                                       # evaluation) and the disc the sit policy is trained to start from
     drift_radius: float = 0.6          # follow: distance from the timed path that triggers a re-plan
     min_replan_interval_s: float = 1.0  # follow: a new path gets this long before it can be replaced
     policy_silence_s: float = 0.5      # the active policy published no PD targets this long -> lost
@@ -103,6 +105,7 @@ class ActionRule:
     checks_fall: bool = True
     tracks_path: bool = False
     needs_upright: bool = False
+    radius: str = "success_radius"  # the StepRules field that bounds "inside"
 
 
 def _fixed(seconds: float) -> Callable[[ExecStep, StepRules], float]:
@@ -122,14 +125,16 @@ ACTION_RULES: dict[str, ActionRule] = {
     "sit": ActionRule(_distance_xyz, dwell_s=1.0, time_limit_s=_fixed(20.0)),
     "lie": ActionRule(_distance_xyz, dwell_s=1.0, time_limit_s=_fixed(20.0)),
     "getup": ActionRule(_distance_xyz, dwell_s=1.0, time_limit_s=_fixed(15.0), needs_upright=True),
-    "follow": ActionRule(_distance_xy, dwell_s=0.3, time_limit_s=_follow_limit, tracks_path=True),
+    "follow": ActionRule(_distance_xy, dwell_s=0.3, time_limit_s=_follow_limit, tracks_path=True,
+                         radius="arrival_radius"),
     "wait": ActionRule(_distance_none, dwell_s=0.0, time_limit_s=_wait_limit),
     "recover": ActionRule(_distance_height, dwell_s=1.0, time_limit_s=_fixed(15.0), checks_fall=False,
                           needs_upright=True),
 }
 """Action -> rule. sit / lie / getup: 3D root distance; follow: xy distance to the path end;
 recover: root height vs standing height; wait: no target (done after its duration); getup and
-recover also need the head upright."""
+recover also need the head upright. Inside means within ``StepRules.success_radius`` (follow:
+``arrival_radius``)."""
 
 
 def head_height(state: CharacterState) -> float:
@@ -163,8 +168,9 @@ def evaluate(step: ExecStep, progress: StepProgress, state: CharacterState, now:
             return Decision(FELL, progress, rule.distance(step, state), codes.FELL, f"{step.describe()}: {reason}")
     distance = rule.distance(step, state)
     inside_since = progress.inside_since
+    radius = getattr(rules, rule.radius)
     if not math.isnan(distance):
-        inside = distance <= rules.success_radius
+        inside = distance <= radius
         if inside and rule.needs_upright and head_height(state) < UPRIGHT_HEAD_HEIGHT:
             inside = False
             progress = dataclasses.replace(progress, reached_not_upright=True)
@@ -177,7 +183,7 @@ def evaluate(step: ExecStep, progress: StepProgress, state: CharacterState, now:
             return Decision(SUCCEEDED, progress, distance, reason=f"{step.describe()}: held for {elapsed:.2f} s")
     elif inside_since is not None and now - inside_since >= rule.dwell_s - 1e-9:
         return Decision(SUCCEEDED, progress, distance, reason=f"{step.describe()}: within "
-                        f"{rules.success_radius:g} m of the target for {now - inside_since:.2f} s "
+                        f"{radius:g} m of the target for {now - inside_since:.2f} s "
                         f"after {elapsed:.2f} s (error {distance:.3f} m)")
     limit = rule.time_limit_s(step, rules)
     if elapsed > limit:

@@ -68,7 +68,8 @@ class SchedulerConfig:
                                "--start-on); the simulator's scene message overrides it")
     planner: str = option("", "planner id of PlanPath requests (empty: the planner's default)")
     walk_speed: float = option(0.0, "m/s of planned paths (0: the planner's default)")
-    success_radius: float = option(0.2, "m: root-target distance that counts as reached")
+    success_radius: float = option(0.2, "m: root-target distance that counts as reached (sit, lie, getup)")
+    arrival_radius: float = option(0.3, "m: root-path end xy distance at which a follow step has arrived")
     drift_radius: float = option(0.6, "m from the timed path before a follow step is re-planned")
     policy_silence: float = option(0.5, "simulation s without PD targets from the active policy: lost")
     policy_start: float = option(3.0, "simulation s an activated policy may take to send its first PD target")
@@ -85,7 +86,8 @@ class SchedulerNode(Node):
     def __init__(self, config: SchedulerConfig, explicit: set[str] = frozenset(), context=None):
         super().__init__(names.SCHEDULER_NODE, context=context)
         self.config = apply_ros_parameters(self, config, explicit)
-        self.rules = StepRules(success_radius=self.config.success_radius, drift_radius=self.config.drift_radius,
+        self.rules = StepRules(success_radius=self.config.success_radius,
+                               arrival_radius=self.config.arrival_radius, drift_radius=self.config.drift_radius,
                                policy_silence_s=self.config.policy_silence, policy_start_s=self.config.policy_start,
                                max_recoveries=self.config.max_recoveries)
         self.switcher = SkillSwitcher(self, SwitchTimeouts(discovery_s=self.config.discovery_timeout))
