@@ -68,7 +68,8 @@ def evaluate_follow(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig
         for i in range(min(video_trials, trials) if video_path else 0):
             data = env.physics.datas[i]
             tracks.append(TrialTrack(env.physics.models[env.physics.model_index[i]], data.mocap_pos[0].copy(),
-                                     data.mocap_quat[0].copy(), [data.qpos.copy()], focus=[start_point[i].copy()]))
+                                     data.mocap_quat[0].copy(), [data.qpos.copy()], focus=[start_point[i].copy()],
+                                     path=task.paths[i].copy()))
         for _ in range(env.episode_steps):
             result = env.step(act(obs))
             point = task.current_point() if tracks else None
