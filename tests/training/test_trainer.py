@@ -119,7 +119,7 @@ def test_checkpoint_resume_restores_everything(tmp_path):
     resumed.env.close()
 
 
-def test_init_from_continues_another_run_with_new_learner_options(tmp_path):
+def test_init_from_continues_another_run_with_new_learner_options(tmp_path, caplog):
     """A new run directory started from another run's checkpoint keeps weights and counters but
     runs at its own learning rate and minibatch; networks that differ are refused by name."""
     source_config = small_config()
@@ -130,7 +130,11 @@ def test_init_from_continues_another_run_with_new_learner_options(tmp_path):
     forked_config = small_config(learning_rate=3e-4, minibatch=16)
     forked_config.env.num_envs, forked_config.ppo.horizon = 8, 8
     forked_config.init_from = str(tmp_path / "source")
-    forked = Trainer(forked_config, tmp_path / "forked")
+    with caplog.at_level("WARNING", logger="interscene_training"):
+        forked = Trainer(forked_config, tmp_path / "forked")
+    changed = [r.getMessage() for r in caplog.records if "differ from the source" in r.getMessage()]
+    assert len(changed) == 1 and "ppo.learning_rate" in changed[0] and "ppo.minibatch" in changed[0]
+    assert "init_from" not in changed[0].split(" in ", 1)[1]
     assert forked.counters()["env_steps"] == source.counters()["env_steps"] == 64
     for (name, x), (_, y) in zip(source.model.state_dict().items(), forked.model.state_dict().items()):
         assert torch.equal(x, y), name

@@ -82,7 +82,18 @@ def _source_checkpoint(option: str, source_run: Path, config: TrainConfig, shapi
     differ = sorted(k for k in current if k in shaping and source.get(k) != current[k])
     if differ:
         raise SystemExit(f"{option} {source_run}: its {what} differ in {', '.join(differ)}")
+    changed = source_changes(source, current)
+    if changed:  # options are this run's own, not inherited: say which ones differ from the source's
+        log.warning("%s %s: this run's settings differ from the source run's in %s", option, source_run,
+                    ", ".join(f"{k} {source[k]!r} -> {current[k]!r}" for k in changed))
     return latest
+
+
+def source_changes(source: dict, current: dict) -> list[str]:
+    """Flattened config keys whose values differ between a source run and this one (run wiring such
+    as init_from / transfer_from and options the source did not have left out)."""
+    wiring = {"init_from", "transfer_from"}
+    return sorted(k for k in current if k in source and k not in wiring and source[k] != current[k])
 
 
 def initial_checkpoint(config: TrainConfig) -> Path:
