@@ -247,3 +247,33 @@ def test_saved_get_up_configs_from_before_the_reward_option_keep_their_reward():
     assert "reward" not in saved["getup"]  # the input is left alone
     current = config_from_dict(TrainConfig, upgrade_saved_config(config_to_dict(TrainConfig())))
     assert (current.getup.reward, current.getup.iet_upright) == ("stand_up", True)
+
+
+def test_policy_sampling_starts_where_asked(tmp_path, monkeypatch):
+    """sample-seated --starts approach runs the sit policy from the approach points (the task's
+    approach_share 1), ring from the paper's ring; a run that keeps nothing writes nothing."""
+    from interscene_training import seated_sampling
+    from interscene_training.checkpointing import export_policy
+    from interscene_training.networks import ActorCritic
+    from interscene_training.tasks import make_task
+    from interscene_core.actions import pd_target_to_action
+
+    config = TrainConfig()
+    config.sit.num_objects = 2
+    env = TaskEnv(make_task("sit", config, 1), config.env, seed=0)
+    size = env.obs_size
+    env.close()
+    net = ActorCritic(size, 28, (8,), (8,), log_std=-2.9, initial_action=pd_target_to_action(np.zeros(28)))
+    policy = export_policy(tmp_path / "sit", "sit", net, {"env_steps": 1})
+    seen = []
+
+    def fake_sampling(act, config, per_object, split, seed, criteria, max_minutes, posture="sit"):
+        seen.append(config.sit.approach_share)
+        return seated_sampling._Collector(2, per_object), [], {"episodes": 3, "control_steps": 30}
+
+    monkeypatch.setattr(seated_sampling, "sample_from_policy", fake_sampling)
+    for starts in ("approach", "ring"):
+        with pytest.raises(SystemExit, match="no sit state passed"):
+            seated_sampling.sample_seated_command(["--out", str(tmp_path / "db"), "--policy", str(policy),
+                                                   "--starts", starts, "--num-objects", "2"])
+    assert seen == [1.0, 0.0] and not (tmp_path / "db.npz").exists()

@@ -205,6 +205,9 @@ def sample_seated_command(argv) -> None:
     parser.add_argument("--posture", default="sit", choices=("sit", "lie"),
                         help="seated states (get-up task) or lying states on sofas and beds (getup_lying task)")
     parser.add_argument("--policy", default="", help="sit (lie) policy checkpoint (policy source)")
+    parser.add_argument("--starts", default="ring", choices=("ring", "approach"),
+                        help="policy source: episodes start 1-5 m around the object ('ring') or near its "
+                             "approach point ('approach', for a policy trained with --sit.approach-share)")
     parser.add_argument("--per-object", type=int, default=300)
     parser.add_argument("--split", default="train", choices=("train", "test"))
     parser.add_argument("--furniture", default="procedural", help="furniture list (furniture_sets.py)")
@@ -225,6 +228,7 @@ def sample_seated_command(argv) -> None:
     section.furniture, section.num_objects = args.furniture, args.num_objects
     if args.categories:
         section.categories = args.categories
+    section.approach_share = 1.0 if args.starts == "approach" else 0.0
     criteria = posture_criteria(args.posture)
     start_wall, start_cpu = time.perf_counter(), time.process_time()
     if args.source == "policy":
@@ -237,7 +241,7 @@ def sample_seated_command(argv) -> None:
                                                        args.seed, criteria, args.max_minutes, args.posture)
         source = {"source": "policy", "policy": str(args.policy),
                   "policy_weights_sha256": policy.contract.get("weights_sha256"),
-                  "furniture": args.furniture, "split": args.split}
+                  "furniture": args.furniture, "split": args.split, "starts": args.starts}
     else:
         from .demos import load_demos
 
