@@ -94,3 +94,42 @@ def test_frames_inside_the_object_are_not_used_for_rsi():
 def test_clip_object_uses_known_dimensions_and_defaults():
     obj = clip_object(raising_arm_clip())
     assert obj.geometry.seat_height == 0.45 and obj.dimensions["seat_width"] == 0.48
+
+
+def annotated_clip():
+    """raising_arm_clip (120 frames at 60 fps: the shoulder angle tells the frame) with phases."""
+    clip = raising_arm_clip()
+    clip.annotations = {"walk": (0, 40), "turn": (40, 80), "seated": (80, 120)}
+    return clip
+
+
+def test_rsi_phase_weights_sample_phases_in_proportion():
+    reference = SitReference(DemoBank(MotionLibrary([annotated_clip()]), [0], frames=2, dt=DT), [0])
+    # bank rows every 1/120 s, frame = round(t * 60): frames 0..39 walk, 40..79 turn, 80.. seated
+    assert set(reference.entry_phases) == {"walk", "turn", "seated"}
+    weighted = reference.with_phase_weights({"turn": 1.0, "seated": 3.0})
+    assert reference.probabilities is None  # the original keeps sampling uniformly
+    states = weighted.sample(4000, np.random.default_rng(3))
+    frame = np.round(states.qpos[:, SHOULDER] / -0.3 * 60.0)
+    assert frame.min() >= 40  # no walk frame
+    assert np.mean(frame >= 80) == pytest.approx(0.75, abs=0.03)
+    uniform = reference.sample(4000, np.random.default_rng(3))
+    assert np.mean(np.round(uniform.qpos[:, SHOULDER] / -0.3 * 60.0) < 40) == pytest.approx(1 / 3, abs=0.03)
+    with pytest.raises(ValueError, match="phases of the sit clips are seated, turn, walk"):
+        reference.with_phase_weights({"lying": 1.0})
+    with pytest.raises(ValueError, match="no frame left"):
+        reference.with_phase_weights({"turn": 0.0})
+
+
+def test_rsi_phase_weights_parse_and_reach_the_sit_task():
+    from interscene_training.tasks.sit import parse_phase_weights
+
+    assert parse_phase_weights(" turn:1, sit_down:2.5 ,") == {"turn": 1.0, "sit_down": 2.5}
+    for bad in ("turn", "turn:x", ":2"):
+        with pytest.raises(ValueError, match="PHASE:WEIGHT"):
+            parse_phase_weights(bad)
+    reference = SitReference(DemoBank(MotionLibrary([annotated_clip()]), [0], frames=10, dt=DT), [0])
+    config = TrainConfig()
+    config.sit.num_objects, config.sit.rsi_phase_weights = 2, "seated:1"
+    task = SitTask(config.sit, 2, "train", reference)
+    assert set(task.reference.entry_phases[task.reference.probabilities > 0]) == {"seated"}

@@ -54,6 +54,8 @@ class SitTaskConfig:
     approach_heading_deg: float = option(45.0, "approach starts: heading within +- this angle (deg) of "
                                                "facing the target")
     rsi_probability: float = option(0.5, "share of resets from a sit clip frame (needs sit clips)")
+    rsi_phase_weights: str = option("", "clip frames by phase for RSI, e.g. 'turn:1,sit_down:2,seated:1' "
+                                        "(phases not named are left out); empty: uniform over all frames")
     iet_steps: int = option(30, "interaction early termination: steps within iet_radius that end an "
                                 "episode (0 = off; paper best 30, release 60)")
     iet_radius: float = option(0.2, "root-target distance (m) counted by IET and by success")

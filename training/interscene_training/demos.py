@@ -167,10 +167,34 @@ class InteractionReference:
         if not entries:
             raise ValueError(f"no {kind} clip frame is free of object penetration")
         self.entries = np.array(entries)
+        self.entry_phases = np.array([_frame_phase(lib.clips[bank.clip_ids[slots[k]]], bank.times[slots[k]][r])
+                                      for k, r in entries])
+        self.probabilities: np.ndarray | None = None  # per entry; None = uniform over the entries
         self._poses = [object_world_pose(lib.clips[bank.clip_ids[s]]) for s in slots]
 
+    def with_phase_weights(self, weights: dict[str, float]) -> "InteractionReference":
+        """A copy sampling each annotated phase (e.g. "turn", "sit_down", "seated") with probability
+        proportional to its weight, uniformly within it; phases not named are never sampled."""
+        phases = sorted(set(self.entry_phases))
+        unknown = sorted(set(weights) - set(phases))
+        if unknown or any(w < 0 for w in weights.values()):
+            raise ValueError(f"RSI phase weights {weights}: phases of the {self.kind} clips are "
+                             f"{', '.join(phases)}; weights must be >= 0")
+        mass = np.array([weights.get(p, 0.0) for p in self.entry_phases], dtype=np.float64)
+        counts = {p: int(np.sum(self.entry_phases == p)) for p in phases}
+        mass /= np.array([counts[p] for p in self.entry_phases])
+        if mass.sum() <= 0:
+            raise ValueError(f"RSI phase weights {weights}: no frame left to sample")
+        copy = object.__new__(InteractionReference)
+        copy.__dict__.update(self.__dict__)
+        copy.probabilities = mass / mass.sum()
+        return copy
+
     def sample(self, n: int, rng: np.random.Generator) -> ReferenceStates:
-        pick = self.entries[rng.integers(0, len(self.entries), n)]
+        if self.probabilities is None:
+            pick = self.entries[rng.integers(0, len(self.entries), n)]
+        else:
+            pick = self.entries[rng.choice(len(self.entries), n, p=self.probabilities)]
         k, row = pick[:, 0], pick[:, 1]
         slot = self.slots[k]
         lib, bank = self.bank.library, self.bank
@@ -192,6 +216,14 @@ class InteractionReference:
 
 def _conj(q: np.ndarray) -> np.ndarray:
     return np.concatenate((q[:, :1], -q[:, 1:]), axis=1)
+
+
+def _frame_phase(clip: MotionClip, time: float) -> str:
+    """The annotation whose half-open frame range holds the frame at `time` s (the later one where
+    two share a boundary frame); "" for a frame outside every range."""
+    frame = int(round(time * clip.fps))
+    inside = [(start, name) for name, (start, stop) in clip.annotations.items() if start <= frame < stop]
+    return max(inside)[1] if inside else ""
 
 
 def _penetration_depths(clip, obj: PoolObject, lib, clip_id, times) -> np.ndarray:

@@ -86,6 +86,20 @@ def ring_positions(n: int, rng: np.random.Generator, r_min: float, r_max: float)
     return np.stack((radius * np.cos(angle), radius * np.sin(angle)), axis=-1)
 
 
+def parse_phase_weights(text: str) -> dict[str, float]:
+    """'turn:1,sit_down:2' -> {"turn": 1.0, "sit_down": 2.0} (ValueError naming a malformed entry)."""
+    weights = {}
+    for item in (part.strip() for part in text.split(",") if part.strip()):
+        name, sep, value = item.partition(":")
+        try:
+            weights[name.strip()] = float(value)
+        except ValueError:
+            raise ValueError(f"RSI phase weight '{item}': expected PHASE:WEIGHT") from None
+        if not sep or not name.strip():
+            raise ValueError(f"RSI phase weight '{item}': expected PHASE:WEIGHT")
+    return weights
+
+
 def approach_starts(n: int, rng: np.random.Generator, front_x: np.ndarray, radius: float) -> np.ndarray:
     """(n, 2) object-frame points uniform over the disc of `radius` (m) around each object's approach
     point (front_x (n,) + APPROACH_DISTANCE, 0): front_x the object's front face (footprint max x)."""
@@ -109,6 +123,8 @@ class SitTask(TargetWithIET, Task):
                           if getattr(o.geometry, f"{self.posture}_target", None) is None})
         if lacking:
             raise ValueError(f"{self.name} task: furniture without a {self.posture} target ({', '.join(lacking)})")
+        if reference is not None and config.rsi_phase_weights:
+            reference = reference.with_phase_weights(parse_phase_weights(config.rsi_phase_weights))
         self.reference = reference  # clips of the posture with fitted objects (RSI), or None
         self._reference_offset = len(objects)
         if reference is not None:
