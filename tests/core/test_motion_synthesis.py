@@ -207,3 +207,14 @@ def test_preview_renders_a_gif(sit_clip, tmp_path):
     assert len(frames) == len(range(0, sit_clip.num_frames, 40))
     assert frames[0].shape[:2] == (48, 64)
     assert np.ptp(np.asarray(frames[0])) > 0  # not a blank image
+
+
+def test_sofa_sit_clips_sit_near_the_seat_centre_and_get_ups_use_the_whole_sofa():
+    offsets = {"sit": [], "getup": []}
+    for i in range(400):
+        for kind in offsets:
+            spec = generate.draw_spec(kind, np.random.default_rng((7, i)))
+            if spec.category == "sofa":
+                offsets[kind].append(abs(spec.seat_offset))
+    assert len(offsets["sit"]) > 50 and max(offsets["sit"]) <= generate.SIT_MAX_SEAT_OFFSET
+    assert max(offsets["getup"]) > 0.3  # sofas are 1.6-3.0 m wide: 0.3-1.0 m of room either side

@@ -34,12 +34,16 @@ from ..kinematic_checks import check_clip
 from .interaction_clips import KINDS, InteractionSpec, build_clip
 from .locomotion import GaitParams
 
-LIST_FORMAT = "interscene-interaction-clip-list-1"
+LIST_FORMAT = "interscene-interaction-clip-list-2"  # -2: centred sofa sit clips (a -1 list regenerates)
 KIND_SHARES = {"sit": 0.3, "getup": 0.3, "lie": 0.2, "getup_lying": 0.2}
 SIT_CATEGORIES = {"chair": 0.4, "stool": 0.3, "sofa": 0.3}
 LIE_CATEGORIES = {"bed": 0.5, "sofa": 0.5}
 MAX_ATTEMPTS = 6
 SEAT_STEP = 0.05  # m the seat is lowered after a draw with no seated pose
+SIT_MAX_SEAT_OFFSET = 0.08
+"""m: sit clips on sofas sit at most this far to the side of the seat centre (the sit target's
+centre; the seated pelvis is also ~0.1 m in front of and ~0.07 m below the target, so a seated
+frame stays within the 0.2 m success radius). Get-up clips keep the whole sofa."""
 LIST_NAME = "interaction_clips.json"
 
 
@@ -73,6 +77,8 @@ def draw_spec(kind: str, rng: np.random.Generator) -> InteractionSpec:
     seat_offset = 0.0
     if category == "sofa" and kind in ("sit", "getup"):
         room = dims["width"] / 2 - 0.15 - 0.35  # stay 0.35 m clear of the armrests
+        if kind == "sit":  # the sit target is the seat centre: a seated pelvis must stay inside its radius
+            room = min(room, SIT_MAX_SEAT_OFFSET)
         seat_offset = float(rng.uniform(-room, room))
     gait = GaitParams(step_length=float(rng.uniform(0.45, 0.6)), step_period=float(rng.uniform(0.5, 0.6)))
     return InteractionSpec(
