@@ -13,6 +13,7 @@ random yaw. World frame, m, quaternions (w, x, y, z).
 
 from __future__ import annotations
 
+import copy
 import logging
 from dataclasses import dataclass
 from pathlib import Path
@@ -175,20 +176,16 @@ class InteractionReference:
     def with_phase_weights(self, weights: dict[str, float]) -> "InteractionReference":
         """A copy sampling each annotated phase (e.g. "turn", "sit_down", "seated") with probability
         proportional to its weight, uniformly within it; phases not named are never sampled."""
-        phases = sorted(set(self.entry_phases))
-        unknown = sorted(set(weights) - set(phases))
-        if unknown or any(w < 0 for w in weights.values()):
+        names, phase_of_entry, counts = np.unique(self.entry_phases, return_inverse=True, return_counts=True)
+        if set(weights) - set(names) or any(w < 0 for w in weights.values()):
             raise ValueError(f"RSI phase weights {weights}: phases of the {self.kind} clips are "
-                             f"{', '.join(phases)}; weights must be >= 0")
-        mass = np.array([weights.get(p, 0.0) for p in self.entry_phases], dtype=np.float64)
-        counts = {p: int(np.sum(self.entry_phases == p)) for p in phases}
-        mass /= np.array([counts[p] for p in self.entry_phases])
+                             f"{', '.join(names)}; weights must be >= 0")
+        mass = np.array([weights.get(p, 0.0) for p in names])[phase_of_entry] / counts[phase_of_entry]
         if mass.sum() <= 0:
             raise ValueError(f"RSI phase weights {weights}: no frame left to sample")
-        copy = object.__new__(InteractionReference)
-        copy.__dict__.update(self.__dict__)
-        copy.probabilities = mass / mass.sum()
-        return copy
+        weighted = copy.copy(self)
+        weighted.probabilities = mass / mass.sum()
+        return weighted
 
     def sample(self, n: int, rng: np.random.Generator) -> ReferenceStates:
         if self.probabilities is None:

@@ -80,7 +80,7 @@ def render_trials(tracks: list[TrialTrack], out_mp4: str | Path, fps: float = 30
             camera.type = mujoco.mjtCamera.mjCAMERA_FREE
             camera.distance, camera.elevation, camera.azimuth = distance, -20.0, 135.0
             markers = path_markers(track.path) if track.path is not None else np.zeros((0, 2))
-            with mujoco.Renderer(model, height=height, width=width, max_geom=10000) as renderer:
+            with mujoco.Renderer(model, height=height, width=width) as renderer:
                 for k, row in enumerate(track.qpos):
                     data.qpos[:] = row
                     data.mocap_pos[0], data.mocap_quat[0] = track.object_pos, track.object_quat

@@ -174,7 +174,9 @@ class SitTask(TargetWithIET, Task):
             xy[blocked] = ring_positions(int(blocked.sum()), rng, self.config.min_distance,
                                          self.config.max_distance)
         heading = rng.uniform(-np.pi, np.pi, n)
-        near = rng.random(n) < self.config.approach_share
+        near = np.zeros(n, dtype=bool)
+        if self.config.approach_share > 0:  # no draw otherwise: ring-only runs keep their random stream
+            near = rng.random(n) < self.config.approach_share
         if near.any():
             xy[near], heading[near] = self._approach_starts(env_ids[near], index[near], yaw[near], rng)
         qpos, qvel = standing_starts(xy, heading)
@@ -187,8 +189,7 @@ class SitTask(TargetWithIET, Task):
         (objects already set for env_ids), headings (n,) rad towards the target +- the noise."""
         front_x = self._pool.footprint[index][:, :, 0].max(axis=1)
         local = approach_starts(len(index), rng, front_x, self.config.approach_radius)
-        c, s = np.cos(yaw), np.sin(yaw)
-        xy = np.stack((c * local[:, 0] - s * local[:, 1], s * local[:, 0] + c * local[:, 1]), axis=-1)
+        xy = object_to_world(np.column_stack((local, np.zeros(len(index)))), self.object_pos[env_ids], yaw)[:, :2]
         to_target = self.target[env_ids, :2] - xy
         noise = np.radians(self.config.approach_heading_deg)
         heading = np.arctan2(to_target[:, 1], to_target[:, 0]) + rng.uniform(-noise, noise, len(index))
