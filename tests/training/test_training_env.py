@@ -129,6 +129,44 @@ def test_approach_starts_face_the_target_in_front_of_the_object():
     env.close()
 
 
+def test_episode_statistics_break_down_by_start_kind():
+    from types import SimpleNamespace
+
+    from interscene_training.rollout import EpisodeStats
+
+    kinds = np.array(["ring", "approach", "approach"], dtype=object)
+    stats = EpisodeStats(3, success_radius=0.2, start_kind=kinds)
+
+    def step(distance, done, fell):
+        stats.record(SimpleNamespace(reward=np.ones(3), target_distance=np.array(distance),
+                                     done=np.array(done), fell=np.array(fell), finished=np.zeros(3, bool)))
+
+    kinds[2] = "ring"  # env 2 falls and the environment resets it to a ring start, then records
+    step([1.0, 0.1, 1.0], [False, False, True], [False, False, True])
+    step([1.0, 1.0, 0.1], [True, True, True], [False, False, False])
+    out = stats.summary()
+    assert out["episode/count"] == 4 and out["episode/success"] == 0.5
+    assert out["episode/by_start/approach/count"] == 2
+    assert out["episode/by_start/approach/success"] == 0.5  # env 1 reached it, env 2 fell
+    assert out["episode/by_start/approach/fall"] == 0.5
+    assert out["episode/by_start/ring/count"] == 2
+    assert out["episode/by_start/ring/success"] == 0.5  # env 2's second episode reached it
+    assert out["episode/by_start/ring/fall"] == 0.0
+    assert EpisodeStats(1, 0.2).summary() == {}
+
+
+def test_sit_starts_are_labelled_by_kind():
+    env = make_env(num_envs=64, approach_share=0.5)
+    env.reset()
+    task, root = env.task, env.batch.root_pos
+    labels = set(task.start_kind)
+    assert labels == {"ring", "approach"}
+    from_object = np.linalg.norm(root[:, :2] - task.object_pos[:, :2], axis=1)
+    assert from_object[task.start_kind == "approach"].max() < 2.0  # front face + 0.6 m + 0.3 m
+    assert np.median(from_object[task.start_kind == "ring"]) > 2.0  # area-uniform over 1-5 m
+    env.close()
+
+
 def test_interaction_early_termination_counts_steps_near_the_target():
     env = make_env(num_envs=2, iet_steps=3)
     env.reset()

@@ -149,6 +149,7 @@ class ReferenceStates:
     object_yaw: np.ndarray  # (n,)
     disc_history: np.ndarray  # (n, K, 125)
     body_height: np.ndarray | None = None  # (n, 15) z of every body (BODY_NAMES order)
+    phase: np.ndarray | None = None  # (n,) annotated clip phase of each frame ("" outside any)
 
 
 class InteractionReference:
@@ -189,10 +190,10 @@ class InteractionReference:
 
     def sample(self, n: int, rng: np.random.Generator) -> ReferenceStates:
         if self.probabilities is None:
-            pick = self.entries[rng.integers(0, len(self.entries), n)]
+            chosen = rng.integers(0, len(self.entries), n)
         else:
-            pick = self.entries[rng.choice(len(self.entries), n, p=self.probabilities)]
-        k, row = pick[:, 0], pick[:, 1]
+            chosen = rng.choice(len(self.entries), n, p=self.probabilities)
+        k, row = self.entries[chosen, 0], self.entries[chosen, 1]
         slot = self.slots[k]
         lib, bank = self.bank.library, self.bank
         clip_ids = np.array(bank.clip_ids)[slot]
@@ -208,7 +209,7 @@ class InteractionReference:
         history = bank.bank[bank.window_rows(slot, row)]
         yaw = np.mod(obj[:, 2] + turn + np.pi, 2 * np.pi) - np.pi
         return ReferenceStates(qpos, qvel, k, np.zeros((n, 3)), yaw, history.astype(np.float64),
-                               f.body_pos[..., 2].copy())
+                               f.body_pos[..., 2].copy(), self.entry_phases[chosen])
 
 
 def _conj(q: np.ndarray) -> np.ndarray:

@@ -36,37 +36,59 @@ class Rollout:
 
 @dataclass
 class EpisodeStats:
-    """Per-env accumulators and the episodes completed since the last `summary`."""
+    """Per-env accumulators and the episodes completed since the last `summary`.
+
+    `start_kind` (optional, (num_envs,) labels kept up to date by the task, e.g. "approach" or
+    "rsi_seated"): the summary then also breaks success and falls down by what each episode
+    started from (`episode/by_start/<kind>/success`, `.../fall`, `.../count`).
+    """
 
     num_envs: int
     success_radius: float
+    start_kind: np.ndarray | None = None
     returns: np.ndarray = field(init=False)
     lengths: np.ndarray = field(init=False)
     reached: np.ndarray = field(init=False)
-    completed: list = field(default_factory=list)  # (return, length, reached, fell, finished)
+    kinds: np.ndarray = field(init=False)  # the start kind of each env's running episode
+    completed: list = field(default_factory=list)  # (return, length, reached, fell, finished, kind)
 
     def __post_init__(self):
         self.returns = np.zeros(self.num_envs)
         self.lengths = np.zeros(self.num_envs, dtype=np.int64)
         self.reached = np.zeros(self.num_envs, dtype=bool)
+        self.kinds = np.full(self.num_envs, "", dtype=object)
+        if self.start_kind is not None:
+            self.kinds[:] = self.start_kind
 
     def record(self, result) -> None:
+        """Accumulate one step; call after the environment has reset the envs that ended (the
+        task's `start_kind` then already labels their next episodes)."""
         self.returns += result.reward
         self.lengths += 1
         self.reached |= result.target_distance < self.success_radius
         for i in np.flatnonzero(result.done):
             self.completed.append((self.returns[i], self.lengths[i], self.reached[i],
-                                   result.fell[i], result.finished[i]))
+                                   result.fell[i], result.finished[i], self.kinds[i]))
             self.returns[i], self.lengths[i], self.reached[i] = 0.0, 0, False
+            if self.start_kind is not None:
+                self.kinds[i] = self.start_kind[i]
 
     def summary(self) -> dict[str, float]:
         if not self.completed:
             return {}
-        ret, length, reached, fell, finished = (np.array(x, dtype=float) for x in zip(*self.completed))
+        *columns, kinds = zip(*self.completed)
+        ret, length, reached, fell, finished = (np.array(x, dtype=float) for x in columns)
+        kinds = np.array(kinds, dtype=object)
         self.completed = []
-        return {"episode/task_return": ret.mean(), "episode/length": length.mean(),
-                "episode/success": reached.mean(), "episode/fall": fell.mean(),
-                "episode/finished": finished.mean(), "episode/count": float(len(ret))}
+        out = {"episode/task_return": ret.mean(), "episode/length": length.mean(),
+               "episode/success": reached.mean(), "episode/fall": fell.mean(),
+               "episode/finished": finished.mean(), "episode/count": float(len(ret))}
+        for kind in sorted(set(kinds) - {""}):
+            mine = kinds == kind
+            out[f"episode/by_start/{kind}/success"] = reached[mine].mean()
+            out[f"episode/by_start/{kind}/fall"] = fell[mine].mean()
+            out[f"episode/by_start/{kind}/count"] = float(mine.sum())
+        return out
 
 
 class RolloutCollector:
@@ -76,7 +98,7 @@ class RolloutCollector:
         self.env, self.model, self.horizon, self.device = env, model, horizon, device
         self.generator = torch.Generator(device="cpu").manual_seed(seed)
         self.obs = torch.from_numpy(env.reset())
-        self.stats = EpisodeStats(env.num_envs, env.task.success_radius)
+        self.stats = EpisodeStats(env.num_envs, env.task.success_radius, env.task.start_kind)
 
     @torch.no_grad()
     def collect(self) -> Rollout:

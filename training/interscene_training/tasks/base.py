@@ -61,6 +61,9 @@ class Task(ABC):
         self.num_envs = num_envs
         self.eval_mode = False
         self.episode_seconds = 10.0  # set by the environment before the first reset
+        # What each env's current episode started from (e.g. "ring", "approach", "rsi_seated"),
+        # set by tasks that mix start distributions; "" = not broken down.
+        self.start_kind = np.full(num_envs, "", dtype=object)
 
     @property
     @abstractmethod

@@ -179,9 +179,11 @@ class SitTask(TargetWithIET, Task):
             near = rng.random(n) < self.config.approach_share
         if near.any():
             xy[near], heading[near] = self._approach_starts(env_ids[near], index[near], yaw[near], rng)
+        self.start_kind[env_ids] = np.where(near, "approach", "ring")
         qpos, qvel = standing_starts(xy, heading)
         if self.character_starts is not None:
             qpos, qvel = self.character_starts(index, yaw, rng)
+            self.start_kind[env_ids] = "custom"
         return EpisodeStarts(index, qpos, qvel, position, yaw_to_quat(yaw))
 
     def _approach_starts(self, env_ids, index, yaw, rng) -> tuple[np.ndarray, np.ndarray]:
@@ -199,6 +201,7 @@ class SitTask(TargetWithIET, Task):
         ref = self.reference.sample(len(env_ids), rng)
         index = ref.object_index + self._reference_offset
         self._set_objects(env_ids, index, ref.object_pos, ref.object_yaw)
+        self.start_kind[env_ids] = ["rsi_" + (phase or "other") for phase in ref.phase]
         return EpisodeStarts(index, ref.qpos, ref.qvel, ref.object_pos, yaw_to_quat(ref.object_yaw),
                              ref.disc_history)
 
