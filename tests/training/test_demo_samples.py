@@ -9,6 +9,7 @@ from interscene_core.motion import InteractionObject, MotionLibrary, clip_from_q
 from interscene_training.config import TrainConfig
 from interscene_training.demos import DemoBank, SitReference, clip_object
 from interscene_training.env import TaskEnv
+from interscene_training.tasks.backplay import FRONTIER
 from interscene_training.tasks.sit import SitTask
 
 DT = 1 / 30
@@ -134,3 +135,30 @@ def test_rsi_phase_weights_parse_and_reach_the_sit_task():
     config.sit.num_objects, config.sit.rsi_phase_weights = 2, "seated:1"
     task = SitTask(config.sit, 2, "train", reference)
     assert set(task.reference.entry_phases[task.reference.probabilities > 0]) == {"seated"}
+
+
+def test_sit_task_draws_rsi_frames_inside_the_window_and_labels_the_frontier():
+    # annotated_clip: 60 fps, walk frames 0-39, turn 40-79, seated 80-119
+    reference = SitReference(DemoBank(MotionLibrary([annotated_clip()]), [0], frames=2, dt=DT), [0])
+    config = TrainConfig()
+    config.sit.num_objects = 2
+    config.sit.backplay_window, config.sit.backplay_step, config.sit.backplay_phase = 0.25, 0.25, "seated"
+    task = SitTask(config.sit, 2000, "train", reference)
+    assert reference.probabilities is None  # the task's copy carries the curriculum
+    ids = np.arange(2000)
+    task._reference_starts(ids, np.random.default_rng(1))
+    frame = np.round(task.reference.sample(2000, np.random.default_rng(1)).qpos[:, SHOULDER] / -0.3 * 60.0)
+    assert frame.min() >= 80 - 15 - 1  # lead <= 0.25 s (bank rows every 1/120 s)
+    labels = task.start_kind
+    assert set(labels) == {FRONTIER, "rsi_seated"}
+    assert np.mean(labels == FRONTIER) == pytest.approx(0.5 + 0.5 * 15 / 55, abs=0.05)
+    for _ in range(4):  # every frontier episode succeeds: the window widens by 0.25 s each time
+        task.observe_episodes({f"episode/by_start/{FRONTIER}/count": 200.0, f"episode/by_start/{FRONTIER}/success": 1.0})
+    assert task.backplay.window == 1.25
+    task.observe_episodes({f"episode/by_start/{FRONTIER}/count": 200.0, f"episode/by_start/{FRONTIER}/success": 1.0})
+    assert task.backplay.complete and task.backplay.window == pytest.approx(80 / 60)  # frame 0's lead
+    state = task.curriculum_state()
+    fresh = SitTask(config.sit, 2, "train", reference)
+    fresh.restore_curriculum_state(state)
+    np.testing.assert_allclose(fresh.reference.probabilities, task.reference.probabilities)
+    assert SitTask(TrainConfig().sit, 2, "train", reference).curriculum_state() == {}

@@ -11,6 +11,7 @@ from interscene_core.checkpoint import load_policy
 from interscene_training import checkpointing
 from interscene_training.config import TrainConfig
 from interscene_training.evaluate import evaluate
+from interscene_training.tasks.base import Task
 from interscene_training.train import Trainer, main
 
 
@@ -92,15 +93,19 @@ def test_same_seed_same_training():
                {k: v for k, v in b.items() if not k.startswith("perf/")}
 
 
-def test_checkpoint_resume_restores_everything(tmp_path):
+def test_checkpoint_resume_restores_everything(tmp_path, monkeypatch):
     config = small_config(style_weight=0.5, task_weight=0.5)
     config.env.num_envs, config.ppo.horizon = 8, 8
     trainer = Trainer(config, tmp_path)
     trainer.iterate()
     trainer.iterate()
+    trainer.env.task.curriculum_state = lambda: {"window": 0.75}  # e.g. the sit task's backplay
     folder = checkpointing.save_training_state(tmp_path, trainer)
     (tmp_path / "checkpoints" / "iter_99999999.tmp").mkdir()  # a write killed half-way
+    restored = []
+    monkeypatch.setattr(Task, "restore_curriculum_state", lambda self, state: restored.append(state))
     resumed = Trainer(config, tmp_path)
+    assert restored == [{"window": 0.75}]
     assert checkpointing.latest_checkpoint(tmp_path) == folder
     assert resumed.counters() == trainer.counters()
     for a, b in ((trainer.model, resumed.model), (trainer.disc, resumed.disc)):

@@ -87,7 +87,8 @@ def save_training_state(run_dir: Path, trainer) -> Path:
     tensors = {f"model.{k}": v.detach().cpu().clone() for k, v in trainer.model.state_dict().items()}
     meta = {"format": STATE_FORMAT, "format_version": STATE_VERSION, "counters": trainer.counters(),
             "numpy_rng": {"env": trainer.env.rng.bit_generator.state,
-                          "learner": trainer.learner.rng.bit_generator.state}}
+                          "learner": trainer.learner.rng.bit_generator.state},
+            "task_state": trainer.env.task.curriculum_state()}
     opt_tensors, meta["policy_optimizer"] = _optimizer_tensors("opt.policy", trainer.learner.policy_optimizer)
     tensors.update(opt_tensors)
     if trainer.disc is not None:
@@ -143,3 +144,4 @@ def load_training_state(folder: Path, trainer) -> None:
     trainer.env.rng.bit_generator.state = meta["numpy_rng"]["env"]
     trainer.learner.rng.bit_generator.state = meta["numpy_rng"]["learner"]
     trainer.restore_counters(meta["counters"])
+    trainer.env.task.restore_curriculum_state(meta.get("task_state", {}))

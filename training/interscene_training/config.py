@@ -56,6 +56,14 @@ class SitTaskConfig:
     rsi_probability: float = option(0.5, "share of resets from a sit clip frame (needs sit clips)")
     rsi_phase_weights: str = option("", "clip frames by phase for RSI, e.g. 'turn:1,sit_down:2,seated:1' "
                                         "(phases not named are left out); empty: uniform over all frames")
+    backplay_window: float = option(0.0, "backplay (reverse curriculum over the clips): RSI only from frames "
+                                         "at most this many seconds before --sit.backplay-phase begins, the "
+                                         "window widening as its frontier succeeds; 0 = off")
+    backplay_phase: str = option("sit_down", "backplay: the clip phase whose first frame has lead time 0")
+    backplay_step: float = option(0.25, "backplay: seconds the window widens by; also the frontier band's width")
+    backplay_success: float = option(0.5, "backplay: frontier success rate that widens the window")
+    backplay_episodes: int = option(200, "backplay: frontier episodes per widening decision")
+    backplay_frontier_share: float = option(0.5, "backplay: share of RSI starts drawn from the frontier band")
     iet_steps: int = option(30, "interaction early termination: steps within iet_radius that end an "
                                 "episode (0 = off; paper best 30, release 60)")
     iet_radius: float = option(0.2, "root-target distance (m) counted by IET and by success")

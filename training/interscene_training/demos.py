@@ -150,6 +150,7 @@ class ReferenceStates:
     disc_history: np.ndarray  # (n, K, 125)
     body_height: np.ndarray | None = None  # (n, 15) z of every body (BODY_NAMES order)
     phase: np.ndarray | None = None  # (n,) annotated clip phase of each frame ("" outside any)
+    entry: np.ndarray | None = None  # (n,) index of each frame in InteractionReference.entries
 
 
 class InteractionReference:
@@ -188,6 +189,20 @@ class InteractionReference:
         weighted.probabilities = mass / mass.sum()
         return weighted
 
+    def entry_times(self) -> np.ndarray:
+        """(n_entries,) clip time (s) of every usable frame."""
+        return np.array([self.bank.times[self.slots[k]][r] for k, r in self.entries])
+
+    def phase_start_times(self, phase: str) -> np.ndarray:
+        """(n_entries,) time (s) at which `phase` begins in each entry's clip (NaN: no such phase)."""
+        lib = self.bank.library
+        starts = []
+        for s in self.slots:
+            clip = lib.clips[self.bank.clip_ids[s]]
+            span = clip.annotations.get(phase)
+            starts.append(np.nan if span is None else span[0] / clip.fps)
+        return np.array(starts)[self.entries[:, 0]]
+
     def sample(self, n: int, rng: np.random.Generator) -> ReferenceStates:
         if self.probabilities is None:
             chosen = rng.integers(0, len(self.entries), n)
@@ -209,7 +224,7 @@ class InteractionReference:
         history = bank.bank[bank.window_rows(slot, row)]
         yaw = np.mod(obj[:, 2] + turn + np.pi, 2 * np.pi) - np.pi
         return ReferenceStates(qpos, qvel, k, np.zeros((n, 3)), yaw, history.astype(np.float64),
-                               f.body_pos[..., 2].copy(), self.entry_phases[chosen])
+                               f.body_pos[..., 2].copy(), self.entry_phases[chosen], chosen)
 
 
 def _conj(q: np.ndarray) -> np.ndarray:

@@ -210,7 +210,9 @@ class Trainer:
         self.env_steps += rollout.num_samples
         self.wall_seconds += done - start
         self.cpu_seconds += time.process_time() - cpu_start
-        stats.update(self.collector.stats.summary())
+        episodes = self.collector.stats.summary()
+        stats.update(episodes)
+        stats.update(self.env.task.observe_episodes(episodes))
         stats["perf/env_steps_per_s"] = rollout.num_samples / (done - start)
         stats["perf/rollout_s"] = collected - start
         stats["perf/learn_s"] = done - collected

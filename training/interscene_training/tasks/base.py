@@ -82,6 +82,18 @@ class Task(ABC):
         """One control step of `dt` s has passed in every env (called after the physics, before
         `reward`); nothing by default."""
 
+    def observe_episodes(self, summary: dict[str, float]) -> dict[str, float]:
+        """Called once per training iteration with the episode summary (`EpisodeStats.summary`);
+        a task with a curriculum adapts its starts here. Returns scalars to log."""
+        return {}
+
+    def curriculum_state(self) -> dict:
+        """JSON-able curriculum state saved with training checkpoints ({}: none)."""
+        return {}
+
+    def restore_curriculum_state(self, state: dict) -> None:
+        """Restore what `curriculum_state` returned (from a checkpoint of this run)."""
+
     def context_features(self, batch: CharacterBatch, env_ids: np.ndarray) -> np.ndarray:
         """(n, context size) scene state for the discriminator; none by default."""
         return np.zeros((len(env_ids), 0))

@@ -15,6 +15,8 @@ parameter, off in evaluation. The lie task's reward differs only in its near ter
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
 from interscene_core.features import (OBJECT_STATE_LAYOUT, SIT_GOAL_LAYOUT, object_state_features,
@@ -27,6 +29,7 @@ from ..config import LieTaskConfig, SitTaskConfig
 from ..furniture_sets import furniture_objects
 from ..object_pool import ObjectPool, build_pool, object_to_world, yaw_to_quat
 from ..vec_env import CharacterBatch
+from .backplay import FRONTIER, Backplay, lead_times
 from .base import EpisodeStarts, TargetWithIET, Task, register_task, standing_starts
 
 
@@ -125,6 +128,16 @@ class SitTask(TargetWithIET, Task):
             raise ValueError(f"{self.name} task: furniture without a {self.posture} target ({', '.join(lacking)})")
         if reference is not None and config.rsi_phase_weights:
             reference = reference.with_phase_weights(parse_phase_weights(config.rsi_phase_weights))
+        self.backplay = None
+        if reference is not None and config.backplay_window > 0:
+            reference = copy.copy(reference)
+            base = reference.probabilities
+            base = np.full(len(reference.entries), 1.0) if base is None else base
+            lead = lead_times(reference.entry_times(), reference.phase_start_times(config.backplay_phase))
+            self.backplay = Backplay(base, lead, config.backplay_window, config.backplay_step,
+                                     config.backplay_success, config.backplay_episodes,
+                                     config.backplay_frontier_share)
+            reference.probabilities = self.backplay.probabilities()
         self.reference = reference  # clips of the posture with fitted objects (RSI), or None
         self._reference_offset = len(objects)
         if reference is not None:
@@ -202,6 +215,8 @@ class SitTask(TargetWithIET, Task):
         index = ref.object_index + self._reference_offset
         self._set_objects(env_ids, index, ref.object_pos, ref.object_yaw)
         self.start_kind[env_ids] = ["rsi_" + (phase or "other") for phase in ref.phase]
+        if self.backplay is not None:
+            self.start_kind[env_ids[self.backplay.frontier()[ref.entry]]] = FRONTIER
         return EpisodeStarts(index, ref.qpos, ref.qvel, ref.object_pos, yaw_to_quat(ref.object_yaw),
                              ref.disc_history)
 
@@ -216,6 +231,23 @@ class SitTask(TargetWithIET, Task):
         if (~use_rsi).any():
             parts.append((~use_rsi, self._default_starts(env_ids[~use_rsi], rng)))
         return _merge_starts(len(env_ids), parts)
+
+    def observe_episodes(self, summary: dict[str, float]) -> dict[str, float]:
+        if self.backplay is None:
+            return {}
+        window = self.backplay.window
+        out = self.backplay.observe(summary)
+        if self.backplay.window != window:
+            self.reference.probabilities = self.backplay.probabilities()
+        return out
+
+    def curriculum_state(self) -> dict:
+        return {} if self.backplay is None else {"backplay": self.backplay.state()}
+
+    def restore_curriculum_state(self, state: dict) -> None:
+        if self.backplay is not None and "backplay" in state:
+            self.backplay.restore(state["backplay"])
+            self.reference.probabilities = self.backplay.probabilities()
 
     def goal_features(self, batch: CharacterBatch, env_ids) -> np.ndarray:
         return sit_goal_features(batch.root_pos, batch.root_quat, self.bbox[env_ids],

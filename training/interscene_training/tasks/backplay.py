@@ -1,0 +1,98 @@
+"""Backplay: a reverse curriculum over the interaction clips' reference-state starts.
+
+Reference state init (RSI) draws clip frames from anywhere in a sit (lie) clip: walking towards
+the object, turning, sitting down, seated. Measured on the sit policy, success falls from ~90 %
+from seated frames and ~50 % from sit_down frames to a few per cent from turn frames, and to none
+from the approach starts the scheduler hands over from: what fails is the link before sitting
+down. Backplay (Resnick et al. 2018; Florensa et al. 2017, "reverse curriculum") starts episodes
+near the end of the demonstration and moves the start window backwards as the policy succeeds.
+
+Each usable RSI frame has a *lead time*: seconds from the frame to the first frame of a phase
+(`phase`, default "sit_down"), 0 for frames at or after it. Starts are drawn from frames with
+lead <= W (the window); a share of them from the *frontier band* W - step < lead <= W, whose
+episodes are labelled "rsi_frontier". When the frontier's success over at least `episodes`
+episodes reaches `success`, W grows by `step`, until it covers every frame the base distribution
+(uniform, or the RSI phase weights) can draw. Times in seconds of clip time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+FRONTIER = "rsi_frontier"
+
+
+def lead_times(frame_times: np.ndarray, phase_starts: np.ndarray) -> np.ndarray:
+    """(n,) seconds from each frame (time, s) to its clip's phase start (s), 0 at or after it; a
+    clip without the phase (phase start NaN) counts as lead 0 (always inside the window)."""
+    lead = np.asarray(phase_starts, dtype=np.float64) - np.asarray(frame_times, dtype=np.float64)
+    return np.where(np.isfinite(lead), np.maximum(lead, 0.0), 0.0)
+
+
+class Backplay:
+    """The window state and the start distribution it implies over the reference's entries.
+
+    base (n,): the probabilities without the curriculum (sum 1); lead (n,): lead times (s).
+    """
+
+    def __init__(self, base: np.ndarray, lead: np.ndarray, window: float, step: float = 0.25,
+                 success: float = 0.5, episodes: int = 200, frontier_share: float = 0.5):
+        if window <= 0 or step <= 0:
+            raise ValueError(f"backplay: window ({window} s) and step ({step} s) must be > 0")
+        if not 0.0 <= frontier_share <= 1.0 or not 0.0 < success <= 1.0:
+            raise ValueError("backplay: frontier share must be in [0, 1] and success in (0, 1]")
+        self.base = np.asarray(base, dtype=np.float64) / np.sum(base)
+        self.lead = np.asarray(lead, dtype=np.float64)
+        self.step, self.success, self.episodes, self.frontier_share = step, success, episodes, frontier_share
+        self.max_window = float(self.lead[self.base > 0].max())
+        self.window = float(window)
+        self._successes, self._count = 0.0, 0.0
+        self._skip_empty_bands()
+
+    @property
+    def complete(self) -> bool:
+        return self.window >= self.max_window
+
+    def frontier(self) -> np.ndarray:
+        """(n,) bool: entries in the frontier band (lead in (W - step, W]) the base can draw."""
+        return (self.lead > self.window - self.step) & (self.lead <= self.window) & (self.base > 0)
+
+    def probabilities(self) -> np.ndarray:
+        """(n,) start probabilities: (1 - share) x base within the window + share x base within the band."""
+        inside = self.base * (self.lead <= self.window)
+        band = self.base * self.frontier()
+        p = (1.0 - self.frontier_share) * inside / inside.sum()
+        if band.sum() > 0:
+            p = p + self.frontier_share * band / band.sum()
+        else:
+            p = inside / inside.sum()
+        return p / p.sum()
+
+    def observe(self, summary: dict[str, float]) -> dict[str, float]:
+        """Count the frontier episodes of one iteration's episode summary (`EpisodeStats.summary`);
+        widen the window when enough of them succeeded. Returns scalars to log."""
+        count = summary.get(f"episode/by_start/{FRONTIER}/count", 0.0)
+        if count:
+            self._successes += summary[f"episode/by_start/{FRONTIER}/success"] * count
+            self._count += count
+        out = {"curriculum/backplay_window": self.window}
+        if self._count >= self.episodes:
+            rate = self._successes / self._count
+            out["curriculum/backplay_frontier_success"] = rate
+            self._successes, self._count = 0.0, 0.0
+            if rate >= self.success and not self.complete:
+                self.window = min(self.window + self.step, self.max_window)
+                self._skip_empty_bands()
+                out["curriculum/backplay_window"] = self.window
+        return out
+
+    def _skip_empty_bands(self) -> None:
+        while not self.complete and not self.frontier().any():
+            self.window = min(self.window + self.step, self.max_window)
+
+    def state(self) -> dict[str, float]:
+        return {"window": self.window, "successes": self._successes, "count": self._count}
+
+    def restore(self, state: dict) -> None:
+        self.window = min(float(state["window"]), self.max_window)
+        self._successes, self._count = float(state["successes"]), float(state["count"])
