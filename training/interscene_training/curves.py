@@ -54,28 +54,36 @@ def smooth(values: np.ndarray, window: int) -> np.ndarray:
 def plot_runs(runs: list[tuple[str, str]], out_png: str | Path, tags=DEFAULT_TAGS, window: int = 10,
               title: str = "") -> Path:
     """Plot (run directory, label) pairs into `out_png`, one panel per tag."""
+    curve_figure(runs, tags, window, title).savefig(str(out_png))
+    return Path(out_png)
+
+
+def curve_figure(runs: list[tuple[str, str]], tags=DEFAULT_TAGS, window: int = 10, title: str = ""):
+    """The matplotlib Figure of `plot_runs`: one panel per tag, one colour per run."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     data = [(label, read_scalars(run, tags)) for run, label in runs]
     figure = Figure(figsize=(4.2 * len(tags), 3.4), dpi=110)
     FigureCanvasAgg(figure)
+    handles = {}
     for k, tag in enumerate(tags):
         axis = figure.add_subplot(1, len(tags), k + 1)
-        for label, scalars in data:
-            if tag in scalars:
+        for run_index, (label, scalars) in enumerate(data):
+            if tag in scalars:  # a run keeps its colour in every panel, also beside runs without the tag
                 steps, values = scalars[tag]
-                axis.plot(steps / 1e6, smooth(values, window), label=label, linewidth=1.2)
+                handles[label], = axis.plot(steps / 1e6, smooth(values, window), label=label,
+                                            linewidth=1.2, color=f"C{run_index % 10}")
         axis.set_title(tag, fontsize=9)
         axis.set_xlabel("env steps (millions)", fontsize=8)
         axis.tick_params(labelsize=7)
         axis.grid(alpha=0.3)
-    figure.axes[0].legend(fontsize=7)
+    ordered = [label for label, _ in data if label in handles]
+    figure.axes[0].legend([handles[label] for label in ordered], ordered, fontsize=7)
     if title:
         figure.suptitle(title, fontsize=10)
     figure.tight_layout()
-    figure.savefig(str(out_png))
-    return Path(out_png)
+    return figure
 
 
 def curves_command(argv) -> None:
