@@ -113,7 +113,7 @@ def test_rsi_phase_weights_sample_phases_in_proportion():
     states = weighted.sample(4000, np.random.default_rng(3))
     frame = np.round(states.qpos[:, SHOULDER] / -0.3 * 60.0)
     assert frame.min() >= 40  # no walk frame
-    np.testing.assert_array_equal(states.phase, np.where(frame >= 80, "seated", "turn"))
+    np.testing.assert_array_equal(weighted.entry_phases[states.entry], np.where(frame >= 80, "seated", "turn"))
     assert np.mean(frame >= 80) == pytest.approx(0.75, abs=0.03)
     uniform = reference.sample(4000, np.random.default_rng(3))
     assert np.mean(np.round(uniform.qpos[:, SHOULDER] / -0.3 * 60.0) < 40) == pytest.approx(1 / 3, abs=0.03)

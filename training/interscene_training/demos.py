@@ -149,7 +149,6 @@ class ReferenceStates:
     object_yaw: np.ndarray  # (n,)
     disc_history: np.ndarray  # (n, K, 125)
     body_height: np.ndarray | None = None  # (n, 15) z of every body (BODY_NAMES order)
-    phase: np.ndarray | None = None  # (n,) annotated clip phase of each frame ("" outside any)
     entry: np.ndarray | None = None  # (n,) index of each frame in InteractionReference.entries
 
 
@@ -224,7 +223,7 @@ class InteractionReference:
         history = bank.bank[bank.window_rows(slot, row)]
         yaw = np.mod(obj[:, 2] + turn + np.pi, 2 * np.pi) - np.pi
         return ReferenceStates(qpos, qvel, k, np.zeros((n, 3)), yaw, history.astype(np.float64),
-                               f.body_pos[..., 2].copy(), self.entry_phases[chosen], chosen)
+                               f.body_pos[..., 2].copy(), chosen)
 
 
 def _conj(q: np.ndarray) -> np.ndarray:

@@ -61,12 +61,9 @@ class Backplay:
         """(n,) start probabilities: (1 - share) x base within the window + share x base within the band."""
         inside = self.base * (self.lead <= self.window)
         band = self.base * self.frontier()
-        p = (1.0 - self.frontier_share) * inside / inside.sum()
-        if band.sum() > 0:
-            p = p + self.frontier_share * band / band.sum()
-        else:
-            p = inside / inside.sum()
-        return p / p.sum()
+        if band.sum() == 0:
+            return inside / inside.sum()
+        return (1.0 - self.frontier_share) * inside / inside.sum() + self.frontier_share * band / band.sum()
 
     def observe(self, summary: dict[str, float]) -> dict[str, float]:
         """Count the frontier episodes of one iteration's episode summary (`EpisodeStats.summary`);

@@ -214,7 +214,7 @@ class SitTask(TargetWithIET, Task):
         ref = self.reference.sample(len(env_ids), rng)
         index = ref.object_index + self._reference_offset
         self._set_objects(env_ids, index, ref.object_pos, ref.object_yaw)
-        self.start_kind[env_ids] = ["rsi_" + (phase or "other") for phase in ref.phase]
+        self.start_kind[env_ids] = ["rsi_" + (phase or "other") for phase in self.reference.entry_phases[ref.entry]]
         if self.backplay is not None:
             self.start_kind[env_ids[self.backplay.frontier()[ref.entry]]] = FRONTIER
         return EpisodeStarts(index, ref.qpos, ref.qvel, ref.object_pos, yaw_to_quat(ref.object_yaw),
