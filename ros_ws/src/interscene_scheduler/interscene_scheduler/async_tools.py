@@ -47,12 +47,21 @@ async def wait_until(predicate: Callable[[], bool], timeout_s: float,
     return True
 
 
-async def call(client, request, timeout_s: float, stop: Callable[[], bool] = lambda: False):
+async def call(client, request, timeout_s: float, stop: Callable[[], bool] = lambda: False,
+               resend_s: float | None = None):
     """The response of ``client`` to ``request``, or None (not answered within ``timeout_s``).
 
-    An unanswered request is removed from the client, so a late answer is dropped."""
-    future = client.call_async(request)
-    if await wait_for(future, timeout_s, stop):
-        return future.result()
-    client.remove_pending_request(future)
-    return None
+    With ``resend_s`` (for idempotent requests only) an unanswered request is sent again every
+    ``resend_s``: a response is lost when the server has not yet matched this client's response
+    reader. An unanswered request is removed from the client, so a late answer is dropped."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        window = deadline - time.monotonic()
+        if resend_s is not None:
+            window = min(window, resend_s)
+        future = client.call_async(request)
+        if await wait_for(future, max(window, 0.0), stop):
+            return future.result()
+        client.remove_pending_request(future)
+        if stop() or time.monotonic() >= deadline:
+            return None

@@ -60,10 +60,22 @@ class EpisodeMonitor(Node):
         """Pause or resume the simulator; "" on success, else the reason."""
         if not self.pause_client.wait_for_service(timeout_sec=timeout_s):
             return f"the pause service {names.SIM_PAUSE} is not available"
-        future = self.pause_client.call_async(SetBool.Request(data=paused))
-        if not self.spin_until(future.done, timeout_s):
+        answer = self.call(self.pause_client, SetBool.Request(data=paused), timeout_s)
+        if answer is None:
             return "the pause service did not answer"
-        return "" if future.result().success else future.result().message
+        return "" if answer.success else answer.message
+
+    def call(self, client, request, timeout_s: float, resend_s: float = 2.0):
+        """The response to an idempotent ``request``, or None after ``timeout_s`` wall s. An unanswered
+        request is sent again every ``resend_s`` (a response is lost when the server has not yet
+        matched this client's response reader)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            future = client.call_async(request)
+            if self.spin_until(future.done, min(resend_s, deadline - time.monotonic())):
+                return future.result()
+            client.remove_pending_request(future)
+        return None
 
     def close(self) -> None:
         self.executor_.shutdown()

@@ -106,10 +106,11 @@ class Worker:
     def reset(self, qpos) -> str:
         if not self.reset_client.wait_for_service(timeout_sec=SERVICE_TIMEOUT_S):
             return f"the reset service {names.SIM_RESET} is not available"
-        future = self.reset_client.call_async(ResetSim.Request(to_scene_start=False, qpos=list(map(float, qpos))))
-        if not self.monitor.spin_until(future.done, SERVICE_TIMEOUT_S):
+        request = ResetSim.Request(to_scene_start=False, qpos=list(map(float, qpos)))
+        answer = self.monitor.call(self.reset_client, request, SERVICE_TIMEOUT_S)
+        if answer is None:
             return "the reset service did not answer"
-        return "" if future.result().success else future.result().message
+        return "" if answer.success else answer.message
 
     # --- one trial ------------------------------------------------------------------------------
     def resolve(self, scene_file: str, plan_text: str, start_on: str):

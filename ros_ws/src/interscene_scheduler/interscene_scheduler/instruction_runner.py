@@ -200,7 +200,8 @@ class InstructionRun:
         request = PlanPath.Request(planner_id=planner, speed=float(speed))
         request.start.x, request.start.y = float(start[0]), float(start[1])
         request.goal.x, request.goal.y = (float(v) for v in step.goal_xy)
-        answer = await call(client, request, self.graph.timing("plan"), self.stop)
+        answer = await call(client, request, self.graph.timing("plan"), self.stop,
+                            resend_s=self.graph.timing("plan") / 2)
         if answer is None:
             return step, self._stopped_or(codes.PLANNING_FAILED, f"planning {step.describe()}: no answer "
                                           f"from {client.srv_name} within {self.graph.timing('plan'):g} s")

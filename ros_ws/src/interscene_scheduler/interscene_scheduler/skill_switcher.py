@@ -66,7 +66,8 @@ class SkillSwitcher:
         clients = self._clients(skill)
         if not clients.get_state.service_is_ready():
             return None
-        answer = await call(clients.get_state, GetState.Request(), timeout_s or self.timeouts.query_s, stop)
+        timeout_s = timeout_s or self.timeouts.query_s
+        answer = await call(clients.get_state, GetState.Request(), timeout_s, stop, resend_s=timeout_s / 3)
         if answer is None:
             self.states.pop(skill, None)
             return None
@@ -81,6 +82,10 @@ class SkillSwitcher:
         request.transition.id = _TRANSITION_IDS[name]
         answer = await call(clients.change_state, request, timeout, stop)
         if answer is None:
+            if await self.query(skill, stop=stop) == _AFTER[name]:
+                self.node.get_logger().warning(f"{clients.name}: the answer to {name} was lost; its state shows "
+                                               f"the transition done")
+                return ""
             self.states.pop(skill, None)
             return f"{clients.name} did not answer the {name} request within {timeout:g} s"
         if not answer.success:
