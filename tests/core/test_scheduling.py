@@ -344,12 +344,12 @@ def test_follow_time_limit_scales_with_the_path():
 
 
 def test_policy_silence():
-    # Activated at 10 s: a first target may take policy_start_s = 3 s (discovery of a new publisher).
-    assert policy_silence_reason("sit", None, 10.0, 12.9) == ""
-    assert "3.10 s of simulation time since it was activated" in policy_silence_reason("sit", None, 10.0, 13.1)
+    # Activated at 10 s: a first target may take policy_start_s = 8 s (discovery of a new publisher).
+    assert policy_silence_reason("sit", None, 10.0, 17.9) == ""
+    assert "8.10 s of simulation time since it was activated" in policy_silence_reason("sit", None, 10.0, 18.1)
     # Once it publishes, 0.5 s of silence counts as lost.
     assert policy_silence_reason("sit", 12.0, 10.0, 12.4) == ""
     assert "0.70 s of simulation time since its last one" in policy_silence_reason("sit", 12.0, 10.0, 12.7)
     # Targets from before the activation do not count.
-    assert policy_silence_reason("sit", 3.0, 10.0, 12.0) == ""
-    assert policy_silence_reason("sit", 3.0, 10.0, 13.2) != ""
+    assert policy_silence_reason("sit", 3.0, 10.0, 17.0) == ""
+    assert policy_silence_reason("sit", 3.0, 10.0, 18.2) != ""

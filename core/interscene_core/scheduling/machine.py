@@ -48,7 +48,8 @@ class StepRules:
     drift_radius: float = 0.6          # follow: distance from the timed path that triggers a re-plan
     min_replan_interval_s: float = 1.0  # follow: a new path gets this long before it can be replaced
     policy_silence_s: float = 0.5      # the active policy published no PD targets this long -> lost
-    policy_start_s: float = 3.0        # ... or none at all this long after it was activated (discovery)
+    policy_start_s: float = 8.0        # ... or none at all this long after it was activated (discovery
+                                       # of a restarted node's endpoints takes seconds on a loaded machine)
     max_recoveries: int = 2            # falls recovered per instruction; the next one fails it
     follow_time_factor: float = 2.0    # follow time limit = factor x path duration + margin
     follow_time_margin_s: float = 10.0

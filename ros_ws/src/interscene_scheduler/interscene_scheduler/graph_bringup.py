@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from interscene_core.graph_names import policy_node_name
 from interscene_core.scheduling import checkpoint_dir
 
 from .episode_monitor import EpisodeMonitor
@@ -72,10 +73,17 @@ def graph_matched(monitor: EpisodeMonitor, spec: GraphSpec, target_publishers: i
                                  stream_subscribers=spec.stream_subscribers)
 
 
+def policy_services_visible(monitor: EpisodeMonitor, spec: GraphSpec) -> bool:
+    """Whether this process has discovered every policy node's lifecycle get_state service."""
+    services = {name for name, _ in monitor.get_service_names_and_types()}
+    return all(f"/{policy_node_name(skill)}/get_state" in services for skill in spec.skills)
+
+
 def wait_graph(monitor: EpisodeMonitor, client: InstructionClient, group: ProcessGroup, spec: GraphSpec,
                target_publishers: int, timeout_s: float = STARTUP_TIMEOUT_S) -> str:
-    """Wait until the scheduler's action server is up and the simulator has matched the graph's
-    subscriptions (and ``target_publishers`` PD-target publishers); "" or the reason."""
+    """Wait until the scheduler's action server is up, the simulator has matched the graph's
+    subscriptions (and ``target_publishers`` PD-target publishers) and every policy node's
+    lifecycle services are discovered; "" or the reason."""
     def dead() -> str:
         return f"node(s) exited during start-up: {', '.join(p.name for p in group.dead())}" if group.dead() else ""
 
@@ -85,6 +93,8 @@ def wait_graph(monitor: EpisodeMonitor, client: InstructionClient, group: Proces
         return dead()
     if not monitor.spin_until(lambda: graph_matched(monitor, spec, target_publishers) or group.dead(), timeout_s):
         return f"the graph did not come up within {timeout_s:.0f} s"
+    if not monitor.spin_until(lambda: policy_services_visible(monitor, spec) or group.dead(), timeout_s):
+        return f"the policy nodes' lifecycle services did not appear within {timeout_s:.0f} s"
     return dead()
 
 

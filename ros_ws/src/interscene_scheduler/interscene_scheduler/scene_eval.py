@@ -65,7 +65,7 @@ class EvalConfig:
     trial_timeout: float = option(300.0, "wall s per trial before its goal is cancelled")
     policies_dir: str = option("policies", "folder of learned policies (<dir>/<skill>/policy.json)")
     record: bool = option(False, "record a bag of every worker graph (logs/worker<i>/<graph>/bag)")
-    discovery_timeout: float = option(1.0, "the scheduler's wall s for a policy node's services to appear (every "
+    discovery_timeout: float = option(2.0, "the scheduler's wall s for a policy node's services to appear (every "
                                            "node the evaluation starts is up before the first trial)")
 
 

@@ -72,7 +72,7 @@ class SchedulerConfig:
     arrival_radius: float = option(0.3, "m: root-path end xy distance at which a follow step has arrived")
     drift_radius: float = option(0.6, "m from the timed path before a follow step is re-planned")
     policy_silence: float = option(0.5, "simulation s without PD targets from the active policy: lost")
-    policy_start: float = option(3.0, "simulation s an activated policy may take to send its first PD target")
+    policy_start: float = option(8.0, "simulation s an activated policy may take to send its first PD target")
     policy_restart_timeout: float = option(20.0, "wall s to wait for a lost policy node to come back")
     max_recoveries: int = option(2, "falls recovered per instruction")
     plan_timeout: float = option(10.0, "wall s for a PlanPath answer")
