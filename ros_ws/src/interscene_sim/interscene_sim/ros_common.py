@@ -69,6 +69,11 @@ def run_node(make_node: Callable[[], Node], argv: Sequence[str] | None = None) -
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    except Exception:
+        if node is None or rclpy.ok():
+            raise
+        # Ctrl-C / SIGTERM shut the context down while a callback was still publishing (rcl then
+        # raises "publisher's context is invalid"): that is the requested shutdown, not a failure.
     finally:
         executor.shutdown()
         if node is not None:
