@@ -120,11 +120,6 @@ class InstructionClient:
         for status in msg.status_list:
             self.goal_statuses[bytes(status.goal_info.goal_id.uuid)] = status
 
-    def _goal_status(self) -> GoalStatus | None:
-        if self.goal_handle is None:
-            return None
-        return self.goal_statuses.get(bytes(self.goal_handle.goal_id.uuid))
-
     def wait_for_server(self, timeout_s: float) -> bool:
         return self.monitor.spin_until(self.client.server_is_ready, timeout_s)
 
@@ -168,7 +163,8 @@ class InstructionClient:
         return True
 
     def _ended(self) -> bool:
-        status = self._goal_status()
+        """Whether the goal's status says it ended (succeeded, canceled or aborted)."""
+        status = self.goal_statuses.get(bytes(self.goal_handle.goal_id.uuid)) if self.goal_handle else None
         return status is not None and status.status in TERMINAL_STATUSES
 
     def done(self) -> bool:
