@@ -54,3 +54,15 @@ def test_empty_bands_are_skipped_and_state_round_trips():
     with pytest.raises(ValueError, match="must be > 0"):
         Backplay(np.ones(6), LEADS, window=0.0)
 
+
+
+def test_the_finished_metric_counts_early_finishes_not_root_successes():
+    """A get-up frontier whose roots reach the target but never finish upright does not widen."""
+    backplay = Backplay(np.ones(6), LEADS, window=0.5, step=0.25, episodes=200, metric="finished")
+    summary = frontier_summary(200, 1.0) | {f"episode/by_start/{FRONTIER}/finished": 0.2}
+    out = backplay.observe(summary)
+    assert out["curriculum/backplay_frontier_success"] == pytest.approx(0.2) and backplay.window == 0.5
+    backplay.observe(frontier_summary(200, 0.0) | {f"episode/by_start/{FRONTIER}/finished": 0.7})
+    assert backplay.window == 0.75
+    with pytest.raises(ValueError, match="metric"):
+        Backplay(np.ones(6), LEADS, window=0.5, metric="upright")

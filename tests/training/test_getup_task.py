@@ -14,6 +14,7 @@ from interscene_training.env import TaskEnv
 from interscene_training.object_pool import build_pool, sample_primitive_objects
 from interscene_training.seated_poses import (SeatContactProbe, SeatedPoseDatabase, object_from_record,
                                               object_record, to_object_frame)
+from interscene_training.tasks.backplay import FRONTIER
 from interscene_training.tasks.getup import FEET, HEAD, GetupTask, getup_task_reward, standing_heights
 from interscene_training.vec_env import VecPhysics
 
@@ -277,3 +278,51 @@ def test_policy_sampling_starts_where_asked(tmp_path, monkeypatch):
             seated_sampling.sample_seated_command(["--out", str(tmp_path / "db"), "--policy", str(policy),
                                                    "--starts", starts, "--num-objects", "2"])
     assert seen == [1.0, 0.0] and not (tmp_path / "db.npz").exists()
+
+
+def test_clip_starts_follow_the_backplay_window_and_stand_at_the_seated_root(tmp_path):
+    """Get-up clip starts: frames of the stand-up's last 0.5 s only (no walk, no seated frames),
+    the standing point taken sideways from the clip's seated root; database starts stay in the
+    mix and evaluation uses the database alone."""
+    from interscene_core.motion import save_clip
+    from interscene_core.motion.synthesis.interaction_clips import InteractionSpec, build_clip
+    from interscene_training.demos import load_demos
+    from interscene_training.object_pool import object_to_world
+
+    from interscene_core.motion.interaction import object_world_pose
+
+    chair = {"seat_height": 0.45, "seat_width": 0.48, "seat_depth": 0.46, "backrest_height": 0.45}
+    spec = InteractionSpec("getup", "chair", chair, walk_distance=1.0, seated_time=1.0)
+    built = build_clip("test_getup", spec)
+    save_clip(built, tmp_path / "clips")
+    demos = load_demos(tmp_path / "clips", ("getup",), 10, 1 / 30, object_conditioning=True)
+    database, _ = small_database()
+    database.save(tmp_path / "db")
+    config = TrainConfig()
+    config.getup.database = config.getup.test_database = str(tmp_path / "db")
+    config.getup.rsi_probability, config.getup.backplay_window = 0.75, 0.5
+    config.getup.rsi_phase_weights = "stand_up:1"  # this clip's seated frames overlap the seat by > 1 cm
+    task = GetupTask(config.getup, 64, "train", demos.getup_reference)
+    env = TaskEnv(task, config.env, seed=0)
+    env.reset()
+    kinds = set(task.start_kind)
+    assert kinds <= {"database", "rsi_stand_up", FRONTIER} and "database" in kinds and FRONTIER in kinds
+    x, y, yaw = object_world_pose(built)
+    dx, dy = built.root_pos[0, 0] - x, built.root_pos[0, 1] - y
+    seated_root = task.reference.first_roots[0]
+    np.testing.assert_allclose(seated_root, [np.cos(yaw) * dx + np.sin(yaw) * dy,
+                                             -np.sin(yaw) * dx + np.cos(yaw) * dy, built.root_pos[0, 2]])
+    clip_envs = np.flatnonzero(task.start_kind != "database")
+    seat = object_to_world(np.tile(seated_root, (len(clip_envs), 1)), task.object_pos[clip_envs],
+                           task.object_yaw[clip_envs])
+    expected = standing_points(task.bbox[clip_envs], task.facing[clip_envs], task.object_pos[clip_envs], seat)
+    np.testing.assert_allclose(task.target[clip_envs], expected)
+    # the last half second of standing up: head up already, the root near the standing point
+    assert env.batch.body_pos[clip_envs, HEAD, 2].min() > 1.0
+    assert np.linalg.norm(task.target[clip_envs] - env.batch.root_pos[clip_envs], axis=1).max() < 0.5
+    env.close()
+    task.eval_mode = True
+    task.sample_starts(np.arange(64), np.random.default_rng(1))
+    assert set(task.start_kind) == {"database"}
+    config.getup.rsi_probability = 0.0
+    assert GetupTask(config.getup, 4, "train", demos.getup_reference).reference is None

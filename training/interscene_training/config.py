@@ -36,7 +36,27 @@ class EnvConfig:
 
 
 @dataclass
-class SitTaskConfig:
+class BackplayConfig:
+    """Reference-state starts from clip frames and the backplay curriculum over them (the sit, lie
+    and get-up tasks; `tasks/backplay.py`)."""
+
+    rsi_phase_weights: str = option("", "clip frames by phase for RSI, e.g. 'turn:1,sit_down:2,seated:1' "
+                                        "(phases not named are left out); empty: uniform over all frames")
+    backplay_window: float = option(0.0, "backplay (reverse curriculum over the clips): RSI only from frames "
+                                         "at most this many seconds before the backplay phase begins, the "
+                                         "window widening as its frontier succeeds; 0 = off")
+    backplay_phase: str = option("sit_down", "backplay: the clip phase whose first frame has lead time 0")
+    backplay_step: float = option(0.25, "backplay: seconds the window widens by; also the frontier band's width")
+    backplay_success: float = option(0.5, "backplay: frontier success rate that widens the window")
+    backplay_metric: str = option("success", "backplay: what a frontier success is: 'success' (the root came "
+                                             "within the success radius) or 'finished' (ended early by IET)",
+                                  choices=("success", "finished"))
+    backplay_episodes: int = option(200, "backplay: frontier episodes per widening decision")
+    backplay_frontier_share: float = option(0.5, "backplay: share of RSI starts drawn from the frontier band")
+
+
+@dataclass
+class SitTaskConfig(BackplayConfig):
     """The sit task: move the root onto a target above the seat centre."""
 
     categories: str = option("chair,stool,sofa", "comma-separated furniture categories to sit on")
@@ -54,16 +74,6 @@ class SitTaskConfig:
     approach_heading_deg: float = option(45.0, "approach starts: heading within +- this angle (deg) of "
                                                "facing the target")
     rsi_probability: float = option(0.5, "share of resets from a sit clip frame (needs sit clips)")
-    rsi_phase_weights: str = option("", "clip frames by phase for RSI, e.g. 'turn:1,sit_down:2,seated:1' "
-                                        "(phases not named are left out); empty: uniform over all frames")
-    backplay_window: float = option(0.0, "backplay (reverse curriculum over the clips): RSI only from frames "
-                                         "at most this many seconds before --sit.backplay-phase begins, the "
-                                         "window widening as its frontier succeeds; 0 = off")
-    backplay_phase: str = option("sit_down", "backplay: the clip phase whose first frame has lead time 0")
-    backplay_step: float = option(0.25, "backplay: seconds the window widens by; also the frontier band's width")
-    backplay_success: float = option(0.5, "backplay: frontier success rate that widens the window")
-    backplay_episodes: int = option(200, "backplay: frontier episodes per widening decision")
-    backplay_frontier_share: float = option(0.5, "backplay: share of RSI starts drawn from the frontier band")
     iet_steps: int = option(30, "interaction early termination: steps within iet_radius that end an "
                                 "episode (0 = off; paper best 30, release 60)")
     iet_radius: float = option(0.2, "root-target distance (m) counted by IET and by success")
@@ -131,8 +141,18 @@ class FollowTaskConfig:
 
 
 @dataclass
-class GetupTaskConfig:
+class GetupTaskConfig(BackplayConfig):
     """The get-up task: from a seated state, stand at the point in front of the seat."""
+
+    rsi_probability: float = option(0.0, "share of training resets from a get-up clip frame with its object "
+                                         "(the rest from the database); needs get-up clips")
+    rsi_phase_weights: str = option("seated:1,stand_up:1", "get-up clip frames by phase for RSI (as for "
+                                                           "sit; the walk away is left out)")
+    backplay_phase: str = option("walk", "backplay: the clip phase whose first frame has lead time 0 (the "
+                                         "get-up clips stand up, then walk off)")
+    backplay_metric: str = option("finished", "backplay: what a frontier success is ('finished': IET, "
+                                              "upright at the target with --getup.iet-upright)",
+                                  choices=("success", "finished"))
 
     database: str = option("data/seated/train", "seated-pose database (stem) the training episodes start from")
     test_database: str = option("data/seated/test", "seated-pose database (stem) for evaluation (test furniture)")

@@ -5,10 +5,10 @@ grid (control period / `oversample`) once, so a demo sample (K frames one contro
 newest first, plus the object state at the newest frame) is an index gather. Times before a
 clip's start are clamped to it; looping clips wrap (to the grid's resolution).
 
-`InteractionReference` serves reference-state init for the sit and lie tasks: frames of the clips
-of one kind ("sit" or "lie") with their fitted object, frames whose character penetrates the object by more than 1 cm left out (the
-paper skips such frames), the scene moved so the object stands at the origin and turned by a
-random yaw. World frame, m, quaternions (w, x, y, z).
+`InteractionReference` serves reference-state init for the sit, lie and get-up tasks: frames of the
+clips of one kind ("sit", "lie" or "getup") with their fitted object, frames whose character
+penetrates the object by more than 1 cm left out (the paper skips such frames), the scene moved
+so the object stands at the origin and turned by a random yaw. World frame, m, quaternions (w, x, y, z).
 """
 
 from __future__ import annotations
@@ -154,7 +154,7 @@ class ReferenceStates:
 
 class InteractionReference:
     """RSI states from the clips `slots` of a bank that has objects (one PoolObject per clip), all
-    of one `kind` ("sit" or "lie")."""
+    of one `kind` ("sit", "lie" or "getup")."""
 
     def __init__(self, bank: DemoBank, slots: list[int], kind: str = "sit"):
         self.bank, self.kind = bank, kind
@@ -173,6 +173,10 @@ class InteractionReference:
                                       for k, r in entries])
         self.probabilities: np.ndarray | None = None  # per entry; None = uniform over the entries
         self._poses = [object_world_pose(lib.clips[bank.clip_ids[s]]) for s in slots]
+        self.first_roots = np.array([_in_object_frame(lib.clips[bank.clip_ids[s]].root_pos[0], pose)
+                                     for s, pose in zip(slots, self._poses)]).reshape(-1, 3)
+        """(n_slots, 3) root position (m) of each clip's first frame in its object's frame (the
+        seated root of a get-up clip)."""
 
     def with_phase_weights(self, weights: dict[str, float]) -> "InteractionReference":
         """A copy sampling each annotated phase (e.g. "turn", "sit_down", "seated") with probability
@@ -226,6 +230,14 @@ class InteractionReference:
                                f.body_pos[..., 2].copy(), chosen)
 
 
+def _in_object_frame(point: np.ndarray, pose) -> np.ndarray:
+    """A world point (3,) in the frame of an object at world pose (x, y, yaw) on the floor."""
+    x, y, yaw = pose
+    dx, dy = point[0] - x, point[1] - y
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([c * dx + s * dy, -s * dx + c * dy, point[2]])
+
+
 def _conj(q: np.ndarray) -> np.ndarray:
     return np.concatenate((q[:, :1], -q[:, 1:]), axis=1)
 
@@ -261,7 +273,7 @@ def _penetration_depths(clip, obj: PoolObject, lib, clip_id, times) -> np.ndarra
 
 SitReference = InteractionReference  # the name the sit task and older code use
 
-REFERENCE_KINDS = ("sit", "lie")
+REFERENCE_KINDS = ("sit", "lie", "getup")
 """Clip kinds that serve reference states with their fitted object."""
 
 
@@ -298,13 +310,14 @@ class Demos:
     bank: DemoBank
     sit_reference: InteractionReference | None
     lie_reference: InteractionReference | None = None
+    getup_reference: InteractionReference | None = None
 
     @property
     def with_object(self) -> bool:
         return self.bank.with_object
 
     def reference(self, kind: str) -> InteractionReference | None:
-        """The reference states of the clips of `kind` ("sit" or "lie"), or None."""
+        """The reference states of the clips of `kind` ("sit", "lie" or "getup"), or None."""
         if kind not in REFERENCE_KINDS:
             raise ValueError(f"no reference states for clip kind {kind!r} (known: {', '.join(REFERENCE_KINDS)})")
         return getattr(self, f"{kind}_reference")
@@ -347,7 +360,7 @@ def load_demos(directory: str | Path, kinds: tuple[str, ...], frames: int, dt: f
         slots = [s for s, c in enumerate(ids) if library.clips[c].kind == kind
                  and clip_object(library.clips[c]) is not None]
         references[kind] = InteractionReference(bank, slots, kind) if slots else None
-    return Demos(bank, references["sit"], references["lie"])
+    return Demos(bank, references["sit"], references["lie"], references["getup"])
 
 
 

@@ -39,8 +39,8 @@ class EpisodeStats:
     """Per-env accumulators and the episodes completed since the last `summary`.
 
     `start_kind` (optional, (num_envs,) labels kept up to date by the task, e.g. "approach" or
-    "rsi_seated"): the summary then also breaks success and falls down by what each episode
-    started from (`episode/by_start/<kind>/success`, `.../fall`, `.../count`).
+    "rsi_seated"): the summary then also breaks success, falls and early finishes down by what each episode
+    started from (`episode/by_start/<kind>/success`, `.../fall`, `.../finished`, `.../count`).
     """
 
     num_envs: int
@@ -87,6 +87,7 @@ class EpisodeStats:
             mine = kinds == kind
             out[f"episode/by_start/{kind}/success"] = reached[mine].mean()
             out[f"episode/by_start/{kind}/fall"] = fell[mine].mean()
+            out[f"episode/by_start/{kind}/finished"] = finished[mine].mean()
             out[f"episode/by_start/{kind}/count"] = float(mine.sum())
         return out
 

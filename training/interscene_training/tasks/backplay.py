@@ -12,14 +12,36 @@ Each usable RSI frame has a *lead time*: seconds from the frame to the first fra
 lead <= W (the window); a share of them from the *frontier band* W - step < lead <= W, whose
 episodes are labelled "rsi_frontier". When the frontier's success over at least `episodes`
 episodes reaches `success`, W grows by `step`, until it covers every frame the base distribution
-(uniform, or the RSI phase weights) can draw. Times in seconds of clip time.
+(uniform, or the RSI phase weights) can draw. Times in seconds of clip time. What counts as a
+frontier success is the episode summary's `metric`: "success" (the root came within the task's
+success radius) or "finished" (the episode ended early by IET, e.g. upright at the get-up target).
+
+`ReferenceCurriculum` wires a task's clip reference (`demos.InteractionReference`), its RSI phase
+weights and the backplay curriculum to the task interface; the sit, lie and get-up tasks share it.
 """
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
 FRONTIER = "rsi_frontier"
+METRICS = ("success", "finished")
+
+
+def parse_phase_weights(text: str) -> dict[str, float]:
+    """'turn:1,sit_down:2' -> {"turn": 1.0, "sit_down": 2.0} (ValueError naming a malformed entry)."""
+    weights = {}
+    for item in (part.strip() for part in text.split(",") if part.strip()):
+        name, sep, value = item.partition(":")
+        try:
+            weights[name.strip()] = float(value)
+        except ValueError:
+            raise ValueError(f"RSI phase weight '{item}': expected PHASE:WEIGHT") from None
+        if not sep or not name.strip():
+            raise ValueError(f"RSI phase weight '{item}': expected PHASE:WEIGHT")
+    return weights
 
 
 def lead_times(frame_times: np.ndarray, phase_starts: np.ndarray) -> np.ndarray:
@@ -36,9 +58,13 @@ class Backplay:
     """
 
     def __init__(self, base: np.ndarray, lead: np.ndarray, window: float, step: float = 0.25,
-                 success: float = 0.5, episodes: int = 200, frontier_share: float = 0.5):
+                 success: float = 0.5, episodes: int = 200, frontier_share: float = 0.5,
+                 metric: str = "success"):
         if window <= 0 or step <= 0:
             raise ValueError(f"backplay: window ({window} s) and step ({step} s) must be > 0")
+        if metric not in METRICS:
+            raise ValueError(f"backplay: metric {metric!r} is not one of {', '.join(METRICS)}")
+        self.metric = metric
         if not 0.0 <= frontier_share <= 1.0 or not 0.0 < success <= 1.0:
             raise ValueError("backplay: frontier share must be in [0, 1] and success in (0, 1]")
         self.base = np.asarray(base, dtype=np.float64) / np.sum(base)
@@ -70,7 +96,7 @@ class Backplay:
         widen the window when enough of them succeeded. Returns scalars to log."""
         count = summary.get(f"episode/by_start/{FRONTIER}/count", 0.0)
         if count:
-            self._successes += summary[f"episode/by_start/{FRONTIER}/success"] * count
+            self._successes += summary[f"episode/by_start/{FRONTIER}/{self.metric}"] * count
             self._count += count
         out = {"curriculum/backplay_window": self.window}
         if self._count >= self.episodes:
@@ -93,3 +119,49 @@ class Backplay:
     def restore(self, state: dict) -> None:
         self.window = min(float(state["window"]), self.max_window)
         self._successes, self._count = float(state["successes"]), float(state["count"])
+
+
+class ReferenceCurriculum:
+    """Mixin of tasks with clip reference-state starts: `self.reference` (the reference with the
+    curriculum's probabilities, or None) and `self.backplay` (or None), set by `_set_reference`
+    from a config with the `config.BackplayConfig` fields; the `Task` curriculum hooks."""
+
+    def _set_reference(self, reference, config) -> None:
+        if reference is not None and config.rsi_phase_weights:
+            reference = reference.with_phase_weights(parse_phase_weights(config.rsi_phase_weights))
+        self.backplay = None
+        if reference is not None and config.backplay_window > 0:
+            reference = copy.copy(reference)
+            base = reference.probabilities
+            base = np.full(len(reference.entries), 1.0) if base is None else base
+            lead = lead_times(reference.entry_times(), reference.phase_start_times(config.backplay_phase))
+            self.backplay = Backplay(base, lead, config.backplay_window, config.backplay_step,
+                                     config.backplay_success, config.backplay_episodes,
+                                     config.backplay_frontier_share, config.backplay_metric)
+            reference.probabilities = self.backplay.probabilities()
+        self.reference = reference
+
+    def _start_kinds(self, entries: np.ndarray) -> list[str]:
+        """Start labels of reference entries: "rsi_<phase>", FRONTIER for the backplay band."""
+        kinds = ["rsi_" + (phase or "other") for phase in self.reference.entry_phases[entries]]
+        if self.backplay is not None:
+            band = self.backplay.frontier()[entries]
+            kinds = [FRONTIER if b else k for k, b in zip(kinds, band)]
+        return kinds
+
+    def observe_episodes(self, summary: dict[str, float]) -> dict[str, float]:
+        if self.backplay is None:
+            return {}
+        window = self.backplay.window
+        out = self.backplay.observe(summary)
+        if self.backplay.window != window:
+            self.reference.probabilities = self.backplay.probabilities()
+        return out
+
+    def curriculum_state(self) -> dict:
+        return {} if self.backplay is None else {"backplay": self.backplay.state()}
+
+    def restore_curriculum_state(self, state: dict) -> None:
+        if self.backplay is not None and "backplay" in state:
+            self.backplay.restore(state["backplay"])
+            self.reference.probabilities = self.backplay.probabilities()

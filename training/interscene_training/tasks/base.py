@@ -49,6 +49,24 @@ def standing_starts(xy: np.ndarray, yaw: np.ndarray) -> tuple[np.ndarray, np.nda
     return qpos, np.zeros((n, NV))
 
 
+def merge_starts(n: int, parts) -> EpisodeStarts:
+    """Interleave the EpisodeStarts of disjoint masks `parts` [(mask (n,), starts)] back into env
+    order; rows without a discriminator history get NaN where another part has one."""
+    first = parts[0][1]
+    out = {}
+    for name in ("model_index", "qpos", "qvel", "object_pos", "object_quat"):
+        value = getattr(first, name)
+        out[name] = np.zeros((n,) + value.shape[1:], dtype=value.dtype)
+    histories = [p.disc_history for _, p in parts if p.disc_history is not None]
+    history = None if not histories else np.full((n,) + histories[0].shape[1:], np.nan)
+    for mask, starts in parts:
+        for name in out:
+            out[name][mask] = getattr(starts, name)
+        if history is not None and starts.disc_history is not None:
+            history[mask] = starts.disc_history
+    return EpisodeStarts(**out, disc_history=history)
+
+
 class Task(ABC):
     """Base class of a training task for `num_envs` environments (see the module docstring)."""
 

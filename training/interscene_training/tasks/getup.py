@@ -16,6 +16,13 @@ discriminator that tells policy from clips apart (style reward ~0.1), the first 
 exactly that pose. Success: the root within `iet_radius` (0.2 m) of the target; IET as in the sit
 task, counting only upright steps (head at least `UPRIGHT_HEAD_HEIGHT`) with `iet_upright`.
 
+Clip starts (training only, `rsi_probability` of the resets): a frame of a get-up clip (seated,
+then standing up; the walk away left out by `rsi_phase_weights`) with its fitted object at the
+origin, turned by a random yaw, whose standing point takes the clip's seated root (its first
+frame) as the seat point, as the database starts take theirs. With `backplay_window` the clip frames follow the backplay
+curriculum (`backplay.py`): first only the last moments of standing up, then earlier frames as
+the frontier finishes upright (`backplay_metric` "finished"), until the seated frames are in.
+
 The getup_lying task (`GetupLyingTask`, paper Sec. "Learning to Lie Down") is the same from the
 lying states of a database sampled with ``--posture lie`` (sofas and beds). Its target is the
 standing point of the object with the object's *lie target* as the seat point: what the
@@ -41,7 +48,8 @@ from ..config import GetupLyingTaskConfig, GetupTaskConfig
 from ..object_pool import ObjectPool, build_pool, object_to_world, yaw_to_quat
 from ..seated_poses import SeatedPoseDatabase, object_from_record
 from ..vec_env import CharacterBatch
-from .base import EpisodeStarts, TargetWithIET, Task, register_task
+from .backplay import ReferenceCurriculum
+from .base import EpisodeStarts, TargetWithIET, Task, merge_starts, register_task
 
 
 HEAD = BODY_NAMES.index("head")
@@ -99,13 +107,13 @@ def stand_up_reward(root_pos, head_height, foot_height, target, head_target: flo
     return 0.5 * root_gate * np.exp(-10.0 * root_error) + 0.3 * feet + 0.2 * head
 
 
-class GetupTask(TargetWithIET, Task):
+class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
     name = "getup"
     posture = "sit"  # of the database states
     goal_layout = SIT_GOAL_LAYOUT
     context_layout = OBJECT_STATE_LAYOUT
 
-    def __init__(self, config: GetupTaskConfig, num_envs: int, split: str = "train"):
+    def __init__(self, config: GetupTaskConfig, num_envs: int, split: str = "train", reference=None):
         super().__init__(num_envs)
         self.config = config
         path = config.database if split == "train" else config.test_database
@@ -115,6 +123,10 @@ class GetupTask(TargetWithIET, Task):
             raise ValueError(f"{self.name} task ({split} split): {error}; build it with `python -m "
                              f"interscene_training sample-seated --posture {self.posture} --out {path}`") from error
         objects = [object_from_record(r) for r in self.database.objects]
+        self._set_reference(reference if config.rsi_probability > 0 else None, config)
+        self._reference_offset = len(objects)
+        if self.reference is not None:
+            objects = objects + list(self.reference.objects)
         self._pool = build_pool(objects)
         if np.isnan(self._pool.target(self.posture)).any():
             raise ValueError(f"{self.name} task: {path} has objects without a {self.posture} target")
@@ -126,6 +138,35 @@ class GetupTask(TargetWithIET, Task):
 
     def sample_starts(self, env_ids, rng) -> EpisodeStarts:
         env_ids = np.asarray(env_ids)
+        use_clip = np.zeros(len(env_ids), dtype=bool)
+        if self.reference is not None and not self.eval_mode:
+            use_clip = rng.random(len(env_ids)) < self.config.rsi_probability
+        if not use_clip.any():
+            return self._database_starts(env_ids, rng)
+        parts = [(use_clip, self._reference_starts(env_ids[use_clip], rng))]
+        if (~use_clip).any():
+            parts.append((~use_clip, self._database_starts(env_ids[~use_clip], rng)))
+        return merge_starts(len(env_ids), parts)
+
+    def _set_object(self, env_ids, index, position, yaw, seat_points) -> None:
+        self.object_index[env_ids] = index
+        self.object_pos[env_ids] = position
+        self.object_yaw[env_ids] = yaw
+        self.bbox[env_ids] = object_to_world(self._pool.bbox_corners[index], position, yaw)
+        self.facing[env_ids] = np.stack((np.cos(yaw), np.sin(yaw)), axis=-1)
+        self.target[env_ids] = standing_points(self.bbox[env_ids], self.facing[env_ids], position, seat_points)
+        self.iet_count[env_ids] = 0
+
+    def _reference_starts(self, env_ids, rng) -> EpisodeStarts:
+        ref = self.reference.sample(len(env_ids), rng)
+        index = ref.object_index + self._reference_offset
+        seat = object_to_world(self.reference.first_roots[ref.object_index], ref.object_pos, ref.object_yaw)
+        self._set_object(env_ids, index, ref.object_pos, ref.object_yaw, seat)
+        self.start_kind[env_ids] = self._start_kinds(ref.entry)
+        return EpisodeStarts(index, ref.qpos, ref.qvel, ref.object_pos, yaw_to_quat(ref.object_yaw),
+                             ref.disc_history)
+
+    def _database_starts(self, env_ids, rng) -> EpisodeStarts:
         n = len(env_ids)
         pick = self._draw_states(n, rng)
         index = self.database.object_index[pick]
@@ -136,14 +177,9 @@ class GetupTask(TargetWithIET, Task):
         qpos[:, 3:7] = quat_mul(turn, qpos[:, 3:7])
         qvel[:, 0:3] = quat_rotate(turn, qvel[:, 0:3])  # angular velocity: pelvis frame, unchanged
         position = np.zeros((n, 3))
-        self.object_index[env_ids] = index
-        self.object_pos[env_ids] = position
-        self.object_yaw[env_ids] = yaw
-        self.bbox[env_ids] = object_to_world(self._pool.bbox_corners[index], position, yaw)
-        self.facing[env_ids] = np.stack((np.cos(yaw), np.sin(yaw)), axis=-1)
-        self.target[env_ids] = standing_points(self.bbox[env_ids], self.facing[env_ids], position,
-                                               self._seat_points(index, position, yaw, qpos))
-        self.iet_count[env_ids] = 0
+        self._set_object(env_ids, index, position, yaw, self._seat_points(index, position, yaw, qpos))
+        if self.reference is not None:
+            self.start_kind[env_ids] = "database"
         return EpisodeStarts(index, qpos, qvel, position, turn)
 
     @property
@@ -201,6 +237,7 @@ class GetupLyingTask(GetupTask):
         return object_to_world(self._pool.lie_target[index], position, yaw)
 
 
-register_task("getup", lambda config, num_envs, split, demos: GetupTask(config.getup, num_envs, split))
+register_task("getup", lambda config, num_envs, split, demos: GetupTask(
+    config.getup, num_envs, split, None if demos is None else demos.getup_reference))
 register_task("getup_lying", lambda config, num_envs, split, demos: GetupLyingTask(config.getup_lying, num_envs,
                                                                                    split))

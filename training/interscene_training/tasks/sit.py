@@ -15,8 +15,6 @@ parameter, off in evaluation. The lie task's reward differs only in its near ter
 
 from __future__ import annotations
 
-import copy
-
 import numpy as np
 
 from interscene_core.features import (OBJECT_STATE_LAYOUT, SIT_GOAL_LAYOUT, object_state_features,
@@ -29,8 +27,8 @@ from ..config import LieTaskConfig, SitTaskConfig
 from ..furniture_sets import furniture_objects
 from ..object_pool import ObjectPool, build_pool, object_to_world, yaw_to_quat
 from ..vec_env import CharacterBatch
-from .backplay import FRONTIER, Backplay, lead_times
-from .base import EpisodeStarts, TargetWithIET, Task, register_task, standing_starts
+from .backplay import ReferenceCurriculum, parse_phase_weights  # noqa: F401 (parse_phase_weights: re-export)
+from .base import EpisodeStarts, TargetWithIET, Task, merge_starts, register_task, standing_starts
 
 
 def sit_task_reward(root_pos, prev_root_pos, root_quat, target, object_xy, dt: float,
@@ -89,20 +87,6 @@ def ring_positions(n: int, rng: np.random.Generator, r_min: float, r_max: float)
     return np.stack((radius * np.cos(angle), radius * np.sin(angle)), axis=-1)
 
 
-def parse_phase_weights(text: str) -> dict[str, float]:
-    """'turn:1,sit_down:2' -> {"turn": 1.0, "sit_down": 2.0} (ValueError naming a malformed entry)."""
-    weights = {}
-    for item in (part.strip() for part in text.split(",") if part.strip()):
-        name, sep, value = item.partition(":")
-        try:
-            weights[name.strip()] = float(value)
-        except ValueError:
-            raise ValueError(f"RSI phase weight '{item}': expected PHASE:WEIGHT") from None
-        if not sep or not name.strip():
-            raise ValueError(f"RSI phase weight '{item}': expected PHASE:WEIGHT")
-    return weights
-
-
 def approach_starts(n: int, rng: np.random.Generator, front_x: np.ndarray, radius: float) -> np.ndarray:
     """(n, 2) object-frame points uniform over the disc of `radius` (m) around each object's approach
     point (front_x (n,) + APPROACH_DISTANCE, 0): front_x the object's front face (footprint max x)."""
@@ -111,7 +95,7 @@ def approach_starts(n: int, rng: np.random.Generator, front_x: np.ndarray, radiu
     return np.stack((np.asarray(front_x) + APPROACH_DISTANCE + r * np.cos(angle), r * np.sin(angle)), axis=-1)
 
 
-class SitTask(TargetWithIET, Task):
+class SitTask(ReferenceCurriculum, TargetWithIET, Task):
     name = "sit"
     posture = "sit"  # whose object targets (pool.target(posture)) the root goes to
     goal_layout = SIT_GOAL_LAYOUT
@@ -126,22 +110,10 @@ class SitTask(TargetWithIET, Task):
                           if getattr(o.geometry, f"{self.posture}_target", None) is None})
         if lacking:
             raise ValueError(f"{self.name} task: furniture without a {self.posture} target ({', '.join(lacking)})")
-        if reference is not None and config.rsi_phase_weights:
-            reference = reference.with_phase_weights(parse_phase_weights(config.rsi_phase_weights))
-        self.backplay = None
-        if reference is not None and config.backplay_window > 0:
-            reference = copy.copy(reference)
-            base = reference.probabilities
-            base = np.full(len(reference.entries), 1.0) if base is None else base
-            lead = lead_times(reference.entry_times(), reference.phase_start_times(config.backplay_phase))
-            self.backplay = Backplay(base, lead, config.backplay_window, config.backplay_step,
-                                     config.backplay_success, config.backplay_episodes,
-                                     config.backplay_frontier_share)
-            reference.probabilities = self.backplay.probabilities()
-        self.reference = reference  # clips of the posture with fitted objects (RSI), or None
+        self._set_reference(reference, config)  # clips of the posture with fitted objects (RSI), or None
         self._reference_offset = len(objects)
-        if reference is not None:
-            objects = objects + list(reference.objects)
+        if self.reference is not None:
+            objects = objects + list(self.reference.objects)
         self._pool = build_pool(objects)
         self._num_procedural = self._reference_offset
         self._allocate_object_goals(num_envs)
@@ -214,9 +186,7 @@ class SitTask(TargetWithIET, Task):
         ref = self.reference.sample(len(env_ids), rng)
         index = ref.object_index + self._reference_offset
         self._set_objects(env_ids, index, ref.object_pos, ref.object_yaw)
-        self.start_kind[env_ids] = ["rsi_" + (phase or "other") for phase in self.reference.entry_phases[ref.entry]]
-        if self.backplay is not None:
-            self.start_kind[env_ids[self.backplay.frontier()[ref.entry]]] = FRONTIER
+        self.start_kind[env_ids] = self._start_kinds(ref.entry)
         return EpisodeStarts(index, ref.qpos, ref.qvel, ref.object_pos, yaw_to_quat(ref.object_yaw),
                              ref.disc_history)
 
@@ -230,24 +200,7 @@ class SitTask(TargetWithIET, Task):
         parts = [(use_rsi, self._reference_starts(env_ids[use_rsi], rng))]
         if (~use_rsi).any():
             parts.append((~use_rsi, self._default_starts(env_ids[~use_rsi], rng)))
-        return _merge_starts(len(env_ids), parts)
-
-    def observe_episodes(self, summary: dict[str, float]) -> dict[str, float]:
-        if self.backplay is None:
-            return {}
-        window = self.backplay.window
-        out = self.backplay.observe(summary)
-        if self.backplay.window != window:
-            self.reference.probabilities = self.backplay.probabilities()
-        return out
-
-    def curriculum_state(self) -> dict:
-        return {} if self.backplay is None else {"backplay": self.backplay.state()}
-
-    def restore_curriculum_state(self, state: dict) -> None:
-        if self.backplay is not None and "backplay" in state:
-            self.backplay.restore(state["backplay"])
-            self.reference.probabilities = self.backplay.probabilities()
+        return merge_starts(len(env_ids), parts)
 
     def goal_features(self, batch: CharacterBatch, env_ids) -> np.ndarray:
         return sit_goal_features(batch.root_pos, batch.root_quat, self.bbox[env_ids],
@@ -262,23 +215,6 @@ class SitTask(TargetWithIET, Task):
         return sit_task_reward(batch.root_pos, prev_root_pos, batch.root_quat, self.target,
                                self.object_pos[:, :2], dt, self.config.target_speed,
                                self.config.near_distance_sq)
-
-
-def _merge_starts(n: int, parts) -> EpisodeStarts:
-    """Interleave EpisodeStarts of disjoint masks back into env order."""
-    first = parts[0][1]
-    out = {}
-    for name in ("model_index", "qpos", "qvel", "object_pos", "object_quat"):
-        value = getattr(first, name)
-        out[name] = np.zeros((n,) + value.shape[1:], dtype=value.dtype)
-    histories = [p.disc_history for _, p in parts if p.disc_history is not None]
-    history = None if not histories else np.full((n,) + histories[0].shape[1:], np.nan)
-    for mask, starts in parts:
-        for name in out:
-            out[name][mask] = getattr(starts, name)
-        if history is not None and starts.disc_history is not None:
-            history[mask] = starts.disc_history
-    return EpisodeStarts(**out, disc_history=history)
 
 
 class LieTask(SitTask):
