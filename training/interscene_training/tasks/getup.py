@@ -19,9 +19,10 @@ task, counting only upright steps (head at least `UPRIGHT_HEAD_HEIGHT`) with `ie
 Clip starts (training only, `rsi_probability` of the resets): a frame of a get-up clip (seated,
 then standing up; the walk away left out by `rsi_phase_weights`) with its fitted object at the
 origin, turned by a random yaw, whose standing point takes the clip's seated root (its first
-frame) as the seat point, as the database starts take theirs. With `backplay_window` the clip frames follow the backplay
-curriculum (`backplay.py`): first only the last moments of standing up, then earlier frames as
-the frontier finishes upright (`backplay_metric` "finished"), until the seated frames are in.
+frame) as the seat point, as the database starts take theirs. With `backplay_window` the clip
+frames follow the backplay curriculum (`backplay.py`): first only the last moments of standing
+up, then earlier frames as the frontier finishes upright (`backplay_metric` "finished"), until
+the seated frames are in.
 
 The getup_lying task (`GetupLyingTask`, paper Sec. "Learning to Lie Down") is the same from the
 lying states of a database sampled with ``--posture lie`` (sofas and beds). Its target is the
