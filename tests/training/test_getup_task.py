@@ -280,6 +280,25 @@ def test_policy_sampling_starts_where_asked(tmp_path, monkeypatch):
     assert seen == [1.0, 0.0] and not (tmp_path / "db.npz").exists()
 
 
+def test_policy_sampling_moves_environments_off_full_objects():
+    """Objects 0 and 2 have their quota: their environments (0, 2, 3) restart on objects 1 and 3,
+    round robin; the others keep running; nothing moves once every object is full."""
+    from types import SimpleNamespace
+
+    from interscene_training.seated_sampling import _Collector, _move_off_full_objects
+
+    restarted = []
+    env = SimpleNamespace(task=SimpleNamespace(object_for_env=np.array([0, 1, 2, 0, 3])),
+                          restart=lambda ids: restarted.append(list(ids)))
+    collector = _Collector(4, per_object=2)
+    collector.counts[:] = [2, 1, 2, 0]
+    _move_off_full_objects(env, collector)
+    assert restarted == [[0, 2, 3]] and env.task.object_for_env.tolist() == [1, 1, 3, 1, 3]
+    collector.counts[:] = 2
+    _move_off_full_objects(env, collector)
+    assert len(restarted) == 1
+
+
 def test_clip_starts_follow_the_backplay_window_and_stand_at_the_seated_root(tmp_path):
     """Get-up clip starts: frames of the stand-up's last 0.5 s only (no walk, no seated frames),
     the standing point taken sideways from the clip's seated root; database starts stay in the
@@ -287,9 +306,8 @@ def test_clip_starts_follow_the_backplay_window_and_stand_at_the_seated_root(tmp
     from interscene_core.motion import save_clip
     from interscene_core.motion.synthesis.interaction_clips import InteractionSpec, build_clip
     from interscene_training.demos import load_demos
-    from interscene_training.object_pool import object_to_world
-
     from interscene_core.motion.interaction import object_world_pose
+    from interscene_training.object_pool import object_to_world
 
     chair = {"seat_height": 0.45, "seat_width": 0.48, "seat_depth": 0.46, "backrest_height": 0.45}
     spec = InteractionSpec("getup", "chair", chair, walk_distance=1.0, seated_time=1.0)

@@ -11,6 +11,7 @@ the lying criteria (`seated_poses.posture_criteria`).
 Policy source: every environment runs the sit task (training furniture of ``--split``, default
 starts 1-5 m away, deterministic actions, no IET) on one object, round robin over the objects;
 the first state of an episode that passes the criteria is kept and the environment starts over.
+An environment whose object has its quota moves to the objects still short of theirs.
 Clip source: environments (one object each, round robin, as above) start from the seated frames of
 the sit clips moved onto their object (`SeatedFrameTransplant`), with Gaussian noise of
 ``--pose-noise`` rad on the hinges, hold that pose under PD for ``--settle-seconds`` and keep the
@@ -91,11 +92,25 @@ def sample_from_policy(act, config: TrainConfig, per_object: int, split: str, se
             if len(kept):
                 env.restart(kept)
                 episodes += len(kept)
+            _move_off_full_objects(env, collector)
             obs = env.obs.copy()
     finally:
         env.close()
     objects = [object_record(o) for o in task.pool.objects[:num_objects]]
     return collector, objects, {"episodes": episodes, "control_steps": steps * config.env.num_envs}
+
+
+def _move_off_full_objects(env, collector: _Collector) -> None:
+    """Environments whose object has its quota start over at once on the objects that still need
+    states (round robin), so the quota of the hard objects is not left to a few environments."""
+    task = env.task
+    full = collector.counts >= collector.per_object
+    idle = np.flatnonzero(full[task.object_for_env])
+    if len(idle) == 0 or full.all():
+        return
+    open_objects = np.flatnonzero(~full)
+    task.object_for_env[idle] = open_objects[np.arange(len(idle)) % len(open_objects)]
+    env.restart(idle)
 
 
 class SeatedFrameTransplant:
