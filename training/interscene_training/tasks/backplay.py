@@ -26,6 +26,8 @@ import copy
 
 import numpy as np
 
+from .base import EpisodeStarts, merge_starts
+
 FRONTIER = "rsi_frontier"
 METRICS = ("success", "finished")
 
@@ -140,6 +142,19 @@ class ReferenceCurriculum:
                                      config.backplay_frontier_share, config.backplay_metric)
             reference.probabilities = self.backplay.probabilities()
         self.reference = reference
+
+    def _mixed_starts(self, env_ids: np.ndarray, rng, probability: float, other_starts) -> EpisodeStarts:
+        """Clip starts (`self._reference_starts(ids, rng)`) for a `probability` share of env_ids in
+        training, `other_starts(ids, rng)` for the rest and for every start in evaluation."""
+        use_clip = np.zeros(len(env_ids), dtype=bool)
+        if self.reference is not None and not self.eval_mode:
+            use_clip = rng.random(len(env_ids)) < probability
+        if not use_clip.any():
+            return other_starts(env_ids, rng)
+        parts = [(use_clip, self._reference_starts(env_ids[use_clip], rng))]
+        if (~use_clip).any():
+            parts.append((~use_clip, other_starts(env_ids[~use_clip], rng)))
+        return merge_starts(len(env_ids), parts)
 
     def _start_kinds(self, entries: np.ndarray) -> list[str]:
         """Start labels of reference entries: "rsi_<phase>", FRONTIER for the backplay band."""

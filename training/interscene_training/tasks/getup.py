@@ -50,7 +50,7 @@ from ..object_pool import ObjectPool, build_pool, object_to_world, yaw_to_quat
 from ..seated_poses import SeatedPoseDatabase, object_from_record
 from ..vec_env import CharacterBatch
 from .backplay import ReferenceCurriculum
-from .base import EpisodeStarts, TargetWithIET, Task, merge_starts, register_task
+from .base import EpisodeStarts, TargetWithIET, Task, register_task
 
 
 HEAD = BODY_NAMES.index("head")
@@ -138,16 +138,7 @@ class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
         return self._pool
 
     def sample_starts(self, env_ids, rng) -> EpisodeStarts:
-        env_ids = np.asarray(env_ids)
-        use_clip = np.zeros(len(env_ids), dtype=bool)
-        if self.reference is not None and not self.eval_mode:
-            use_clip = rng.random(len(env_ids)) < self.config.rsi_probability
-        if not use_clip.any():
-            return self._database_starts(env_ids, rng)
-        parts = [(use_clip, self._reference_starts(env_ids[use_clip], rng))]
-        if (~use_clip).any():
-            parts.append((~use_clip, self._database_starts(env_ids[~use_clip], rng)))
-        return merge_starts(len(env_ids), parts)
+        return self._mixed_starts(np.asarray(env_ids), rng, self.config.rsi_probability, self._database_starts)
 
     def _set_object(self, env_ids, index, position, yaw, seat_points) -> None:
         self.object_index[env_ids] = index

@@ -28,7 +28,7 @@ from ..furniture_sets import furniture_objects
 from ..object_pool import ObjectPool, build_pool, object_to_world, yaw_to_quat
 from ..vec_env import CharacterBatch
 from .backplay import ReferenceCurriculum, parse_phase_weights  # noqa: F401 (parse_phase_weights: re-export)
-from .base import EpisodeStarts, TargetWithIET, Task, merge_starts, register_task, standing_starts
+from .base import EpisodeStarts, TargetWithIET, Task, register_task, standing_starts
 
 
 def sit_task_reward(root_pos, prev_root_pos, root_quat, target, object_xy, dt: float,
@@ -191,16 +191,7 @@ class SitTask(ReferenceCurriculum, TargetWithIET, Task):
                              ref.disc_history)
 
     def sample_starts(self, env_ids, rng) -> EpisodeStarts:
-        env_ids = np.asarray(env_ids)
-        use_rsi = np.zeros(len(env_ids), dtype=bool)
-        if self.reference is not None and not self.eval_mode:
-            use_rsi = rng.random(len(env_ids)) < self.config.rsi_probability
-        if not use_rsi.any():
-            return self._default_starts(env_ids, rng)
-        parts = [(use_rsi, self._reference_starts(env_ids[use_rsi], rng))]
-        if (~use_rsi).any():
-            parts.append((~use_rsi, self._default_starts(env_ids[~use_rsi], rng)))
-        return merge_starts(len(env_ids), parts)
+        return self._mixed_starts(np.asarray(env_ids), rng, self.config.rsi_probability, self._default_starts)
 
     def goal_features(self, batch: CharacterBatch, env_ids) -> np.ndarray:
         return sit_goal_features(batch.root_pos, batch.root_quat, self.bbox[env_ids],
