@@ -394,6 +394,7 @@ def test_eval_command_starts_getup_lying_trials_from_a_given_database(lying_data
                   "--database", str(lying_database[0]), "--json", str(out)])
     report = json.loads(out.read_text())
     assert report["skill"] == "getup_lying" and report["summary"]["trials"] == 2
+    assert report["starts"] == "database" and report["database"] == str(lying_database[0])
     assert report["summary"]["fall_rate"] == 0.0
 
 

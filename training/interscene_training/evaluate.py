@@ -196,6 +196,10 @@ def eval_command(argv) -> None:
         if not hasattr(section, "test_database"):
             raise SystemExit(f"--database: the {policy.skill} task starts from no database")
         section.database = section.test_database = args.database
+    starts = args.starts if hasattr(section, "approach_share") else "default"
+    database = getattr(section, "test_database", None)
+    if database is not None:
+        starts = "database"
     results = []
     for k, seed in enumerate(int(s) for s in args.seeds.split(",")):
         video = args.video if (args.video and k == 0) else None
@@ -207,14 +211,16 @@ def eval_command(argv) -> None:
     total = combine(results)
     training = policy.contract.get("training", {})
     report = {"policy": str(args.policy), "skill": policy.skill, "furniture": args.furniture,
-              "split": args.split, "starts": args.starts, "episode_seconds": args.episode_seconds,
+              "split": args.split, "starts": starts, "episode_seconds": args.episode_seconds,
               "summary": total,
               "results": results, "training": {k: training.get(k) for k in
                                                ("env_steps", "iterations", "wall_hours", "cpu_hours", "seed")}}
+    if database is not None:
+        report["database"] = database
     print(json.dumps({"summary": total}))
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=1))
     if args.md:
-        title = (f"{policy.skill}: {args.furniture} furniture, {args.split} split, {args.starts} starts, "
-                 f"{total['trials']} trials")
+        where = f"{database} starts" if database is not None else f"{starts} starts"
+        title = f"{policy.skill}: {args.furniture} furniture, {args.split} split, {where}, {total['trials']} trials"
         Path(args.md).write_text(markdown_table(results, total, title))
