@@ -173,8 +173,10 @@ class InteractionReference:
                                       for k, r in entries])
         self.probabilities: np.ndarray | None = None  # per entry; None = uniform over the entries
         self._poses = [object_world_pose(lib.clips[bank.clip_ids[s]]) for s in slots]
-        self.first_roots = np.array([_in_object_frame(lib.clips[bank.clip_ids[s]].root_pos[0], pose)
-                                     for s, pose in zip(slots, self._poses)]).reshape(-1, 3)
+        poses = np.array(self._poses, dtype=np.float64).reshape(-1, 3)  # x, y, yaw
+        roots = np.array([lib.clips[bank.clip_ids[s]].root_pos[0] for s in slots], dtype=np.float64).reshape(-1, 3)
+        self.first_roots = quat_rotate(yaw_to_quat(-poses[:, 2]), roots - np.column_stack((poses[:, :2],
+                                                                                            np.zeros(len(poses)))))
         """(n_slots, 3) root position (m) of each clip's first frame in its object's frame (the
         seated root of a get-up clip)."""
 
@@ -228,14 +230,6 @@ class InteractionReference:
         yaw = np.mod(obj[:, 2] + turn + np.pi, 2 * np.pi) - np.pi
         return ReferenceStates(qpos, qvel, k, np.zeros((n, 3)), yaw, history.astype(np.float64),
                                f.body_pos[..., 2].copy(), chosen)
-
-
-def _in_object_frame(point: np.ndarray, pose) -> np.ndarray:
-    """A world point (3,) in the frame of an object at world pose (x, y, yaw) on the floor."""
-    x, y, yaw = pose
-    dx, dy = point[0] - x, point[1] - y
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([c * dx + s * dy, -s * dx + c * dy, point[2]])
 
 
 def _conj(q: np.ndarray) -> np.ndarray:

@@ -196,10 +196,9 @@ def eval_command(argv) -> None:
         if not hasattr(section, "test_database"):
             raise SystemExit(f"--database: the {policy.skill} task starts from no database")
         section.database = section.test_database = args.database
-    starts = args.starts if hasattr(section, "approach_share") else "default"
-    database = getattr(section, "test_database", None)
-    if database is not None:
-        starts = "database"
+    database = getattr(section, "test_database", None)  # the get-up tasks start from one
+    starts = ("database" if database is not None else
+              args.starts if hasattr(section, "approach_share") else "default")
     results = []
     for k, seed in enumerate(int(s) for s in args.seeds.split(",")):
         video = args.video if (args.video and k == 0) else None

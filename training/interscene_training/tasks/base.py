@@ -23,7 +23,7 @@ import numpy as np
 from interscene_core.features import Layout
 from interscene_core.humanoid import SPAWN_HEIGHT
 
-from ..object_pool import ObjectPool, yaw_to_quat
+from ..object_pool import ObjectPool, object_to_world, yaw_to_quat
 from ..vec_env import NQ, NV, CharacterBatch
 
 
@@ -161,6 +161,17 @@ class TargetWithIET:
         self.facing = np.zeros((n, 2))
         self.target = np.zeros((n, 3))
         self.iet_count = np.zeros(n, dtype=np.int64)
+
+    def _place_objects(self, env_ids, index, position, yaw) -> None:
+        """Pool objects `index` (n,) at world `position` (n, 3) with `yaw` (n,, rad) for env_ids:
+        their bbox corners and facing in the world frame; the IET counts restart. The task sets
+        the targets."""
+        self.object_index[env_ids] = index
+        self.object_pos[env_ids] = position
+        self.object_yaw[env_ids] = yaw
+        self.bbox[env_ids] = object_to_world(self.pool.bbox_corners[index], position, yaw)
+        self.facing[env_ids] = np.stack((np.cos(yaw), np.sin(yaw)), axis=-1)
+        self.iet_count[env_ids] = 0
 
     def target_distance(self, batch: CharacterBatch) -> np.ndarray:
         return np.linalg.norm(self.target - batch.root_pos, axis=-1)

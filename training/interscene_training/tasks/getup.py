@@ -141,13 +141,8 @@ class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
         return self._mixed_starts(np.asarray(env_ids), rng, self.config.rsi_probability, self._database_starts)
 
     def _set_object(self, env_ids, index, position, yaw, seat_points) -> None:
-        self.object_index[env_ids] = index
-        self.object_pos[env_ids] = position
-        self.object_yaw[env_ids] = yaw
-        self.bbox[env_ids] = object_to_world(self._pool.bbox_corners[index], position, yaw)
-        self.facing[env_ids] = np.stack((np.cos(yaw), np.sin(yaw)), axis=-1)
+        self._place_objects(env_ids, index, position, yaw)
         self.target[env_ids] = standing_points(self.bbox[env_ids], self.facing[env_ids], position, seat_points)
-        self.iet_count[env_ids] = 0
 
     def _reference_starts(self, env_ids, rng) -> EpisodeStarts:
         ref = self.reference.sample(len(env_ids), rng)

@@ -125,13 +125,8 @@ class SitTask(ReferenceCurriculum, TargetWithIET, Task):
         return self._pool
 
     def _set_objects(self, env_ids, index, position, yaw) -> None:
-        self.object_index[env_ids] = index
-        self.object_pos[env_ids] = position
-        self.object_yaw[env_ids] = yaw
-        self.bbox[env_ids] = object_to_world(self._pool.bbox_corners[index], position, yaw)
-        self.facing[env_ids] = np.stack((np.cos(yaw), np.sin(yaw)), axis=-1)
+        self._place_objects(env_ids, index, position, yaw)
         self.target[env_ids] = object_to_world(self._pool.target(self.posture)[index], position, yaw)
-        self.iet_count[env_ids] = 0
 
     def _clear_of_footprint(self, xy: np.ndarray, index: np.ndarray, yaw: np.ndarray) -> np.ndarray:
         """(n,) whether world points xy (n, 2) keep `clearance` from the footprints (axis-aligned
