@@ -377,6 +377,49 @@ def test_getup_floor_has_no_fall_check_and_the_schedulers_target(clips):
         env.close()
 
 
+def test_getup_floor_clip_phases_and_backplay(clips):
+    """The floor clips' frames by phase (standing from the first frame within 0.2 m of the standing
+    root height), lead times to standing, and the backplay window over them."""
+    demos = load_demos(clips, ("getup_floor",), 10, 1 / 30, object_conditioning=False)
+    times = demos.bank.times[0]
+    heights = LYING_ROOT + np.clip((times - 0.8) / 0.7, 0, 1) * (SPAWN_HEIGHT - LYING_ROOT)  # floor_clip by hand
+    t_stand = times[np.argmax(heights >= STANDING_ROOT_HEIGHT - 0.2)]
+    reference = FloorClipReference(demos.bank, 0.0, 0.2)
+    np.testing.assert_allclose(reference.entry_times(), times)  # the whole clip
+    assert list(reference.entry_phases) == ["standing" if t >= t_stand else "getup" for t in times]
+    np.testing.assert_allclose(reference.phase_start_times("standing"), t_stand)
+    assert len(FloorClipReference(demos.bank, 0.5, 0.2).entries) == np.searchsorted(times, 0.5, "right")
+    with pytest.raises(ValueError, match="phases are getup, standing"):
+        reference.with_phase_weights({"seated": 1.0})
+    weighted = reference.with_phase_weights({"standing": 1.0})
+    assert weighted.probabilities[reference.entry_phases == "getup"].sum() == 0
+
+    config = tiny_config("getup_floor", 64)
+    c = config.getup_floor
+    c.clip_start_seconds, c.clip_start_probability, c.backplay_window, c.backplay_episodes = 0.0, 1.0, 0.25, 10
+    task = tasks.make_task("getup_floor", config, 64, "train", demos)
+    lead = np.maximum(t_stand - times, 0.0)
+    assert (task.reference.probabilities[lead > 0.25 + 1e-9] == 0).all()
+    assert task.reference.probabilities[lead <= 0.25].min() > 0
+    starts = task.sample_starts(np.arange(64), np.random.default_rng(0))
+    low = LYING_ROOT + np.clip((t_stand - 0.25 - 1e-9 - 0.8) / 0.7, 0, 1) * (SPAWN_HEIGHT - LYING_ROOT)
+    assert (starts.qpos[:, 2] >= low - 1e-6).all()  # no frame earlier than the window
+    assert set(task.start_kind) <= {"rsi_standing", "rsi_frontier"} and "rsi_frontier" in set(task.start_kind)
+    np.testing.assert_allclose(task.target[:, 2], STANDING_ROOT_HEIGHT)
+    task.observe_episodes({"episode/by_start/rsi_frontier/count": 10.0,
+                           "episode/by_start/rsi_frontier/finished": 0.9})
+    assert task.backplay.window == pytest.approx(0.5)
+    assert task.reference.probabilities[(lead > 0.25) & (lead <= 0.5)].min() > 0
+
+    c.clip_start_probability = 0.5
+    task = tasks.make_task("getup_floor", config, 64, "train", demos)
+    task.sample_starts(np.arange(64), np.random.default_rng(1))
+    assert "fallen" in set(task.start_kind) and "rsi_frontier" in set(task.start_kind)
+    task.eval_mode = True
+    task.sample_starts(np.arange(64), np.random.default_rng(1))
+    assert set(task.start_kind) == {"fallen"}  # evaluation: generated fallen states only
+
+
 def test_getup_floor_evaluation_of_a_standing_policy():
     config = tiny_config("getup_floor")
     stand = lambda obs: np.tile(STAND, (len(obs), 1))  # noqa: E731

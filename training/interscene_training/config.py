@@ -180,12 +180,20 @@ class GetupLyingTaskConfig(GetupTaskConfig):
 
 
 @dataclass
-class GetupFloorTaskConfig:
+class GetupFloorTaskConfig(BackplayConfig):
     """The getup_floor task (fall recovery): from a fallen state, stand up where the character lies."""
 
-    clip_start_probability: float = option(0.3, "share of training resets from the first frames of a getup_floor "
-                                                "clip (the rest from generated fallen states)")
-    clip_start_seconds: float = option(0.5, "clip starts take a frame from the first this many seconds")
+    clip_start_probability: float = option(0.3, "share of training resets from a getup_floor clip frame (the "
+                                                "rest from generated fallen states)")
+    clip_start_seconds: float = option(0.5, "clip starts take a frame from the first this many seconds of the "
+                                            "clip (<= 0: the whole clip, e.g. with backplay)")
+    rsi_phase_weights: str = option("", "clip frames by phase ('getup', 'standing': from the first frame with "
+                                        "the root within iet_radius of the standing height); empty: uniform")
+    backplay_phase: str = option("standing", "backplay: the clip phase whose first frame has lead time 0",
+                                 choices=("getup", "standing"))
+    backplay_metric: str = option("finished", "backplay: what a frontier success is ('finished': IET, the root "
+                                              "height near the standing height for iet_steps steps)",
+                                  choices=("success", "finished"))
     fallen_states: int = option(512, "fallen states generated (and cached) per task instance")
     fallen_seed: int = option(0, "seed of the fallen-state generation (the split is mixed in)")
     push_min_speed: float = option(1.0, "slowest horizontal push (root velocity, m/s) that topples the standing pose")

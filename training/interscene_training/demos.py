@@ -283,10 +283,14 @@ class ClipStates:
 
     def sample(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """qpos (n, 35), qvel (n, 34) (MuJoCo layout), discriminator history (n, K, 125)."""
-        bank, lib = self.bank, self.bank.library
         k = rng.integers(0, len(self.slots), n)
-        slot = self.slots[k]
-        row = (rng.random(n) * self._rows[k]).astype(np.int64)
+        return self.states_at(self.slots[k], (rng.random(n) * self._rows[k]).astype(np.int64), rng)
+
+    def states_at(self, slot: np.ndarray, row: np.ndarray, rng: np.random.Generator
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The frames `row` (n,) of the bank's clip slots `slot` (n,) as `sample` returns them."""
+        bank, lib = self.bank, self.bank.library
+        n = len(slot)
         times = np.array([bank.times[s][r] for s, r in zip(slot, row)])
         f = lib.frames_at(np.array(bank.clip_ids)[slot], times)
         spin = yaw_to_quat(rng.uniform(-np.pi, np.pi, n))

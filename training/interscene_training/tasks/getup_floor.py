@@ -9,9 +9,12 @@ No furniture (the empty pool). Episodes start on the floor:
   the character is still (root and hinge speed limits). Vectorised over a batch of simulations,
   seeded (the split is mixed into the seed), generated once per task instance (and shared by
   instances with the same settings in one process);
-* with `clip_start_probability` (training only), a frame from the first `clip_start_seconds` of
-  a getup_floor clip (reference-state init; the DeepMimic get-up clips lie face up / face down at
-  their start), its discriminator history from the clip.
+* with `clip_start_probability` (training only), a frame of a getup_floor clip
+  (reference-state init; the DeepMimic get-up clips lie face up / face down at their start) from
+  its first `clip_start_seconds` (<= 0: anywhere), its discriminator history from the clip. With
+  `backplay_window` > 0 the frames come through the backplay curriculum (`tasks/backplay.py`):
+  first those at most that many seconds before the clip stands (its "standing" phase), the
+  window moving back towards the floor as those episodes finish by IET.
 
 Every start is moved to the origin (xy) and turned by a random yaw. Target: the standing root
 height above the start's root xy, as `scheduling.expansion.recover_step` sets it. Goal features:
@@ -25,6 +28,7 @@ The discriminator sees no object state.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import logging
 import time
@@ -42,6 +46,7 @@ from ..config import GetupFloorTaskConfig
 from ..demos import ClipStates
 from ..object_pool import ObjectPool, empty_pool, yaw_to_quat
 from ..vec_env import CharacterBatch, VecPhysics
+from .backplay import ReferenceCurriculum
 from .base import EpisodeStarts, TargetWithIET, Task, register_task, standing_starts
 from .getup import FEET, HEAD, stand_up_reward, standing_heights
 from .reach import FAR_AWAY
@@ -132,20 +137,76 @@ def cached_fallen_states(c: GetupFloorTaskConfig, split: str, num_threads: int =
     return _CACHE[key]
 
 
-class FloorClipReference(ClipStates):
-    """RSI states from the first `max_seconds` of the getup_floor clips of a demo bank
-    (`demos.ClipStates`)."""
+class FloorClipReference:
+    """RSI states from the getup_floor clips of a demo bank, frame by frame, in the shape the
+    backplay curriculum (`tasks.backplay.ReferenceCurriculum`) expects of a clip reference.
 
-    def __init__(self, bank, max_seconds: float):
+    Entries are the clips' grid frames within their first `max_seconds` (<= 0: the whole clip).
+    Each frame has a phase: "getup" before the clip's root first comes within `standing_radius`
+    of the standing root height, "standing" from there on; backplay measures lead times to the
+    "standing" phase. `probabilities` (per entry; None = uniform) is what the curriculum sets.
+    """
+
+    PHASES = ("getup", "standing")
+
+    def __init__(self, bank, max_seconds: float, standing_radius: float = 0.2):
         lib = bank.library
         slots = [s for s, c in enumerate(bank.clip_ids) if lib.clips[c].kind == "getup_floor"]
         if not slots:
             raise ValueError("no getup_floor clip among the demos")
-        super().__init__(bank, slots, [int(np.searchsorted(bank.times[s], max_seconds, side="right"))
-                                       for s in slots])
+        self.bank, self.kind = bank, "getup_floor"
+        self.slots = np.array(slots, dtype=np.int64)
+        self._states = ClipStates(bank, slots, [len(bank.times[s]) for s in slots])
+        entries, standing = [], []
+        for k, s in enumerate(slots):
+            times = bank.times[s]
+            rows = len(times) if max_seconds <= 0 else max(int(np.searchsorted(times, max_seconds, "right")), 1)
+            heights = lib.frames_at(np.full(len(times), bank.clip_ids[s]), times).root_pos[:, 2]
+            up = np.flatnonzero(heights >= STANDING_ROOT_HEIGHT - standing_radius)
+            standing.append(times[up[0]] if len(up) else np.nan)
+            entries += [(k, r) for r in range(rows)]
+        self.entries = np.array(entries, dtype=np.int64)
+        self._standing_times = np.array(standing)
+        times = self.entry_times()
+        self.entry_phases = np.where(times >= np.nan_to_num(self._standing_times[self.entries[:, 0]], nan=np.inf),
+                                     "standing", "getup").astype(object)
+        self.probabilities: np.ndarray | None = None
+
+    def entry_times(self) -> np.ndarray:
+        """(n_entries,) clip time (s) of every entry."""
+        return np.array([self.bank.times[self.slots[k]][r] for k, r in self.entries])
+
+    def phase_start_times(self, phase: str) -> np.ndarray:
+        """(n_entries,) time (s) at which `phase` begins in each entry's clip (NaN: never)."""
+        if phase not in self.PHASES:
+            raise ValueError(f"getup_floor clips have the phases {', '.join(self.PHASES)}, not {phase!r}")
+        starts = np.zeros(len(self.slots)) if phase == "getup" else self._standing_times
+        return starts[self.entries[:, 0]]
+
+    def with_phase_weights(self, weights: dict[str, float]) -> "FloorClipReference":
+        """A copy drawing each phase with probability proportional to its weight (uniform within)."""
+        if set(weights) - set(self.PHASES) or any(w < 0 for w in weights.values()):
+            raise ValueError(f"RSI phase weights {weights}: getup_floor phases are {', '.join(self.PHASES)}; "
+                             "weights must be >= 0")
+        mass = np.array([weights.get(p, 0.0) / max(np.sum(self.entry_phases == p), 1) for p in self.entry_phases])
+        if mass.sum() <= 0:
+            raise ValueError(f"RSI phase weights {weights}: no frame left to sample")
+        weighted = copy.copy(self)
+        weighted.probabilities = mass / mass.sum()
+        return weighted
+
+    def sample(self, n: int, rng: np.random.Generator):
+        """qpos (n, 35), qvel (n, 34), discriminator history (n, K, 125) of frames drawn by
+        `probabilities` (root over the origin, random yaw), and the entries drawn (n,)."""
+        if self.probabilities is None:
+            chosen = rng.integers(0, len(self.entries), n)
+        else:
+            chosen = rng.choice(len(self.entries), n, p=self.probabilities)
+        k, row = self.entries[chosen, 0], self.entries[chosen, 1]
+        return (*self._states.states_at(self.slots[k], row, rng), chosen)
 
 
-class GetupFloorTask(TargetWithIET, Task):
+class GetupFloorTask(ReferenceCurriculum, TargetWithIET, Task):
     name = "getup_floor"
     goal_layout = TARGET_GOAL_LAYOUT
     checks_falls = False
@@ -153,7 +214,8 @@ class GetupFloorTask(TargetWithIET, Task):
     def __init__(self, config: GetupFloorTaskConfig, num_envs: int, split: str = "train",
                  reference: FloorClipReference | None = None, num_threads: int = 1):
         super().__init__(num_envs)
-        self.config, self.split, self.reference = config, split, reference
+        self.config, self.split = config, split
+        self._set_reference(reference, config)
         self._pool = empty_pool()
         self.fallen = cached_fallen_states(config, split, num_threads)
         self.target = np.zeros((num_envs, 3))
@@ -165,23 +227,31 @@ class GetupFloorTask(TargetWithIET, Task):
 
     def sample_starts(self, env_ids, rng) -> EpisodeStarts:
         env_ids = np.asarray(env_ids)
+        starts = self._mixed_starts(env_ids, rng, self.config.clip_start_probability, self._fallen_starts)
+        n = len(env_ids)
+        self.target[env_ids] = np.column_stack((starts.qpos[:, :2], np.full(n, STANDING_ROOT_HEIGHT)))
+        self.iet_count[env_ids] = 0
+        return starts
+
+    def _fallen_starts(self, env_ids, rng) -> EpisodeStarts:
         n = len(env_ids)
         pick = rng.integers(0, len(self.fallen), n)
         qpos, qvel = self.fallen.qpos[pick].copy(), self.fallen.qvel[pick].copy()
         turn = yaw_to_quat(rng.uniform(-np.pi, np.pi, n))
         qpos[:, 3:7] = quat_mul(turn, qpos[:, 3:7])
         qvel[:, 0:3] = quat_rotate(turn, qvel[:, 0:3])  # the angular part is in the pelvis frame
-        history = None
-        use_clip = np.zeros(n, dtype=bool)
-        if self.reference is not None and not self.eval_mode:
-            use_clip = rng.random(n) < self.config.clip_start_probability
-        if use_clip.any():
-            clip_qpos, clip_qvel, clip_history = self.reference.sample(int(use_clip.sum()), rng)
-            qpos[use_clip], qvel[use_clip] = clip_qpos, clip_qvel
-            history = np.full((n,) + clip_history.shape[1:], np.nan)
-            history[use_clip] = clip_history
-        self.target[env_ids] = np.column_stack((qpos[:, :2], np.full(n, STANDING_ROOT_HEIGHT)))
-        self.iet_count[env_ids] = 0
+        if self.reference is not None:
+            self.start_kind[env_ids] = "fallen"
+        return self._starts(qpos, qvel)
+
+    def _reference_starts(self, env_ids, rng) -> EpisodeStarts:
+        qpos, qvel, history, entry = self.reference.sample(len(env_ids), rng)
+        self.start_kind[env_ids] = self._start_kinds(entry)
+        return self._starts(qpos, qvel, history)
+
+    @staticmethod
+    def _starts(qpos, qvel, history=None) -> EpisodeStarts:
+        n = len(qpos)
         return EpisodeStarts(np.zeros(n, dtype=np.int64), qpos, qvel, np.tile(FAR_AWAY, (n, 1)),
                              np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)), history)
 
@@ -206,7 +276,8 @@ def _make_getup_floor(config, num_envs: int, split: str, demos) -> GetupFloorTas
     reference = None
     if demos is not None and config.getup_floor.clip_start_probability > 0:
         try:
-            reference = FloorClipReference(demos.bank, config.getup_floor.clip_start_seconds)
+            reference = FloorClipReference(demos.bank, config.getup_floor.clip_start_seconds,
+                                           config.getup_floor.iet_radius)
         except ValueError as error:
             log.warning("getup_floor task: generated fallen starts only (%s)", error)
     return GetupFloorTask(config.getup_floor, num_envs, split, reference, config.env.num_threads)
