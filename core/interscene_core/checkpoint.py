@@ -43,7 +43,8 @@ class PolicyMismatchError(ValueError):
     """The checkpoint does not fit this build; the message lists what differs."""
 
 
-def _paths(path: str | pathlib.Path) -> tuple[pathlib.Path, pathlib.Path]:
+def policy_paths(path: str | pathlib.Path) -> tuple[pathlib.Path, pathlib.Path]:
+    """(policy JSON, safetensors) of a policy given as either file, their stem, or a folder holding policy.*."""
     path = pathlib.Path(path)
     if path.is_dir():
         path = path / "policy"
@@ -93,7 +94,7 @@ def build_contract(skill: str, layer_names: list[tuple[str, str]], weights: Mapp
 def save_policy(path: str | pathlib.Path, weights: Mapping[str, np.ndarray], contract: dict) -> pathlib.Path:
     """Write ``<stem>.safetensors`` then ``<stem>.json`` (with the weights' sha256); returns the
     json path. Each file is written to a temporary name and renamed, so readers never see half."""
-    json_path, tensor_path = _paths(path)
+    json_path, tensor_path = policy_paths(path)
     json_path.parent.mkdir(parents=True, exist_ok=True)
     arrays = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in weights.items()}
     tmp = tensor_path.with_name(tensor_path.name + ".tmp")
@@ -220,7 +221,7 @@ class Policy:
 
 
 def read_contract(path: str | pathlib.Path) -> dict:
-    json_path, _ = _paths(path)
+    json_path, _ = policy_paths(path)
     return json.loads(json_path.read_text())
 
 
@@ -228,7 +229,7 @@ def load_policy(path: str | pathlib.Path, skill: str | None = None) -> Policy:
     """Load ``<stem>.json`` + ``<stem>.safetensors`` (path: either file, the stem, or a folder
     holding ``policy.*``). Raises PolicyMismatchError listing every difference from this build
     (and from `skill`, if given); FileNotFoundError if a file is missing."""
-    json_path, tensor_path = _paths(path)
+    json_path, tensor_path = policy_paths(path)
     contract = json.loads(json_path.read_text())
     problems = []
     if skill is not None and contract.get("skill") != skill:

@@ -55,7 +55,7 @@ def test_transfer_from_another_task_keeps_the_character_state_part(tmp_path):
             assert torch.equal(a.weight, b.weight) and torch.equal(a.bias, b.bias)
     assert follow.env_steps == 0
     learn, warm_up, warm_rollouts = follow.learner.update, follow.learner.warm_up, []
-    follow.learner.update = lambda rollout: {}  # the warm-up alone: no learning update moves the statistics
+    follow.learner.update = lambda rollout, **_: {}  # the warm-up alone: no learning update moves the statistics
     follow.learner.warm_up = lambda rollout: (warm_rollouts.append(rollout), warm_up(rollout))[1]
     follow.iterate()
     norm, source_norm = follow.model.obs_norm, source.model.obs_norm
@@ -102,3 +102,70 @@ def test_transfer_refuses_other_hidden_sizes_and_init_from(tmp_path):
         Trainer(both, tmp_path / "both")
     with pytest.raises(SystemExit, match="no checkpoint"):
         Trainer(_follow_config(tmp_path / "nothing"), tmp_path / "none")
+
+
+def test_actor_from_an_export_then_the_critic_learns_first(tmp_path):
+    source_config = small_config()
+    source_config.env.num_envs, source_config.ppo.horizon = 8, 8
+    source = Trainer(source_config, tmp_path / "reach")
+    source.iterate()
+    source.iterate()
+    checkpointing.save_training_state(tmp_path / "reach", source)
+    source.env.close()
+
+    config = _follow_config("")
+    config.transfer_from, config.actor_from = "", str(tmp_path / "reach" / "policy.json")
+    config.ppo.actor_freeze_iterations, config.ppo.kl_target = 1, 0.008
+    follow = Trainer(config, tmp_path / "follow")
+    n = POLICY_CHARACTER_SIZE
+    first, first_source = follow.model.actor.layers[0].weight, source.model.actor.layers[0].weight
+    assert torch.equal(first[:, :n], first_source[:, :n]) and not first[:, n:].any()
+    for a, b in zip(follow.model.actor.layers[1:], source.model.actor.layers[1:]):
+        assert torch.equal(a.weight, b.weight) and torch.equal(a.bias, b.bias)
+    assert not torch.equal(follow.model.critic.layers[1].weight, source.model.critic.layers[1].weight)  # fresh
+    actor = [p.detach().clone() for p in follow.model.actor.parameters()]
+    critic = [p.detach().clone() for p in follow.model.critic.parameters()]
+    lr = follow.learner.policy_optimizer.param_groups[0]["lr"]
+    update, seen = follow.learner.update, {}
+
+    def first_update(rollout, **kwargs):  # the statistics after the warm-up, before any learning
+        seen.setdefault("mean", follow.model.obs_norm.mean.clone())
+        seen.setdefault("var", follow.model.obs_norm.var.clone())
+        seen.setdefault("count", float(follow.model.obs_norm.count))
+        return update(rollout, **kwargs)
+
+    follow.learner.update = first_update
+    follow.iterate()  # frozen: the critic learns, the actor and its adaptive learning rate stay
+    assert all(torch.equal(a, b) for a, b in zip(actor, follow.model.actor.parameters()))
+    assert not all(torch.equal(a, b) for a, b in zip(critic, follow.model.critic.parameters()))
+    assert follow.learner.policy_optimizer.param_groups[0]["lr"] == lr
+    source_norm = source.model.obs_norm  # exported as float32
+    assert torch.equal(seen["mean"][:n], source_norm.mean[:n].float().double())
+    assert torch.equal(seen["var"][:n], source_norm.var[:n].float().double())
+    assert seen["count"] == source.env_steps  # the source's env steps stand for its sample count
+    follow.iterate()
+    assert not all(torch.equal(a, b) for a, b in zip(actor, follow.model.actor.parameters()))
+    record = follow.transferred_from
+    assert record["task"] == "reach" and record["env_steps"] == source.env_steps
+    assert record["policy"].endswith("policy.json") and len(record["weights_sha256"]) == 12
+    follow.env.close()
+
+
+def test_actor_from_refuses_a_missing_or_misshapen_export_and_other_sources(tmp_path):
+    source_config = small_config()
+    source_config.env.num_envs, source_config.ppo.horizon = 8, 8
+    source = Trainer(source_config, tmp_path / "reach")
+    source.iterate()
+    checkpointing.save_training_state(tmp_path / "reach", source)
+    source.env.close()
+    config = _follow_config("")
+    config.transfer_from = ""
+    config.actor_from = str(tmp_path / "nothing" / "policy.json")
+    with pytest.raises(SystemExit, match="--actor-from"):
+        Trainer(config, tmp_path / "missing")
+    config.actor_from, config.net.actor = str(tmp_path / "reach" / "policy.json"), "32,32"
+    with pytest.raises(SystemExit, match="--actor-from: actor layer 0"):
+        Trainer(config, tmp_path / "wider")
+    config.transfer_from = str(tmp_path / "reach")
+    with pytest.raises(SystemExit, match="--transfer-from and --actor-from exclude each other"):
+        Trainer(config, tmp_path / "both")

@@ -248,6 +248,9 @@ class PPOConfig:
     minibatch: int = option(4096, "samples per minibatch (paper: 16384 of 131072)")
     epochs: int = option(4, "passes over each rollout (paper: 6)")
     max_grad_norm: float = option(1.0, "gradient norm clip (0 = off)")
+    actor_freeze_iterations: int = option(0, "the first this many iterations of a run update the critic (and "
+                                             "the discriminator) only, e.g. to fit a fresh critic to an actor "
+                                             "from --actor-from before PPO moves it")
     task_weight: float = option(0.5, "weight of the task reward")
     style_weight: float = option(0.5, "weight of the discriminator (style) reward; 0 disables AMP")
 
@@ -296,6 +299,10 @@ class TrainConfig:
                                     "weights where their inputs are shared (the character state, "
                                     "the stacked frames), new goal inputs at zero; hidden sizes "
                                     "must match (see transfer.py)")
+    actor_from: str = option("", "start a new run's actor and observation statistics from an exported "
+                                 "policy (policy.json), e.g. a committed policies/<skill>/: the critic and "
+                                 "the discriminator start afresh (see --ppo.actor-freeze-iterations); "
+                                 "new goal inputs at zero; hidden sizes must match (see transfer.py)")
     env: EnvConfig = section(EnvConfig)
     sit: SitTaskConfig = section(SitTaskConfig)
     reach: ReachTaskConfig = section(ReachTaskConfig)

@@ -57,7 +57,9 @@ class Learner:
             out = torch.cat([self.disc(chunk).float() for chunk in flat.split(16384)])
         return amp.style_reward(out, self.config.amp.reward_scale).reshape(amp_obs.shape[:2]).cpu()
 
-    def update(self, rollout: Rollout) -> dict[str, float]:
+    def update(self, rollout: Rollout, freeze_actor: bool = False) -> dict[str, float]:
+        """One PPO (+ AMP) update from `rollout`; with `freeze_actor` the actor's weights and the
+        adaptive learning rate stay as they are (the critic and the discriminator learn)."""
         cfg, dev, model = self.config, self.device, self.model
         stats: dict[str, list] = defaultdict(list)
         use_amp = self.disc is not None and cfg.ppo.style_weight > 0
@@ -87,10 +89,11 @@ class Learner:
                 with self.autocast():
                     loss, parts = ppo.ppo_losses(model, obs[idx], actions[idx], old_log_prob[idx],
                                                  old_values_n[idx], adv[idx], returns_n[idx], cfg.ppo)
-                self._step(self.policy_optimizer, loss, model.parameters())
+                self._step(self.policy_optimizer, loss, model.parameters(),
+                           frozen=model.actor.parameters() if freeze_actor else ())
                 for k, v in parts.items():
                     stats["ppo/" + k].append(v)
-                if cfg.ppo.kl_target > 0:
+                if cfg.ppo.kl_target > 0 and not freeze_actor:
                     self._adapt_learning_rate(float(parts["approx_kl"]))
                 if use_amp:
                     for k, v in self._disc_step(agent_amp, idx).items():
@@ -117,9 +120,12 @@ class Learner:
         for group in self.policy_optimizer.param_groups:
             group["lr"] = ppo.adapted_learning_rate(group["lr"], kl, self.config.ppo.kl_target)
 
-    def _step(self, optimizer, loss, params) -> None:
+    def _step(self, optimizer, loss, params, frozen=()) -> None:
+        """One optimiser step on `loss`; parameters in `frozen` get no gradient, so Adam skips them."""
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
+        for param in frozen:
+            param.grad = None
         if self.config.ppo.max_grad_norm > 0:
             torch.nn.utils.clip_grad_norm_(params, self.config.ppo.max_grad_norm)
         optimizer.step()

@@ -92,7 +92,7 @@ def _source_checkpoint(option: str, source_run: Path, config: TrainConfig, shapi
 def source_changes(source: dict, current: dict) -> list[str]:
     """Flattened config keys whose values differ between a source run and this one (run wiring such
     as init_from / transfer_from and options the source did not have left out)."""
-    wiring = {"init_from", "transfer_from"}
+    wiring = {"init_from", "transfer_from", "actor_from"}
     return sorted(k for k in current if k in source and k not in wiring and source[k] != current[k])
 
 
@@ -115,8 +115,10 @@ class Trainer:
 
     def __init__(self, config: TrainConfig, run_dir: Path | None = None):
         self.config, self.run_dir = config, None if run_dir is None else Path(run_dir)
-        if config.init_from and config.transfer_from:
-            raise SystemExit("--init-from and --transfer-from exclude each other")
+        sources = [name for name, value in (("--init-from", config.init_from), ("--transfer-from",
+                   config.transfer_from), ("--actor-from", config.actor_from)) if value]
+        if len(sources) > 1:
+            raise SystemExit(f"{' and '.join(sources)} exclude each other")
         # the run's own checkpoint, else (checked before anything is built) the --init-from source's
         latest = None if self.run_dir is None else checkpointing.latest_checkpoint(self.run_dir)
         if self.run_dir is not None and latest is None and config.init_from:
@@ -150,6 +152,10 @@ class Trainer:
         self.transferred_from: dict | None = None  # transfer.source_record of the transfer source
         if transfer_source is not None:
             self._shared_statistics = transfer.apply_transfer(transfer_source, self)
+        elif self.run_dir is not None and latest is None and config.actor_from:
+            transfer_source = config.actor_from
+            self._shared_statistics = transfer.apply_policy_export(config.actor_from, self)
+        if transfer_source is not None:
             self.transferred_from = self._shared_statistics.source
             log.info("transferred from %s (task %s, %d env steps)", transfer_source,
                      self.transferred_from["task"], self.transferred_from["env_steps"])
@@ -204,7 +210,7 @@ class Trainer:
         start, cpu_start = time.perf_counter(), time.process_time()
         rollout = self.collector.collect()
         collected = time.perf_counter()
-        stats = self.learner.update(rollout)
+        stats = self.learner.update(rollout, freeze_actor=self.iteration < self.config.ppo.actor_freeze_iterations)
         done = time.perf_counter()
         self.iteration += 1
         self.env_steps += rollout.num_samples

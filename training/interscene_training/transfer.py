@@ -78,14 +78,15 @@ class SharedStatistics:
     source: dict  # `source_record` of the source checkpoint
 
 
-def _copy_mlp(prefix: str, tensors: dict, mlp, source: Blocks, target: Blocks) -> None:
+def _copy_mlp(prefix: str, tensors: dict, mlp, source: Blocks, target: Blocks,
+              option: str = "--transfer-from") -> None:
     with torch.no_grad():
         for k, layer in enumerate(mlp.layers):
             weight, bias = tensors[f"{prefix}.layers.{k}.weight"], tensors[f"{prefix}.layers.{k}.bias"]
             if k == 0:
                 weight = remap_input_weight(weight, source, target)
             if weight.shape != layer.weight.shape:
-                raise SystemExit(f"--transfer-from: {prefix} layer {k} is {tuple(weight.shape)} there, "
+                raise SystemExit(f"{option}: {prefix} layer {k} is {tuple(weight.shape)} there, "
                                  f"{tuple(layer.weight.shape)} here (hidden sizes must match)")
             layer.weight.copy_(weight)
             layer.bias.copy_(bias)
@@ -165,3 +166,43 @@ def _put_statistics(trainer, stats: SharedStatistics, with_counts: bool) -> None
             frame.var.copy_(stats.frame_var)
             if with_counts:
                 frame.count.fill_(max(float(frame.count), stats.frame_count))
+
+
+def apply_policy_export(path: str | Path, trainer) -> SharedStatistics:
+    """Load an exported policy (`--actor-from`: policy.json + policy.safetensors, as
+    `interscene_core.checkpoint.load_policy` reads it, refusing one built for another humanoid)
+    into a freshly built `trainer`: the actor with its first layer remapped by observation slice as
+    a transfer does, and the observation statistics of the shared slices with the source's env
+    steps as their sample count. The critic, the value normaliser and the discriminator are the new
+    run's own (an export holds none of them): `ppo.actor_freeze_iterations` lets the critic learn
+    the imported policy's values before PPO moves it."""
+    from interscene_core.checkpoint import PolicyMismatchError, load_policy, policy_paths
+
+    try:
+        policy = load_policy(path)
+    except (PolicyMismatchError, FileNotFoundError) as error:
+        raise SystemExit(f"--actor-from: {error}") from None
+    contract = policy.contract
+    tensors = load_file(str(policy_paths(path)[1]))
+    layers = contract["network"]["layers"]
+    mlp = trainer.model.actor
+    if len(layers) != len(mlp.layers):
+        raise SystemExit(f"--actor-from: the exported actor has {len(layers)} layers, this run's {len(mlp.layers)}")
+    named = {}
+    for k, layer in enumerate(layers):
+        named[f"actor.layers.{k}.weight"], named[f"actor.layers.{k}.bias"] = tensors[layer["weight"]], tensors[layer["bias"]]
+    source_obs = [(entry["name"], int(entry["size"])) for entry in contract["observation"]["layout"]]
+    target_obs = [(s.name, s.size) for s in POLICY_CHARACTER_LAYOUT + trainer.env.task.goal_layout]
+    _copy_mlp("actor", named, mlp, source_obs, target_obs, "--actor-from")
+    obs_cols, src_cols = shared_columns(source_obs, target_obs)
+    norm = contract["normalizer"]
+    training = contract.get("training", {})
+    record = {"policy": str(path), "weights_sha256": contract.get("weights_sha256", "")[:12],
+              "task": contract.get("skill"), "env_steps": int(training.get("env_steps", 0)),
+              "cpu_hours": float(training.get("cpu_hours", 0.0))}
+    if training.get("transferred_from"):
+        record["transferred_from"] = training["transferred_from"]
+    stats = SharedStatistics(obs_cols, tensors[norm["mean"]][src_cols].clone(), tensors[norm["var"]][src_cols].clone(),
+                             float(record["env_steps"]), None, None, 0.0, record)
+    _put_statistics(trainer, stats, with_counts=False)
+    return stats
