@@ -4,7 +4,8 @@ get-up training task and the scheduler (world frame, metres, vectorised over n o
 The target lies GETUP_STEP_OUT in front of the object's front face (the bounding-box side its
 facing points to), level sideways with the seat point the character sat on (the sofa end it
 used), at STANDING_ROOT_HEIGHT: the root height of the standing pose. A get-up (or a recovery)
-counts only when the character is also *upright*: its head at least UPRIGHT_HEAD_HEIGHT high.
+counts only when the character is also *upright*: its head at least UPRIGHT_HEAD_HEIGHT high; a
+lie-down only when it is *lying*: its head at most LYING_HEAD_CLEARANCE above the lie target.
 """
 
 from __future__ import annotations
@@ -23,6 +24,12 @@ UPRIGHT_HEAD_HEIGHT = 1.20
 """m: the lowest head (body origin) height of an upright character, 0.15 m below the standing pose's
 1.35 m. The root can reach the get-up target with the body arched against a backrest (head
 ~0.9-1.0 m); that is not standing."""
+
+
+LYING_HEAD_CLEARANCE = 0.2
+"""m: the highest a lying character's head (body origin) may be above the lie target's height. Lying
+in the lie clips, it rests ~1 cm above it; sitting on a sofa's edge at the same point (the lie
+target is the sit target there) puts it ~0.7 m above, which is not lying."""
 
 
 def standing_points(bbox_corners, facing, origin, seat_xy) -> np.ndarray:

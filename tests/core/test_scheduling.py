@@ -21,7 +21,7 @@ from interscene_core.scheduling import (ACTION_RULES, CONTINUE, FELL, REPLAN, SU
                                         start_progress)
 from interscene_core.scheduling.skills import (ALL_SKILLS, SKILL_OF_ACTION, checkpoint_dir,
                                                deployable_skills, has_checkpoint)
-from interscene_core.standing_targets import UPRIGHT_HEAD_HEIGHT
+from interscene_core.standing_targets import LYING_HEAD_CLEARANCE, UPRIGHT_HEAD_HEIGHT
 from interscene_core.state import CharacterState
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
@@ -288,6 +288,19 @@ def test_a_getup_counts_only_upright(living):
     sit = sit_step(living)  # sitting needs no upright head
     decision, t = run_rules(sit, lambda t: sit.target, head=lambda t: 0.9)
     assert decision.verdict == SUCCEEDED and t == pytest.approx(1.0, abs=1.5 * DT)
+
+
+def test_a_lie_counts_only_lying(living):
+    """Sitting on the sofa's edge at the lie target (head 0.7 m above it) is not lying: the step
+    times out saying so; the head 0.05 m above the target from t = 3 s succeeds at 4 s."""
+    lie = expand([Step("lie", "sofa_1")], living)[1]
+    assert lie.action == "lie"
+    at_target = lambda t: lie.target + [0.0, 0.05, 0.0]  # noqa: E731
+    decision, t = run_rules(lie, at_target, head=lambda t: lie.target[2] + 0.7)
+    assert decision.verdict == TIMED_OUT and t == pytest.approx(20.0, abs=1.5 * DT)
+    assert "not lying" in decision.reason and f"{LYING_HEAD_CLEARANCE:.2f} m" in decision.reason
+    decision, t = run_rules(lie, at_target, head=lambda t: lie.target[2] + (0.7 if t < 3.0 else 0.05))
+    assert decision.verdict == SUCCEEDED and t == pytest.approx(4.0, abs=1.5 * DT)
 
 
 def test_a_wait_succeeds_after_its_duration():

@@ -19,7 +19,7 @@ from interscene_core.rotations import quat_mul, quat_rotate
 from interscene_core.scene.furniture import place_furniture
 from interscene_core.scheduling import standing_point
 from interscene_core.scheduling.expansion import recover_step
-from interscene_core.standing_targets import STANDING_ROOT_HEIGHT
+from interscene_core.standing_targets import LYING_HEAD_CLEARANCE, STANDING_ROOT_HEIGHT
 from interscene_core.state import CharacterState
 from interscene_training import tasks
 from interscene_training.checkpointing import export_policy
@@ -184,6 +184,29 @@ def test_lie_rsi_comes_from_lie_clips(clips):
                                                                 task.object_pos, task.object_yaw))
     finally:
         env.close()
+
+
+def test_lie_iet_and_evaluation_need_the_head_down():
+    """At the lie target, sitting (head 0.7 m above it) is not lying: IET counts only the head
+    within LYING_HEAD_CLEARANCE of the target height; evaluation reports lying success apart."""
+    config = tiny_config("lie", 2)
+    task = LieTask(config.lie, 2, "train")
+    env = TaskEnv(task, config.env, seed=0)
+    try:
+        env.reset()
+        batch = env.batch
+        batch.root_pos[:] = task.target
+        batch.body_pos[:, HEAD, 2] = task.target[:, 2] + np.array([0.05, 0.7])
+        np.testing.assert_allclose(task.lying_head_limit(), task.target[:, 2] + LYING_HEAD_CLEARANCE)
+        assert list(task.iet_inside(batch)) == [True, False]
+        config.lie.iet_lying = False
+        assert list(task.iet_inside(batch)) == [True, True]
+    finally:
+        env.close()
+    stand = lambda obs: np.tile(STAND, (len(obs), 1))  # noqa: E731
+    result = evaluate(stand, tiny_config("lie"), trials=2, seed=0, episode_seconds=0.3)
+    assert result.lying_success_rate == 0.0 and result.upright_success_rate is None
+    assert evaluate(stand, tiny_config("getup_floor"), trials=2, seed=0, episode_seconds=0.3).lying_success_rate is None
 
 
 # -- lying database -----------------------------------------------------------------------------

@@ -89,6 +89,12 @@ class LieTaskConfig(SitTaskConfig):
     furniture: str = option("procedural", "furniture to train / evaluate on (as --sit.furniture)")
     rsi_probability: float = option(0.5, "share of resets from a lie clip frame (needs lie clips)")
     demo_kinds: str = option("lie", "clip kinds used as demonstrations (replaces --amp.demo-kinds)")
+    iet_lying: bool = option(True, "IET counts only steps with the head lying as well (at most "
+                                   "standing_targets.LYING_HEAD_CLEARANCE above the target)")
+    backplay_phase: str = option("lying", "backplay: the clip phase whose first frame has lead time 0")
+    backplay_metric: str = option("finished", "backplay: what a frontier success is ('finished': IET, lying "
+                                              "at the target with --lie.iet-lying)",
+                                  choices=("success", "finished"))
 
 
 @dataclass

@@ -10,7 +10,9 @@ and which has no fall check). Per trial: success = the root came within the task
 sit) of the target at any step; execution time = time of the first such step; error = the
 minimum root-target distance while inside the radius; for the get-ups also *upright success*: a
 step inside the radius with the head at least `standing_targets.UPRIGHT_HEAD_HEIGHT` (1.20 m) high, the
-scheduler's rule too, which an arched pose leaning on the backrest does not reach. Reported: success rate, mean execution time
+scheduler's rule too, which an arched pose leaning on the backrest does not reach; for lie also
+*lying success*: a step inside the radius with the head at most `standing_targets.LYING_HEAD_CLEARANCE`
+(0.2 m) above the lie target, the scheduler's lie rule, which sitting on the edge does not reach. Reported: success rate, mean execution time
 over successes (s), mean error over successes (mm), the share of trials that fell, two graded
 progress figures (the mean over trials of the closest root-target distance reached, and of the
 time to the first fall, the episode length for trials that never fall), and the
@@ -54,6 +56,7 @@ class EvalResult:
     mean_closest_m: float = float("nan")  # per trial: the smallest root-target distance reached
     mean_time_to_fall_s: float = float("nan")  # per trial: first fall, or the episode if none
     upright_success_rate: float | None = None  # get-ups: a success step with the head upright too
+    lying_success_rate: float | None = None  # lie: a success step with the head down at the target too
 
 
 def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trials: int, seed: int,
@@ -82,6 +85,8 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
         fall_time = np.full(trials, episode_seconds)
         upright_head = task.upright_head_height
         upright = np.zeros(trials, dtype=bool)
+        lying_limit = task.lying_head_limit()
+        lying = np.zeros(trials, dtype=bool)
         for step in range(env.episode_steps):
             result = env.step(act(obs))
             body_pos = env.physics.character_batch().body_pos
@@ -94,6 +99,8 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
             success |= inside
             if upright_head is not None:
                 upright |= inside & (body_pos[:, HEAD, 2] >= upright_head)
+            if lying_limit is not None:
+                lying |= inside & (body_pos[:, HEAD, 2] <= lying_limit)
             min_error[inside] = np.minimum(min_error[inside], result.target_distance[inside])
             closest[active] = np.minimum(closest[active], result.target_distance[active])
             fall_time[active & result.fell & ~fell] = (step + 1) * env.dt
@@ -115,10 +122,12 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
                       float(depth.mean() * 1000.0), float(depth.max() * 1000.0),
                       float((depth > 0.02).mean()), float(meter.foot_sliding().mean() * 1000.0),
                       float(closest.mean()), float(fall_time.mean()),
-                      None if upright_head is None else float(upright.mean()))
+                      None if upright_head is None else float(upright.mean()),
+                      None if lying_limit is None else float(lying.mean()))
 
 
 METRICS = (("success_rate", "success", "{:.1%}"), ("upright_success_rate", "upright success", "{:.1%}"),
+           ("lying_success_rate", "lying success", "{:.1%}"),
            ("mean_time_s", "time (s)", "{:.2f}"),
            ("mean_error_mm", "error (mm)", "{:.1f}"), ("fall_rate", "falls", "{:.1%}"),
            ("mean_max_penetration_mm", "max penetration (mm, mean)", "{:.1f}"),
@@ -147,11 +156,13 @@ def markdown_table(results: list[dict], total: dict, title: str) -> str:
     def cell(value, fmt):
         return "n/a" if value is None else fmt.format(value)
 
-    lines = [f"### {title}", "", "| seed | trials | " + " | ".join(h for _, h, _ in METRICS) + " |",
-             "|---|---:|" + "---:|" * len(METRICS)]
-    for row in results + [dict(total, seed="all")]:
+    rows = results + [dict(total, seed="all")]
+    metrics = [m for m in METRICS if any(row.get(m[0]) is not None for row in rows)]  # n/a everywhere: left out
+    lines = [f"### {title}", "", "| seed | trials | " + " | ".join(h for _, h, _ in metrics) + " |",
+             "|---|---:|" + "---:|" * len(metrics)]
+    for row in rows:
         lines.append(f"| {row['seed']} | {row['trials']} | "
-                     + " | ".join(cell(row.get(k), f) for k, _, f in METRICS) + " |")
+                     + " | ".join(cell(row.get(k), f) for k, _, f in metrics) + " |")
     return "\n".join(lines) + "\n"
 
 

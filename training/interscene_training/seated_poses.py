@@ -42,6 +42,7 @@ import numpy as np
 from interscene_core.humanoid import BODY_NAMES, humanoid_fingerprint
 from interscene_core.rotations import quat_mul, quat_rotate
 from interscene_core.furniture_contact import LYING_SUPPORT, SEAT_SUPPORT
+from interscene_core.standing_targets import LYING_HEAD_CLEARANCE
 from interscene_core.scene.furniture import BoxPart, FurnitureGeometry
 
 from .object_pool import PoolObject, yaw_to_quat
@@ -71,7 +72,7 @@ def posture_criteria(posture: str) -> SeatedCriteria:
     if posture == "sit":
         return SeatedCriteria()
     if posture == "lie":
-        return SeatedCriteria(contact_bodies=LYING_BODIES, max_head_height=0.2)
+        return SeatedCriteria(contact_bodies=LYING_BODIES, max_head_height=LYING_HEAD_CLEARANCE)
     raise ValueError(f"unknown posture {posture!r} (known: {', '.join(POSTURES)})")
 
 

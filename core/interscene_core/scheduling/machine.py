@@ -9,7 +9,9 @@ being executed, :func:`evaluate` applies, in this order:
    root and target exceeds a fixed time") -> SUCCEEDED; a wait succeeds after its duration; getup
    and recover count a step as inside only while the character is upright as well (head at least
    ``standing_targets.UPRIGHT_HEAD_HEIGHT`` high), so an arched pose with the root at the target
-   is not a get-up;
+   is not a get-up; lie only while it is lying (head at most
+   ``standing_targets.LYING_HEAD_CLEARANCE`` above the target), so sitting on the sofa's edge at
+   the lie target is not lying down;
 3. **time-out**: the action's time limit passed -> TIMED_OUT;
 4. **drift** (follow): the root is more than ``drift_radius`` from where its timed path says it
    should be now -> REPLAN (closed loop: the caller plans again from the current root position).
@@ -29,7 +31,7 @@ import numpy as np
 
 from ..episode_checks import fall_reason
 from ..humanoid import BODY_NAMES
-from ..standing_targets import UPRIGHT_HEAD_HEIGHT
+from ..standing_targets import LYING_HEAD_CLEARANCE, UPRIGHT_HEAD_HEIGHT
 from ..state import CharacterState
 from . import codes
 from .steps import ExecStep
@@ -66,6 +68,7 @@ class StepProgress:
     best_distance: float = math.inf
     replans: int = 0
     reached_not_upright: bool = False      # getup / recover: the root was at the target, the head low
+    reached_not_lying: bool = False        # lie: the root was at the target, the head high
 
     def replanned(self, now: float) -> "StepProgress":
         return dataclasses.replace(self, path_start_time=now, replans=self.replans + 1)
@@ -106,6 +109,7 @@ class ActionRule:
     checks_fall: bool = True
     tracks_path: bool = False
     needs_upright: bool = False
+    needs_lying: bool = False
     radius: str = "success_radius"  # the StepRules field that bounds "inside"
 
 
@@ -124,7 +128,7 @@ def _wait_limit(step: ExecStep, rules: StepRules) -> float:
 
 ACTION_RULES: dict[str, ActionRule] = {
     "sit": ActionRule(_distance_xyz, dwell_s=1.0, time_limit_s=_fixed(20.0)),
-    "lie": ActionRule(_distance_xyz, dwell_s=1.0, time_limit_s=_fixed(20.0)),
+    "lie": ActionRule(_distance_xyz, dwell_s=1.0, time_limit_s=_fixed(20.0), needs_lying=True),
     "getup": ActionRule(_distance_xyz, dwell_s=1.0, time_limit_s=_fixed(15.0), needs_upright=True),
     "follow": ActionRule(_distance_xy, dwell_s=0.3, time_limit_s=_follow_limit, tracks_path=True,
                          radius="arrival_radius"),
@@ -134,7 +138,7 @@ ACTION_RULES: dict[str, ActionRule] = {
 }
 """Action -> rule. sit / lie / getup: 3D root distance; follow: xy distance to the path end;
 recover: root height vs standing height; wait: no target (done after its duration); getup and
-recover also need the head upright. Inside means within ``StepRules.success_radius`` (follow:
+recover also need the head upright, lie the head down. Inside means within ``StepRules.success_radius`` (follow:
 ``arrival_radius``)."""
 
 
@@ -175,6 +179,9 @@ def evaluate(step: ExecStep, progress: StepProgress, state: CharacterState, now:
         if inside and rule.needs_upright and head_height(state) < UPRIGHT_HEAD_HEIGHT:
             inside = False
             progress = dataclasses.replace(progress, reached_not_upright=True)
+        if inside and rule.needs_lying and head_height(state) > step.target[2] + LYING_HEAD_CLEARANCE:
+            inside = False
+            progress = dataclasses.replace(progress, reached_not_lying=True)
         inside_since = (inside_since if inside_since is not None else now) if inside else None
         progress = dataclasses.replace(progress, inside_since=inside_since,
                                        best_distance=min(progress.best_distance, distance))
@@ -191,6 +198,9 @@ def evaluate(step: ExecStep, progress: StepProgress, state: CharacterState, now:
         closest = "" if math.isnan(distance) else f" (closest {progress.best_distance:.2f} m, now {distance:.2f} m)"
         if progress.reached_not_upright:
             closest += f"; the root reached the target only with the head below {UPRIGHT_HEAD_HEIGHT:.2f} m (not upright)"
+        if progress.reached_not_lying:
+            closest += (f"; the root reached the target only with the head more than {LYING_HEAD_CLEARANCE:.2f} m "
+                        "above it (not lying)")
         return Decision(TIMED_OUT, progress, distance, codes.STEP_TIMEOUT,
                         f"{step.describe()}: not done after {limit:.1f} s{closest}")
     if rule.tracks_path and step.path is not None:

@@ -144,6 +144,12 @@ class Task(ABC):
         arched against the backrest); None where it does not apply."""
         return None
 
+    def lying_head_limit(self) -> np.ndarray | None:
+        """Lying tasks: (num_envs,) the highest head height (m, body origin) at which a success
+        also counts as *lying* in evaluation (sitting at the lie target is not lying); None where
+        it does not apply."""
+        return None
+
 
 class TargetWithIET:
     """Mixin for tasks with a per-environment root target ``self.target`` (n, 3) and interaction

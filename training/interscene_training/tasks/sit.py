@@ -22,6 +22,7 @@ from interscene_core.features import (OBJECT_STATE_LAYOUT, SIT_GOAL_LAYOUT, obje
 from interscene_core.humanoid import BODY_NAMES
 from interscene_core.rotations import heading_angle
 from interscene_core.scene import APPROACH_DISTANCE
+from interscene_core.standing_targets import LYING_HEAD_CLEARANCE
 
 from ..config import LieTaskConfig, SitTaskConfig
 from ..furniture_sets import furniture_objects
@@ -205,13 +206,25 @@ class SitTask(ReferenceCurriculum, TargetWithIET, Task):
 
 class LieTask(SitTask):
     """The lie task: the sit task's starts, goal features, IET and success on sofas and beds, with
-    the lie target and the lie-down near reward (`lie_task_reward`)."""
+    the lie target and the lie-down near reward (`lie_task_reward`). With `iet_lying`, IET counts
+    only the steps with the head down as well (at most `LYING_HEAD_CLEARANCE` above the target),
+    so that sitting on the edge at the lie target does not end an episode as finished; evaluation
+    reports those steps as *lying* success (`lying_head_limit`)."""
 
     name = "lie"
     posture = "lie"
 
     def __init__(self, config: LieTaskConfig, num_envs: int, split: str = "train", reference=None):
         super().__init__(config, num_envs, split, reference)
+
+    def lying_head_limit(self) -> np.ndarray:
+        return self.target[:, 2] + LYING_HEAD_CLEARANCE
+
+    def iet_inside(self, batch: CharacterBatch) -> np.ndarray:
+        inside = super().iet_inside(batch)
+        if self.config.iet_lying:
+            inside &= batch.body_pos[:, HEAD, 2] <= self.lying_head_limit()
+        return inside
 
     def reward(self, batch: CharacterBatch, prev_root_pos, dt: float) -> np.ndarray:
         return lie_task_reward(batch.root_pos, prev_root_pos, batch.root_quat, batch.body_pos[:, HEAD, 2],
