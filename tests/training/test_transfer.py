@@ -27,6 +27,18 @@ def test_remap_input_weight_copies_shared_columns_and_zeroes_new_ones():
         remap_input_weight(weight, [("a", 2)], [("a", 2)])
 
 
+def _reach_source(folder, iterations=1):
+    """A small reach run of `iterations` iterations, checkpointed (and exported) in `folder`."""
+    config = small_config()
+    config.env.num_envs, config.ppo.horizon = 8, 8
+    source = Trainer(config, folder)
+    for _ in range(iterations):
+        source.iterate()
+    checkpointing.save_training_state(folder, source)
+    source.env.close()
+    return source
+
+
 def _follow_config(source_dir):
     config = small_config()
     config.task, config.transfer_from = "follow", str(source_dir)
@@ -36,13 +48,7 @@ def _follow_config(source_dir):
 
 
 def test_transfer_from_another_task_keeps_the_character_state_part(tmp_path):
-    source_config = small_config()
-    source_config.env.num_envs, source_config.ppo.horizon = 8, 8
-    source = Trainer(source_config, tmp_path / "reach")
-    source.iterate()
-    source.iterate()
-    checkpointing.save_training_state(tmp_path / "reach", source)
-    source.env.close()
+    source = _reach_source(tmp_path / "reach", iterations=2)
 
     follow = Trainer(_follow_config(tmp_path / "reach"), tmp_path / "follow")
     n = POLICY_CHARACTER_SIZE
@@ -86,12 +92,7 @@ def test_transfer_from_another_task_keeps_the_character_state_part(tmp_path):
 
 
 def test_transfer_refuses_other_hidden_sizes_and_init_from(tmp_path):
-    source_config = small_config()
-    source_config.env.num_envs, source_config.ppo.horizon = 8, 8
-    source = Trainer(source_config, tmp_path / "reach")
-    source.iterate()
-    checkpointing.save_training_state(tmp_path / "reach", source)
-    source.env.close()
+    _reach_source(tmp_path / "reach")
     wider = _follow_config(tmp_path / "reach")
     wider.net.actor = "32,32"
     with pytest.raises(SystemExit, match="net.actor"):
@@ -105,13 +106,7 @@ def test_transfer_refuses_other_hidden_sizes_and_init_from(tmp_path):
 
 
 def test_actor_from_an_export_then_the_critic_learns_first(tmp_path):
-    source_config = small_config()
-    source_config.env.num_envs, source_config.ppo.horizon = 8, 8
-    source = Trainer(source_config, tmp_path / "reach")
-    source.iterate()
-    source.iterate()
-    checkpointing.save_training_state(tmp_path / "reach", source)
-    source.env.close()
+    source = _reach_source(tmp_path / "reach", iterations=2)
 
     config = _follow_config("")
     config.transfer_from, config.actor_from = "", str(tmp_path / "reach" / "policy.json")
@@ -152,12 +147,7 @@ def test_actor_from_an_export_then_the_critic_learns_first(tmp_path):
 
 
 def test_actor_from_refuses_a_missing_or_misshapen_export_and_other_sources(tmp_path):
-    source_config = small_config()
-    source_config.env.num_envs, source_config.ppo.horizon = 8, 8
-    source = Trainer(source_config, tmp_path / "reach")
-    source.iterate()
-    checkpointing.save_training_state(tmp_path / "reach", source)
-    source.env.close()
+    _reach_source(tmp_path / "reach")
     config = _follow_config("")
     config.transfer_from = ""
     config.actor_from = str(tmp_path / "nothing" / "policy.json")
