@@ -152,8 +152,15 @@ def test_sitting_elsewhere_first_gets_up_and_lying_uses_its_own_getup(living):
     out = expand([Step("sit", "chair_1"), Step("lie", "sofa_2"), Step("getup")], living)
     assert summary(out) == [("follow", "follow", "chair_1", True, 0), ("sit", "sit", "chair_1", False, 0),
                             ("getup", "getup", "chair_1", True, 1), ("follow", "follow", "sofa_2", True, 1),
+                            ("sit", "sit", "sofa_2", True, 1),  # lying down starts from sitting
                             ("lie", "lie", "sofa_2", False, 1), ("getup", "getup_lying", "sofa_2", False, 2)]
-    assert seat_after(out) is None and seat_after(out[:5]) == Seat("sofa_2", "lie")
+    assert seat_after(out) is None and seat_after(out[:5]) == Seat("sofa_2", "sit")
+    assert seat_after(out[:6]) == Seat("sofa_2", "lie")
+    np.testing.assert_allclose(out[4].target, living["sofa_2"].sit_target)
+    # already sitting on the sofa: no getup, no follow, no second sit
+    out = expand([Step("sit", "sofa_2"), Step("lie", "sofa_2")], living)
+    assert summary(out) == [("follow", "follow", "sofa_2", True, 0), ("sit", "sit", "sofa_2", False, 0),
+                            ("lie", "lie", "sofa_2", False, 1)]
 
 
 def test_waits_use_stand_or_hold_the_posture(living):
@@ -293,7 +300,7 @@ def test_a_getup_counts_only_upright(living):
 def test_a_lie_counts_only_lying(living):
     """Sitting on the sofa's edge at the lie target (head 0.7 m above it) is not lying: the step
     times out saying so; the head 0.05 m above the target from t = 3 s succeeds at 4 s."""
-    lie = expand([Step("lie", "sofa_1")], living)[1]
+    lie = expand([Step("lie", "sofa_1")], living)[2]  # follow, sit, lie
     assert lie.action == "lie"
     at_target = lambda t: lie.target + [0.0, 0.05, 0.0]  # noqa: E731
     decision, t = run_rules(lie, at_target, head=lambda t: lie.target[2] + 0.7)

@@ -15,6 +15,7 @@ from interscene_training.object_pool import build_pool, sample_primitive_objects
 from interscene_training.seated_poses import (SeatContactProbe, SeatedPoseDatabase, object_from_record,
                                               object_record, to_object_frame)
 from interscene_training.tasks.backplay import FRONTIER
+from interscene_training.tasks.base import draw_rows
 from interscene_training.tasks.getup import FEET, HEAD, GetupTask, getup_task_reward, standing_heights
 from interscene_training.vec_env import VecPhysics
 
@@ -160,21 +161,14 @@ def test_clip_source_samples_settled_seated_states_on_other_furniture(tmp_path):
         assert np.linalg.norm(database.qvel[k, :3]) < criteria.max_root_speed
 
 
-def test_evaluation_starts_cover_the_database_evenly(tmp_path):
+def test_evaluation_starts_cover_the_database_evenly():
     """Training draws rows with replacement; evaluation walks permutations of the whole database:
     6 rows and 6 trials use every row once, 9 trials use every row once or twice."""
-    database, _ = small_database(6)
-    database.save(tmp_path / "db")
-    config = TrainConfig()
-    config.getup.database = str(tmp_path / "db")
-    task = GetupTask(config.getup, 9, "train")
     rng = np.random.default_rng(3)
-    task.eval_mode = True
-    assert sorted(task._draw_states(6, rng)) == list(range(6))
-    counts = np.bincount(task._draw_states(9, rng), minlength=6)
+    assert sorted(draw_rows(6, 6, rng, eval_mode=True)) == list(range(6))
+    counts = np.bincount(draw_rows(6, 9, rng, eval_mode=True), minlength=6)
     assert counts.sum() == 9 and counts.min() >= 1 and counts.max() <= 2
-    task.eval_mode = False
-    draws = np.concatenate([task._draw_states(6, rng) for _ in range(20)])
+    draws = np.concatenate([draw_rows(6, 6, rng, eval_mode=False) for _ in range(20)])
     assert any(len(set(draws[k:k + 6])) < 6 for k in range(0, 120, 6))  # with replacement: repeats
 
 

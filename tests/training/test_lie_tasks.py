@@ -28,8 +28,9 @@ from interscene_training.demos import load_demos
 from interscene_training.env import TaskEnv
 from interscene_training.evaluate import evaluate
 from interscene_training.networks import ActorCritic
-from interscene_training.object_pool import object_to_world, yaw_to_quat
+from interscene_training.object_pool import object_to_world, sample_primitive_objects, yaw_to_quat
 from interscene_training.seated_poses import (LYING_BODIES, SeatContactProbe, SeatedPoseDatabase, object_from_record,
+                                              object_record,
                                               posture_criteria, seated_checks)
 from interscene_training.seated_sampling import SeatedFrameTransplant, sample_from_clips
 from interscene_training.tasks.getup import FEET, GetupTask, stand_up_reward, standing_heights
@@ -207,6 +208,34 @@ def test_lie_iet_and_evaluation_need_the_head_down():
     result = evaluate(stand, tiny_config("lie"), trials=2, seed=0, episode_seconds=0.3)
     assert result.lying_success_rate == 0.0 and result.upright_success_rate is None
     assert evaluate(stand, tiny_config("getup_floor"), trials=2, seed=0, episode_seconds=0.3).lying_success_rate is None
+
+
+def test_lie_from_seated_states_on_sofas_only(tmp_path):
+    """--lie.seated-database: standing starts give way to the database's states on objects with a
+    lie target (a chair's are left out), turned with their object; the target is the object's lie
+    target; a database with no such state is refused by name."""
+    objects = sample_primitive_objects(("chair", "sofa"), 2, "train")  # [chair, sofa]
+    qpos = np.zeros((4, 35))
+    qpos[:, 0] = [0.0, 0.1, 0.2, 0.3]  # object frame; rows 1 and 3 on the sofa
+    qpos[:, 2], qpos[:, 3] = 0.6, 1.0
+    SeatedPoseDatabase(qpos, np.zeros((4, 34)), np.array([0, 1, 0, 1]), [object_record(o) for o in objects],
+                       {"source": "test"}).save(tmp_path / "db")
+    config = tiny_config("lie", 16)
+    config.lie.seated_database, config.lie.rsi_probability = str(tmp_path / "db"), 0.0
+    task = LieTask(config.lie, 16, "train")
+    starts = task.sample_starts(np.arange(16), np.random.default_rng(0))
+    assert set(task.start_kind) == {"seated"}
+    sofa = task._extra_offset
+    assert task.pool.objects[sofa].category == "sofa" and (starts.model_index == sofa).all()
+    local = quat_rotate(yaw_to_quat(-task.object_yaw), starts.qpos[:, :3])  # back in the object frame
+    assert set(np.round(local[:, 0], 6)) <= {0.1, 0.3} and np.allclose(local[:, 2], 0.6)
+    np.testing.assert_allclose(task.target, object_to_world(task.pool.lie_target[starts.model_index],
+                                                            task.object_pos, task.object_yaw))
+    SeatedPoseDatabase(qpos, np.zeros((4, 34)), np.zeros(4, dtype=np.int64), [object_record(objects[0])],
+                       {"source": "test"}).save(tmp_path / "chairs")
+    config.lie.seated_database = str(tmp_path / "chairs")
+    with pytest.raises(ValueError, match="chairs has no state on an object with a lie target"):
+        LieTask(config.lie, 4, "train")
 
 
 # -- lying database -----------------------------------------------------------------------------

@@ -89,6 +89,11 @@ class LieTaskConfig(SitTaskConfig):
     furniture: str = option("procedural", "furniture to train / evaluate on (as --sit.furniture)")
     rsi_probability: float = option(0.5, "share of resets from a lie clip frame (needs lie clips)")
     demo_kinds: str = option("lie", "clip kinds used as demonstrations (replaces --amp.demo-kinds)")
+    seated_database: str = option("", "seated-pose database (stem, sample-seated) whose states on sofas and "
+                                      "beds replace the standing starts (lying down from sitting: the "
+                                      "scheduler's lie step follows a sit step); empty: standing starts")
+    seated_test_database: str = option("data/seated/test", "the seated database of evaluation (test "
+                                                           "furniture) when --lie.seated-database is set")
     iet_lying: bool = option(True, "IET counts only steps with the head lying as well (at most "
                                    "standing_targets.LYING_HEAD_CLEARANCE above the target)")
     backplay_phase: str = option("lying", "backplay: the clip phase whose first frame has lead time 0")

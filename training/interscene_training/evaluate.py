@@ -4,7 +4,9 @@ environment.
 Objects from the *test* split, the character 1-5 m away at a random bearing and yaw (the task's
 default starts; no reference-state init), deterministic actions (the policy mean), IET off,
 20 s episodes; ``--starts approach`` starts sit / lie trials near the object's approach point
-instead (the scheduler's hand-over from its follow step, not the paper's protocol). The get-up tasks start from their test databases (getup, getup_lying) or from
+instead (the scheduler's hand-over from its follow step, not the paper's protocol), ``--starts
+seated`` starts lie trials from the sit policy's seated test states on sofas and beds (the
+scheduler's lie step, which follows a sit step). The get-up tasks start from their test databases (getup, getup_lying) or from
 fallen states generated with the test seed (getup_floor, whose distance is the root height error
 and which has no fall check). Per trial: success = the root came within the task's success radius (0.2 m for
 sit) of the target at any step; execution time = time of the first such step; error = the
@@ -180,10 +182,12 @@ def eval_command(argv) -> None:
                              "'<category>:<mesh file>', comma-separated")
     parser.add_argument("--database", default="", help="getup / getup_lying: the seated (lying) pose database "
                                                         "the trials start from (default: the task's test database)")
-    parser.add_argument("--starts", default="ring", choices=("ring", "approach"),
+    parser.add_argument("--starts", default="ring", choices=("ring", "approach", "seated"),
                         help="sit / lie: where trials start: 'ring' (paper protocol: 1-5 m around the object, "
                              "random bearing and heading) or 'approach' (near the object's approach point, "
-                             "heading towards it, where the scheduler's follow step hands over)")
+                             "heading towards it, where the scheduler's follow step hands over); lie: "
+                             "'seated' (the seated test database's states on sofas and beds, or --database: "
+                             "the scheduler's lie step after its sit step)")
     parser.add_argument("--json", default="", help="also write the results to this file")
     parser.add_argument("--md", default="", help="also write a markdown table to this file")
     parser.add_argument("--video", default="", help="render the first trials of the first seed to this MP4")
@@ -203,12 +207,19 @@ def eval_command(argv) -> None:
         if not hasattr(section, "approach_share"):
             raise SystemExit(f"--starts approach: the {policy.skill} task has no approach starts")
         section.approach_share = 1.0
-    if args.database:
+    if args.starts == "seated":
+        if not hasattr(section, "seated_test_database"):
+            raise SystemExit(f"--starts seated: the {policy.skill} task has no seated starts")
+        section.seated_test_database = args.database or section.seated_test_database
+        section.seated_database = section.seated_test_database
+    elif args.database:
         if not hasattr(section, "test_database"):
             raise SystemExit(f"--database: the {policy.skill} task starts from no database")
         section.database = section.test_database = args.database
     database = getattr(section, "test_database", None)  # the get-up tasks start from one
-    starts = ("database" if database is not None else
+    if args.starts == "seated":
+        database = section.seated_test_database
+    starts = ("seated" if args.starts == "seated" else "database" if database is not None else
               args.starts if hasattr(section, "approach_share") else "default")
     results = []
     for k, seed in enumerate(int(s) for s in args.seeds.split(",")):

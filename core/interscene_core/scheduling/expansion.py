@@ -6,7 +6,10 @@ World frame, metres. Rules, applied in order while tracking where the character 
 * ``sit X`` / ``lie X``: X must exist and afford the action. If the character is on another object,
   a getup from it is inserted; then a follow step to X's approach point (ObjectInfo.approach_point,
   in front of the object) is inserted unless the previous step already ends there; then the sit /
-  lie step with the root target X.sit_target / X.lie_target.
+  lie step with the root target X.sit_target / X.lie_target. A lie on an object that also affords
+  sit (sofas, beds) lies down from sitting: a sit step on X is inserted before it (none when the
+  character already sits on X), so the lie policy starts seated, as it is trained
+  (``--lie.seated-database``).
 * ``getup [X]``: the character must be on X (or on anything, when X is omitted). Its root target is
   a standing point in front of the seat (:func:`standing_point`); the skill depends on the posture
   (skills.GETUP_SKILL_OF_POSTURE).
@@ -87,15 +90,20 @@ class _Expander:
         self.out.append(ExecStep("follow", "follow", index, inserted, object_name=object_name,
                                  goal_xy=goal, target=np.append(goal, 0.0)))
 
-    def interact(self, step: Step, index: int) -> None:
+    def interact(self, step: Step, index: int, inserted: bool = False) -> None:
         info = self.object(step.target, index)
         if step.action not in info.affordances:
             affords = ", ".join(sorted(info.affordances)) or "nothing"
             raise InstructionError(codes.ACTION_NOT_AFFORDED, f"{info.name!r} ({info.category}) does not "
                                    f"afford {step.action!r} (it affords: {affords})", index)
-        self.stand_up_first(index)
-        self.follow_to(info.approach_point, index, inserted=True, object_name=info.name)
-        self.out.append(ExecStep(step.action, skill_for(step.action, None), index, object_name=info.name,
+        sitting_on_it = self.seat == Seat(info.name, "sit")
+        if step.action == "lie" and "sit" in info.affordances and not sitting_on_it:
+            self.interact(Step("sit", info.name), index, inserted=True)
+            sitting_on_it = True
+        if not (step.action == "lie" and sitting_on_it):
+            self.stand_up_first(index)
+            self.follow_to(info.approach_point, index, inserted=True, object_name=info.name)
+        self.out.append(ExecStep(step.action, skill_for(step.action, None), index, inserted, object_name=info.name,
                                  target=_seat_target(info, step.action)))
         self.seat = Seat(info.name, step.action)
 

@@ -22,6 +22,7 @@ import numpy as np
 
 from interscene_core.features import Layout
 from interscene_core.humanoid import SPAWN_HEIGHT
+from interscene_core.rotations import quat_mul, quat_rotate
 
 from ..object_pool import ObjectPool, object_to_world, yaw_to_quat
 from ..vec_env import NQ, NV, CharacterBatch
@@ -47,6 +48,27 @@ def standing_starts(xy: np.ndarray, yaw: np.ndarray) -> tuple[np.ndarray, np.nda
     qpos[:, 2] = SPAWN_HEIGHT
     qpos[:, 3:7] = yaw_to_quat(yaw)
     return qpos, np.zeros((n, NV))
+
+
+def turned_about_origin(qpos: np.ndarray, qvel: np.ndarray, yaw: np.ndarray):
+    """Copies of character states qpos (n, 35), qvel (n, 34) turned by `yaw` (n,, rad) about the
+    world z axis through the origin (root position, orientation and linear velocity; the angular
+    velocity is in the pelvis frame and stays), and the turn as quaternions (n, 4) (w, x, y, z)."""
+    turn = yaw_to_quat(yaw)
+    qpos, qvel = qpos.copy(), qvel.copy()
+    qpos[:, 0:3] = quat_rotate(turn, qpos[:, 0:3])
+    qpos[:, 3:7] = quat_mul(turn, qpos[:, 3:7])
+    qvel[:, 0:3] = quat_rotate(turn, qvel[:, 0:3])
+    return qpos, qvel, turn
+
+
+def draw_rows(size: int, n: int, rng: np.random.Generator, eval_mode: bool) -> np.ndarray:
+    """(n,) rows of a start database of `size`: uniform with replacement in training; in
+    evaluation, consecutive permutations of the whole database, so n trials use min(n, size)
+    distinct states."""
+    if not eval_mode:
+        return rng.integers(0, size, n)
+    return np.concatenate([rng.permutation(size) for _ in range(-(-n // size))])[:n]
 
 
 def merge_starts(n: int, parts) -> EpisodeStarts:

@@ -42,7 +42,6 @@ import numpy as np
 
 from interscene_core.features import OBJECT_STATE_LAYOUT, SIT_GOAL_LAYOUT, object_state_features, sit_goal_features
 from interscene_core.humanoid import BODY_NAMES, SPAWN_HEIGHT, build_humanoid_model
-from interscene_core.rotations import quat_mul, quat_rotate
 from interscene_core.standing_targets import UPRIGHT_HEAD_HEIGHT, standing_points
 
 from ..config import GetupLyingTaskConfig, GetupTaskConfig
@@ -50,7 +49,7 @@ from ..object_pool import ObjectPool, build_pool, object_to_world, yaw_to_quat
 from ..seated_poses import SeatedPoseDatabase, object_from_record
 from ..vec_env import CharacterBatch
 from .backplay import ReferenceCurriculum
-from .base import EpisodeStarts, TargetWithIET, Task, register_task
+from .base import EpisodeStarts, TargetWithIET, Task, draw_rows, register_task, turned_about_origin
 
 
 HEAD = BODY_NAMES.index("head")
@@ -155,14 +154,10 @@ class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
 
     def _database_starts(self, env_ids, rng) -> EpisodeStarts:
         n = len(env_ids)
-        pick = self._draw_states(n, rng)
+        pick = draw_rows(len(self.database), n, rng, self.eval_mode)
         index = self.database.object_index[pick]
         yaw = rng.uniform(-np.pi, np.pi, n)
-        turn = yaw_to_quat(yaw)
-        qpos, qvel = self.database.qpos[pick].copy(), self.database.qvel[pick].copy()
-        qpos[:, 0:3] = quat_rotate(turn, qpos[:, 0:3])
-        qpos[:, 3:7] = quat_mul(turn, qpos[:, 3:7])
-        qvel[:, 0:3] = quat_rotate(turn, qvel[:, 0:3])  # angular velocity: pelvis frame, unchanged
+        qpos, qvel, turn = turned_about_origin(self.database.qpos[pick], self.database.qvel[pick], yaw)
         position = np.zeros((n, 3))
         self._set_object(env_ids, index, position, yaw, self._seat_points(index, position, yaw, qpos))
         if self.reference is not None:
@@ -172,14 +167,6 @@ class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
     @property
     def upright_head_height(self) -> float:
         return UPRIGHT_HEAD_HEIGHT
-
-    def _draw_states(self, n: int, rng) -> np.ndarray:
-        """(n,) database rows: uniform with replacement in training; in evaluation, consecutive
-        permutations of the whole database, so n trials use min(n, size) distinct states."""
-        size = len(self.database)
-        if not self.eval_mode:
-            return rng.integers(0, size, n)
-        return np.concatenate([rng.permutation(size) for _ in range(-(-n // size))])[:n]
 
     def _seat_points(self, index, position, yaw, qpos) -> np.ndarray:
         """(n, 2+) world points whose sideways offset the standing points keep: the start root."""

@@ -27,9 +27,11 @@ from interscene_core.standing_targets import LYING_HEAD_CLEARANCE
 from ..config import LieTaskConfig, SitTaskConfig
 from ..furniture_sets import furniture_objects
 from ..object_pool import ObjectPool, build_pool, object_to_world, yaw_to_quat
+from ..seated_poses import SeatedPoseDatabase, object_from_record
 from ..vec_env import CharacterBatch
 from .backplay import ReferenceCurriculum, parse_phase_weights  # noqa: F401 (parse_phase_weights: re-export)
-from .base import EpisodeStarts, TargetWithIET, Task, register_task, standing_starts
+from .base import (EpisodeStarts, TargetWithIET, Task, draw_rows, register_task, standing_starts,
+                   turned_about_origin)
 
 
 def sit_task_reward(root_pos, prev_root_pos, root_quat, target, object_xy, dt: float,
@@ -102,11 +104,13 @@ class SitTask(ReferenceCurriculum, TargetWithIET, Task):
     goal_layout = SIT_GOAL_LAYOUT
     context_layout = OBJECT_STATE_LAYOUT
 
-    def __init__(self, config: SitTaskConfig, num_envs: int, split: str = "train", reference=None):
+    def __init__(self, config: SitTaskConfig, num_envs: int, split: str = "train", reference=None,
+                 extra_objects=()):
         super().__init__(num_envs)
         self.config = config
         categories = tuple(c.strip() for c in config.categories.split(",") if c.strip())
         objects = furniture_objects(config.furniture, categories, config.num_objects, split)
+        objects = list(objects) + list(extra_objects)  # e.g. a seated database's (LieTask)
         lacking = sorted({f"{o.category}" for o in objects
                           if getattr(o.geometry, f"{self.posture}_target", None) is None})
         if lacking:
@@ -116,7 +120,8 @@ class SitTask(ReferenceCurriculum, TargetWithIET, Task):
         if self.reference is not None:
             objects = objects + list(self.reference.objects)
         self._pool = build_pool(objects)
-        self._num_procedural = self._reference_offset
+        self._num_procedural = self._reference_offset - len(extra_objects)
+        self._extra_offset = self._num_procedural
         self._allocate_object_goals(num_envs)
         self.object_for_env: np.ndarray | None = None  # (n,) fixed default-start objects, or random
         self.character_starts = None  # optional (object index, object yaw, rng) -> (qpos, qvel)
@@ -215,7 +220,26 @@ class LieTask(SitTask):
     posture = "lie"
 
     def __init__(self, config: LieTaskConfig, num_envs: int, split: str = "train", reference=None):
-        super().__init__(config, num_envs, split, reference)
+        self.seated, objects = None, []
+        if config.seated_database:
+            self.seated, objects = _seated_on_lie_objects(
+                config.seated_database if split == "train" else config.seated_test_database)
+        super().__init__(config, num_envs, split, reference, extra_objects=objects)
+
+    def _default_starts(self, env_ids, rng) -> EpisodeStarts:
+        """Seated-database starts where the task has one (lying down from sitting), else the
+        sit task's standing starts."""
+        if self.seated is None:
+            return super()._default_starts(env_ids, rng)
+        n, (qpos, qvel, rows) = len(env_ids), self.seated
+        pick = draw_rows(len(rows), n, rng, self.eval_mode)
+        yaw = rng.uniform(-np.pi, np.pi, n)
+        start_qpos, start_qvel, turn = turned_about_origin(qpos[pick], qvel[pick], yaw)
+        index = self._extra_offset + rows[pick]
+        position = np.zeros((n, 3))
+        self._set_objects(env_ids, index, position, yaw)
+        self.start_kind[env_ids] = "seated"
+        return EpisodeStarts(index, start_qpos, start_qvel, position, turn)
 
     def lying_head_limit(self) -> np.ndarray:
         return self.target[:, 2] + LYING_HEAD_CLEARANCE
@@ -230,6 +254,22 @@ class LieTask(SitTask):
         return lie_task_reward(batch.root_pos, prev_root_pos, batch.root_quat, batch.body_pos[:, HEAD, 2],
                                self.target, self.object_pos[:, :2], dt, self.config.target_speed,
                                self.config.near_distance_sq)
+
+
+def _seated_on_lie_objects(path: str):
+    """The states of a seated-pose database (object frames, `seated_poses`) on objects with a lie
+    target (sofas, beds): ((qpos (K, 35), qvel (K, 34), object row (K,) into the returned list),
+    [PoolObject]). ValueError naming the database when none is left."""
+    database = SeatedPoseDatabase.load(path, posture="sit")
+    objects = [object_from_record(r) for r in database.objects]
+    usable = [k for k, o in enumerate(objects) if o.geometry.lie_target is not None]
+    renumber = np.full(len(objects), -1)
+    renumber[usable] = np.arange(len(usable))
+    keep = renumber[database.object_index] >= 0
+    if not keep.any():
+        raise ValueError(f"lie task: the seated database {path} has no state on an object with a lie target")
+    states = (database.qpos[keep], database.qvel[keep], renumber[database.object_index[keep]])
+    return states, [objects[k] for k in usable]
 
 
 def _make_sit(config, num_envs: int, split: str, demos) -> SitTask:
