@@ -149,5 +149,6 @@ def render_table(rows: list[PlanRow], header_lines: list[str] = (), top_reasons:
     else:
         lines.append("No trial ran.")
     lines.append("Step columns: succeeded / attempted steps of that type in the expanded plans (follow steps "
-                 "are inserted before sit / lie; a step never reached is not attempted); – = none attempted.")
+                 "are inserted before sit / lie, and a sit before a lie on a sofa or bed; a step never reached is "
+                 "not attempted); – = none attempted.")
     return "\n".join(lines) + "\n"
