@@ -126,6 +126,8 @@ class Trainer:
         transfer_source = None
         if self.run_dir is not None and latest is None and config.transfer_from:
             transfer_source = transfer_checkpoint(config)
+        if self.run_dir is not None and latest is None and config.actor_from:
+            transfer.read_policy_export(config.actor_from)  # refuse a bad export before building anything
         torch.manual_seed(config.seed)
         torch.set_num_threads(config.torch_threads)
         self.device = resolve_device(config.device)

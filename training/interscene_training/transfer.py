@@ -168,6 +168,16 @@ def _put_statistics(trainer, stats: SharedStatistics, with_counts: bool) -> None
                 frame.count.fill_(max(float(frame.count), stats.frame_count))
 
 
+def read_policy_export(path: str | Path):
+    """The exported policy at `path` (`load_policy`); SystemExit saying why it cannot be used."""
+    from interscene_core.checkpoint import PolicyMismatchError, load_policy
+
+    try:
+        return load_policy(path)
+    except (PolicyMismatchError, FileNotFoundError) as error:
+        raise SystemExit(f"--actor-from: {error}") from None
+
+
 def apply_policy_export(path: str | Path, trainer) -> SharedStatistics:
     """Load an exported policy (`--actor-from`: policy.json + policy.safetensors, as
     `interscene_core.checkpoint.load_policy` reads it, refusing one built for another humanoid)
@@ -176,13 +186,9 @@ def apply_policy_export(path: str | Path, trainer) -> SharedStatistics:
     steps as their sample count. The critic, the value normaliser and the discriminator are the new
     run's own (an export holds none of them): `ppo.actor_freeze_iterations` lets the critic learn
     the imported policy's values before PPO moves it."""
-    from interscene_core.checkpoint import PolicyMismatchError, load_policy, policy_paths
+    from interscene_core.checkpoint import policy_paths
 
-    try:
-        policy = load_policy(path)
-    except (PolicyMismatchError, FileNotFoundError) as error:
-        raise SystemExit(f"--actor-from: {error}") from None
-    contract = policy.contract
+    contract = read_policy_export(path).contract
     tensors = load_file(str(policy_paths(path)[1]))
     layers = contract["network"]["layers"]
     mlp = trainer.model.actor
