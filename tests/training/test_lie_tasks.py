@@ -225,7 +225,7 @@ def test_lie_from_seated_states_on_sofas_only(tmp_path):
     task = LieTask(config.lie, 16, "train")
     starts = task.sample_starts(np.arange(16), np.random.default_rng(0))
     assert set(task.start_kind) == {"seated"}
-    sofa = task._extra_offset
+    sofa = task._num_procedural  # the database's objects follow
     assert task.pool.objects[sofa].category == "sofa" and (starts.model_index == sofa).all()
     local = quat_rotate(yaw_to_quat(-task.object_yaw), starts.qpos[:, :3])  # back in the object frame
     assert set(np.round(local[:, 0], 6)) <= {0.1, 0.3} and np.allclose(local[:, 2], 0.6)
@@ -441,7 +441,7 @@ def test_getup_floor_clip_phases_and_backplay(clips):
     assert list(reference.entry_phases) == ["standing" if t >= t_stand else "getup" for t in times]
     np.testing.assert_allclose(reference.phase_start_times("standing"), t_stand)
     assert len(FloorClipReference(demos.bank, 0.5, 0.2).entries) == np.searchsorted(times, 0.5, "right")
-    with pytest.raises(ValueError, match="phases are getup, standing"):
+    with pytest.raises(ValueError, match="phases of the getup_floor clips are getup, standing"):
         reference.with_phase_weights({"seated": 1.0})
     weighted = reference.with_phase_weights({"standing": 1.0})
     assert weighted.probabilities[reference.entry_phases == "getup"].sum() == 0

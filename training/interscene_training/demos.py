@@ -183,15 +183,8 @@ class InteractionReference:
     def with_phase_weights(self, weights: dict[str, float]) -> "InteractionReference":
         """A copy sampling each annotated phase (e.g. "turn", "sit_down", "seated") with probability
         proportional to its weight, uniformly within it; phases not named are never sampled."""
-        names, phase_of_entry, counts = np.unique(self.entry_phases, return_inverse=True, return_counts=True)
-        if set(weights) - set(names) or any(w < 0 for w in weights.values()):
-            raise ValueError(f"RSI phase weights {weights}: phases of the {self.kind} clips are "
-                             f"{', '.join(names)}; weights must be >= 0")
-        mass = np.array([weights.get(p, 0.0) for p in names])[phase_of_entry] / counts[phase_of_entry]
-        if mass.sum() <= 0:
-            raise ValueError(f"RSI phase weights {weights}: no frame left to sample")
         weighted = copy.copy(self)
-        weighted.probabilities = mass / mass.sum()
+        weighted.probabilities = phase_weighted(self.entry_phases, weights, np.unique(self.entry_phases), self.kind)
         return weighted
 
     def entry_times(self) -> np.ndarray:
@@ -209,10 +202,7 @@ class InteractionReference:
         return np.array(starts)[self.entries[:, 0]]
 
     def sample(self, n: int, rng: np.random.Generator) -> ReferenceStates:
-        if self.probabilities is None:
-            chosen = rng.integers(0, len(self.entries), n)
-        else:
-            chosen = rng.choice(len(self.entries), n, p=self.probabilities)
+        chosen = draw_entries(len(self.entries), self.probabilities, n, rng)
         k, row = self.entries[chosen, 0], self.entries[chosen, 1]
         slot = self.slots[k]
         lib, bank = self.bank.library, self.bank
@@ -230,6 +220,28 @@ class InteractionReference:
         yaw = np.mod(obj[:, 2] + turn + np.pi, 2 * np.pi) - np.pi
         return ReferenceStates(qpos, qvel, k, np.zeros((n, 3)), yaw, history.astype(np.float64),
                                f.body_pos[..., 2].copy(), chosen)
+
+
+def phase_weighted(entry_phases: np.ndarray, weights: dict[str, float], phases, kind: str) -> np.ndarray:
+    """(n,) probabilities over entries of phases `entry_phases` (n,) drawing each phase with
+    probability proportional to its weight, uniformly within it (phases not named: never).
+    ValueError for a weight on a phase not in `phases` (of the `kind` clips), a negative weight,
+    or no frame left to draw."""
+    if set(weights) - set(phases) or any(w < 0 for w in weights.values()):
+        raise ValueError(f"RSI phase weights {weights}: phases of the {kind} clips are "
+                         f"{', '.join(phases)}; weights must be >= 0")
+    names, phase_of_entry, counts = np.unique(entry_phases, return_inverse=True, return_counts=True)
+    mass = np.array([weights.get(p, 0.0) for p in names])[phase_of_entry] / counts[phase_of_entry]
+    if mass.sum() <= 0:
+        raise ValueError(f"RSI phase weights {weights}: no frame left to sample")
+    return mass / mass.sum()
+
+
+def draw_entries(count: int, probabilities: np.ndarray | None, n: int, rng: np.random.Generator) -> np.ndarray:
+    """(n,) entry indices out of `count`: uniform where `probabilities` is None, else by them."""
+    if probabilities is None:
+        return rng.integers(0, count, n)
+    return rng.choice(count, n, p=probabilities)
 
 
 def _conj(q: np.ndarray) -> np.ndarray:

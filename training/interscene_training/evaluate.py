@@ -216,9 +216,8 @@ def eval_command(argv) -> None:
         if not hasattr(section, "test_database"):
             raise SystemExit(f"--database: the {policy.skill} task starts from no database")
         section.database = section.test_database = args.database
-    database = getattr(section, "test_database", None)  # the get-up tasks start from one
-    if args.starts == "seated":
-        database = section.seated_test_database
+    database = (section.seated_test_database if args.starts == "seated"  # lie from sitting
+                else getattr(section, "test_database", None))  # the get-up tasks start from one
     starts = ("seated" if args.starts == "seated" else "database" if database is not None else
               args.starts if hasattr(section, "approach_share") else "default")
     results = []

@@ -126,8 +126,9 @@ class Trainer:
         transfer_source = None
         if self.run_dir is not None and latest is None and config.transfer_from:
             transfer_source = transfer_checkpoint(config)
+        actor_export = None  # refused before anything is built when it cannot be used
         if self.run_dir is not None and latest is None and config.actor_from:
-            transfer.read_policy_export(config.actor_from)  # refuse a bad export before building anything
+            actor_export = transfer.read_policy_export(config.actor_from)
         torch.manual_seed(config.seed)
         torch.set_num_threads(config.torch_threads)
         self.device = resolve_device(config.device)
@@ -154,9 +155,9 @@ class Trainer:
         self.transferred_from: dict | None = None  # transfer.source_record of the transfer source
         if transfer_source is not None:
             self._shared_statistics = transfer.apply_transfer(transfer_source, self)
-        elif self.run_dir is not None and latest is None and config.actor_from:
+        elif actor_export is not None:
             transfer_source = config.actor_from
-            self._shared_statistics = transfer.apply_policy_export(config.actor_from, self)
+            self._shared_statistics = transfer.apply_policy_export(actor_export, config.actor_from, self)
         if transfer_source is not None:
             self.transferred_from = self._shared_statistics.source
             log.info("transferred from %s (task %s, %d env steps)", transfer_source,

@@ -178,17 +178,17 @@ def read_policy_export(path: str | Path):
         raise SystemExit(f"--actor-from: {error}") from None
 
 
-def apply_policy_export(path: str | Path, trainer) -> SharedStatistics:
-    """Load an exported policy (`--actor-from`: policy.json + policy.safetensors, as
-    `interscene_core.checkpoint.load_policy` reads it, refusing one built for another humanoid)
-    into a freshly built `trainer`: the actor with its first layer remapped by observation slice as
+def apply_policy_export(policy, path: str | Path, trainer) -> SharedStatistics:
+    """Load an exported policy (`--actor-from`: policy.json + policy.safetensors, which
+    `read_policy_export` refuses when built for another humanoid) into a freshly built `trainer`: the actor with its first layer remapped by observation slice as
     a transfer does, and the observation statistics of the shared slices with the source's env
     steps as their sample count. The critic, the value normaliser and the discriminator are the new
     run's own (an export holds none of them): `ppo.actor_freeze_iterations` lets the critic learn
-    the imported policy's values before PPO moves it."""
+    the imported policy's values before PPO moves it. `policy`: the export as
+    `read_policy_export(path)` loaded it."""
     from interscene_core.checkpoint import policy_paths
 
-    contract = read_policy_export(path).contract
+    contract = policy.contract
     tensors = load_file(str(policy_paths(path)[1]))
     layers = contract["network"]["layers"]
     mlp = trainer.model.actor

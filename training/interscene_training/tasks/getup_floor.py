@@ -39,15 +39,14 @@ import numpy as np
 from interscene_core.actions import clamp_to_joint_ranges
 from interscene_core.features import TARGET_GOAL_LAYOUT, target_goal_features
 from interscene_core.humanoid import BODY_NAMES, PhysicsConfig
-from interscene_core.rotations import quat_mul, quat_rotate
 from interscene_core.standing_targets import STANDING_ROOT_HEIGHT, UPRIGHT_HEAD_HEIGHT
 
 from ..config import GetupFloorTaskConfig
-from ..demos import ClipStates
-from ..object_pool import ObjectPool, empty_pool, yaw_to_quat
+from ..demos import ClipStates, draw_entries, phase_weighted
+from ..object_pool import ObjectPool, empty_pool
 from ..vec_env import CharacterBatch, VecPhysics
 from .backplay import ReferenceCurriculum
-from .base import EpisodeStarts, TargetWithIET, Task, register_task, standing_starts
+from .base import EpisodeStarts, TargetWithIET, Task, register_task, standing_starts, turned_about_origin
 from .getup import FEET, HEAD, stand_up_reward, standing_heights
 from .reach import FAR_AWAY
 
@@ -154,7 +153,7 @@ class FloorClipReference:
         slots = [s for s, c in enumerate(bank.clip_ids) if lib.clips[c].kind == "getup_floor"]
         if not slots:
             raise ValueError("no getup_floor clip among the demos")
-        self.bank, self.kind = bank, "getup_floor"
+        self.bank = bank
         self.slots = np.array(slots, dtype=np.int64)
         self._states = ClipStates(bank, slots, [len(bank.times[s]) for s in slots])
         entries, standing = [], []
@@ -185,23 +184,14 @@ class FloorClipReference:
 
     def with_phase_weights(self, weights: dict[str, float]) -> "FloorClipReference":
         """A copy drawing each phase with probability proportional to its weight (uniform within)."""
-        if set(weights) - set(self.PHASES) or any(w < 0 for w in weights.values()):
-            raise ValueError(f"RSI phase weights {weights}: getup_floor phases are {', '.join(self.PHASES)}; "
-                             "weights must be >= 0")
-        mass = np.array([weights.get(p, 0.0) / max(np.sum(self.entry_phases == p), 1) for p in self.entry_phases])
-        if mass.sum() <= 0:
-            raise ValueError(f"RSI phase weights {weights}: no frame left to sample")
         weighted = copy.copy(self)
-        weighted.probabilities = mass / mass.sum()
+        weighted.probabilities = phase_weighted(self.entry_phases, weights, self.PHASES, "getup_floor")
         return weighted
 
     def sample(self, n: int, rng: np.random.Generator):
         """qpos (n, 35), qvel (n, 34), discriminator history (n, K, 125) of frames drawn by
         `probabilities` (root over the origin, random yaw), and the entries drawn (n,)."""
-        if self.probabilities is None:
-            chosen = rng.integers(0, len(self.entries), n)
-        else:
-            chosen = rng.choice(len(self.entries), n, p=self.probabilities)
+        chosen = draw_entries(len(self.entries), self.probabilities, n, rng)
         k, row = self.entries[chosen, 0], self.entries[chosen, 1]
         return (*self._states.states_at(self.slots[k], row, rng), chosen)
 
@@ -236,10 +226,8 @@ class GetupFloorTask(ReferenceCurriculum, TargetWithIET, Task):
     def _fallen_starts(self, env_ids, rng) -> EpisodeStarts:
         n = len(env_ids)
         pick = rng.integers(0, len(self.fallen), n)
-        qpos, qvel = self.fallen.qpos[pick].copy(), self.fallen.qvel[pick].copy()
-        turn = yaw_to_quat(rng.uniform(-np.pi, np.pi, n))
-        qpos[:, 3:7] = quat_mul(turn, qpos[:, 3:7])
-        qvel[:, 0:3] = quat_rotate(turn, qvel[:, 0:3])  # the angular part is in the pelvis frame
+        qpos, qvel, _ = turned_about_origin(self.fallen.qpos[pick], self.fallen.qvel[pick],
+                                            rng.uniform(-np.pi, np.pi, n))  # the root is over the origin
         if self.reference is not None:
             self.start_kind[env_ids] = "fallen"
         return self._starts(qpos, qvel)

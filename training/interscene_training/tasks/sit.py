@@ -120,8 +120,7 @@ class SitTask(ReferenceCurriculum, TargetWithIET, Task):
         if self.reference is not None:
             objects = objects + list(self.reference.objects)
         self._pool = build_pool(objects)
-        self._num_procedural = self._reference_offset - len(extra_objects)
-        self._extra_offset = self._num_procedural
+        self._num_procedural = self._reference_offset - len(extra_objects)  # the extra objects follow
         self._allocate_object_goals(num_envs)
         self.object_for_env: np.ndarray | None = None  # (n,) fixed default-start objects, or random
         self.character_starts = None  # optional (object index, object yaw, rng) -> (qpos, qvel)
@@ -235,7 +234,7 @@ class LieTask(SitTask):
         pick = draw_rows(len(rows), n, rng, self.eval_mode)
         yaw = rng.uniform(-np.pi, np.pi, n)
         start_qpos, start_qvel, turn = turned_about_origin(qpos[pick], qvel[pick], yaw)
-        index = self._extra_offset + rows[pick]
+        index = self._num_procedural + rows[pick]  # the database's objects follow the procedural ones
         position = np.zeros((n, 3))
         self._set_objects(env_ids, index, position, yaw)
         self.start_kind[env_ids] = "seated"
