@@ -262,16 +262,18 @@ def test_policy_sampling_starts_where_asked(tmp_path, monkeypatch):
     policy = export_policy(tmp_path / "sit", "sit", net, {"env_steps": 1})
     seen = []
 
-    def fake_sampling(act, config, per_object, split, seed, criteria, max_minutes, posture="sit"):
-        seen.append(config.sit.approach_share)
+    def fake_sampling(act, config, per_object, split, seed, criteria, max_minutes, posture="sit",
+                      handover_seconds=0.0):
+        seen.append((config.sit.approach_share, handover_seconds))
         return seated_sampling._Collector(2, per_object), [], {"episodes": 3, "control_steps": 30}
 
     monkeypatch.setattr(seated_sampling, "sample_from_policy", fake_sampling)
-    for starts in ("approach", "ring"):
+    for starts, handover in (("approach", "1.0"), ("ring", "0")):
         with pytest.raises(SystemExit, match="no sit state passed"):
             seated_sampling.sample_seated_command(["--out", str(tmp_path / "db"), "--policy", str(policy),
-                                                   "--starts", starts, "--num-objects", "2"])
-    assert seen == [1.0, 0.0] and not (tmp_path / "db.npz").exists()
+                                                   "--starts", starts, "--num-objects", "2",
+                                                   "--handover-seconds", handover])
+    assert seen == [(1.0, 1.0), (0.0, 0.0)] and not (tmp_path / "db.npz").exists()
 
 
 def test_policy_sampling_moves_environments_off_full_objects():
@@ -286,10 +288,10 @@ def test_policy_sampling_moves_environments_off_full_objects():
                           restart=lambda ids: restarted.append(list(ids)))
     collector = _Collector(4, per_object=2)
     collector.counts[:] = [2, 1, 2, 0]
-    _move_off_full_objects(env, collector)
+    assert _move_off_full_objects(env, collector).tolist() == [0, 2, 3]
     assert restarted == [[0, 2, 3]] and env.task.object_for_env.tolist() == [1, 1, 3, 1, 3]
     collector.counts[:] = 2
-    _move_off_full_objects(env, collector)
+    assert len(_move_off_full_objects(env, collector)) == 0
     assert len(restarted) == 1
 
 

@@ -207,6 +207,7 @@ def test_lie_iet_and_evaluation_need_the_head_down():
     stand = lambda obs: np.tile(STAND, (len(obs), 1))  # noqa: E731
     result = evaluate(stand, tiny_config("lie"), trials=2, seed=0, episode_seconds=0.3)
     assert result.lying_success_rate == 0.0 and result.upright_success_rate is None
+    assert result.held_success_rate == 0.0  # standing beside the sofa is not lying on it
     assert evaluate(stand, tiny_config("getup_floor"), trials=2, seed=0, episode_seconds=0.3).lying_success_rate is None
 
 
@@ -477,6 +478,7 @@ def test_getup_floor_evaluation_of_a_standing_policy():
     stand = lambda obs: np.tile(STAND, (len(obs), 1))  # noqa: E731
     result = evaluate(stand, config, trials=4, seed=0, episode_seconds=0.5)
     assert result.trials == 4 and result.fall_rate == 0.0 and result.success_rate == 0.0
+    assert result.held_success_rate == 0.0  # the recover rule: never within 0.2 m of standing height
 
 
 def test_eval_command_starts_getup_lying_trials_from_a_given_database(lying_database, tmp_path, capsys):

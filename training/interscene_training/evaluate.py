@@ -14,7 +14,10 @@ minimum root-target distance while inside the radius; for the get-ups also *upri
 step inside the radius with the head at least `standing_targets.UPRIGHT_HEAD_HEIGHT` (1.20 m) high, the
 scheduler's rule too, which an arched pose leaning on the backrest does not reach; for lie also
 *lying success*: a step inside the radius with the head at most `standing_targets.LYING_HEAD_CLEARANCE`
-(0.2 m) above the lie target, the scheduler's lie rule, which sitting on the edge does not reach. Reported: success rate, mean execution time
+(0.2 m) above the lie target, the scheduler's lie rule, which sitting on the edge does not reach; and
+*held success*: what the scheduler's step of the task needs (`scheduling.machine.ACTION_RULES`: sit,
+lie, getup for both get-ups, recover for getup_floor), those steps (upright, lying as the step asks)
+without a break for its dwell (1 s) within its time limit (15 s for the get-ups). Reported: success rate, mean execution time
 over successes (s), mean error over successes (mm), the share of trials that fell, two graded
 progress figures (the mean over trials of the closest root-target distance reached, and of the
 time to the first fall, the episode length for trials that never fall), and the
@@ -38,6 +41,7 @@ from interscene_core.checkpoint import load_policy
 
 from . import tasks
 from .config import TrainConfig
+from .dwell import SCHEDULER_ACTION, HeldSuccess
 from .env import TaskEnv
 from .eval_video import TrialTrack, render_trials
 from .plausibility import PlausibilityMeter
@@ -59,6 +63,7 @@ class EvalResult:
     mean_time_to_fall_s: float = float("nan")  # per trial: first fall, or the episode if none
     upright_success_rate: float | None = None  # get-ups: a success step with the head upright too
     lying_success_rate: float | None = None  # lie: a success step with the head down at the target too
+    held_success_rate: float | None = None  # the scheduler's step rule: dwell without a break, in time
 
 
 def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trials: int, seed: int,
@@ -89,6 +94,8 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
         upright = np.zeros(trials, dtype=bool)
         lying_limit = task.lying_head_limit()
         lying = np.zeros(trials, dtype=bool)
+        action = SCHEDULER_ACTION.get(config.task)
+        held = HeldSuccess(action, trials, env.dt) if action is not None else None
         for step in range(env.episode_steps):
             result = env.step(act(obs))
             body_pos = env.physics.character_batch().body_pos
@@ -99,10 +106,15 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
             inside = active & (result.target_distance < radius)
             first_time[inside & ~success] = (step + 1) * env.dt
             success |= inside
+            counts = inside & ~result.fell
             if upright_head is not None:
                 upright |= inside & (body_pos[:, HEAD, 2] >= upright_head)
+                counts &= body_pos[:, HEAD, 2] >= upright_head
             if lying_limit is not None:
                 lying |= inside & (body_pos[:, HEAD, 2] <= lying_limit)
+                counts &= body_pos[:, HEAD, 2] <= lying_limit
+            if held is not None:
+                held.update(step, counts)
             min_error[inside] = np.minimum(min_error[inside], result.target_distance[inside])
             closest[active] = np.minimum(closest[active], result.target_distance[active])
             fall_time[active & result.fell & ~fell] = (step + 1) * env.dt
@@ -125,11 +137,13 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
                       float((depth > 0.02).mean()), float(meter.foot_sliding().mean() * 1000.0),
                       float(closest.mean()), float(fall_time.mean()),
                       None if upright_head is None else float(upright.mean()),
-                      None if lying_limit is None else float(lying.mean()))
+                      None if lying_limit is None else float(lying.mean()),
+                      None if held is None else float(held.held.mean()))
 
 
 METRICS = (("success_rate", "success", "{:.1%}"), ("upright_success_rate", "upright success", "{:.1%}"),
            ("lying_success_rate", "lying success", "{:.1%}"),
+           ("held_success_rate", "held success (scheduler)", "{:.1%}"),
            ("mean_time_s", "time (s)", "{:.2f}"),
            ("mean_error_mm", "error (mm)", "{:.1f}"), ("fall_rate", "falls", "{:.1%}"),
            ("mean_max_penetration_mm", "max penetration (mm, mean)", "{:.1f}"),

@@ -35,6 +35,7 @@ from interscene_core.rotations import quat_mul, quat_rotate
 
 from . import tasks
 from .config import TrainConfig
+from .dwell import DwellStreak
 from .env import TaskEnv
 from .object_pool import yaw_to_quat
 from .seated_poses import (SeatContactProbe, SeatedCriteria, SeatedPoseDatabase, object_record, posture_criteria,
@@ -72,12 +73,18 @@ class _Collector:
 
 
 def sample_from_policy(act, config: TrainConfig, per_object: int, split: str, seed: int,
-                       criteria: SeatedCriteria, max_minutes: float, posture: str = "sit"):
+                       criteria: SeatedCriteria, max_minutes: float, posture: str = "sit",
+                       handover_seconds: float = 0.0):
+    """With `handover_seconds` > 0 a state is kept, instead of by `criteria`, once the root has been
+    within ``criteria.max_target_distance`` of the target for that long without a break: the
+    state in which the scheduler's sit (lie) rule hands over to the next step (its 1 s dwell),
+    settled or not."""
     task = tasks.make_task(posture, config, config.env.num_envs, split, None)
     num_objects = task._num_procedural
     task.object_for_env = np.arange(config.env.num_envs) % num_objects
     env = TaskEnv(task, config.env, seed=seed, eval_mode=True, episode_seconds=20.0)
     probe = SeatContactProbe(env.physics.models[0], criteria.contact_bodies)
+    streak = DwellStreak(config.env.num_envs, int(round(handover_seconds / env.dt)))
     collector, episodes, steps = _Collector(num_objects, per_object), 0, 0
     deadline = time.monotonic() + 60.0 * max_minutes
     try:
@@ -87,12 +94,17 @@ def sample_from_policy(act, config: TrainConfig, per_object: int, split: str, se
             steps += 1
             needed = collector.counts[task.object_for_env] < per_object  # acceptance counts these only
             episodes += int((result.done & needed).sum())
-            good = np.flatnonzero(seated_checks(env, probe, criteria) & ~result.done)
+            if handover_seconds > 0:
+                passing = streak.update((task.target_distance(env.batch) < criteria.max_target_distance)
+                                        & ~result.done)
+            else:
+                passing = seated_checks(env, probe, criteria)
+            good = np.flatnonzero(passing & ~result.done)
             kept = collector.take(env, good)
             if len(kept):
                 env.restart(kept)
                 episodes += len(kept)
-            _move_off_full_objects(env, collector)
+            streak.reset(kept), streak.reset(_move_off_full_objects(env, collector))
             obs = env.obs.copy()
     finally:
         env.close()
@@ -100,17 +112,19 @@ def sample_from_policy(act, config: TrainConfig, per_object: int, split: str, se
     return collector, objects, {"episodes": episodes, "control_steps": steps * config.env.num_envs}
 
 
-def _move_off_full_objects(env, collector: _Collector) -> None:
+def _move_off_full_objects(env, collector: _Collector) -> np.ndarray:
     """Environments whose object has its quota start over at once on the objects that still need
-    states (round robin), so the quota of the hard objects is not left to a few environments."""
+    states (round robin), so the quota of the hard objects is not left to a few environments.
+    Returns the ids restarted."""
     task = env.task
     full = collector.counts >= collector.per_object
     idle = np.flatnonzero(full[task.object_for_env])
     if len(idle) == 0 or full.all():
-        return
+        return np.zeros(0, dtype=np.int64)
     open_objects = np.flatnonzero(~full)
     task.object_for_env[idle] = open_objects[np.arange(len(idle)) % len(open_objects)]
     env.restart(idle)
+    return idle
 
 
 class SeatedFrameTransplant:
@@ -223,6 +237,10 @@ def sample_seated_command(argv) -> None:
     parser.add_argument("--starts", default="ring", choices=("ring", "approach"),
                         help="policy source: episodes start 1-5 m around the object ('ring') or near its "
                              "approach point ('approach', for a policy trained with --sit.approach-share)")
+    parser.add_argument("--handover-seconds", type=float, default=0.0,
+                        help="policy source: keep the state once the root has been within the criteria's "
+                             "target distance this long without a break (the scheduler's hand-over: 1.0), "
+                             "instead of checking the criteria; 0: the criteria")
     parser.add_argument("--per-object", type=int, default=300)
     parser.add_argument("--split", default="train", choices=("train", "test"))
     parser.add_argument("--furniture", default="procedural", help="furniture list (furniture_sets.py)")
@@ -253,8 +271,9 @@ def sample_seated_command(argv) -> None:
             raise SystemExit("--policy is needed for the policy source")
         policy = load_policy(args.policy, skill=args.posture)
         collector, objects, stats = sample_from_policy(policy.action_mean, config, args.per_object, args.split,
-                                                       args.seed, criteria, args.max_minutes, args.posture)
-        source = {"source": "policy", "policy": str(args.policy),
+                                                       args.seed, criteria, args.max_minutes, args.posture,
+                                                       args.handover_seconds)
+        source = {"source": "policy", "policy": str(args.policy), "handover_seconds": args.handover_seconds,
                   "policy_weights_sha256": policy.contract.get("weights_sha256"),
                   "furniture": args.furniture, "split": args.split, "starts": args.starts}
     else:
