@@ -10,7 +10,9 @@ the lying criteria (`seated_poses.posture_criteria`).
 
 Policy source: every environment runs the sit task (training furniture of ``--split``, default
 starts 1-5 m away, deterministic actions, no IET) on one object, round robin over the objects;
-the first state of an episode that passes the criteria is kept and the environment starts over.
+the first state of an episode that passes the criteria is kept and the environment starts over;
+with ``--handover-seconds S`` instead the first state after the root has been within the criteria's
+target distance for S s without a break (the scheduler's hand-over from a sit step, settled or not).
 An environment whose object has its quota moves to the objects still short of theirs.
 Clip source: environments (one object each, round robin, as above) start from the seated frames of
 the sit clips moved onto their object (`SeatedFrameTransplant`), with Gaussian noise of
