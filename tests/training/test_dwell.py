@@ -30,3 +30,13 @@ def test_held_success_is_the_getup_rule_one_second_within_fifteen():
     assert held.held.tolist() == [True, False, False]
     assert SCHEDULER_ACTION["getup_lying"] == "getup" and SCHEDULER_ACTION["getup_floor"] == "recover"
     assert HeldSuccess("sit", 1, dt).limit_steps == 600  # sit and lie: 20 s
+
+
+def test_held_success_breaks_on_a_fall_where_the_rule_checks_falls():
+    """getup checks falls, recover (getup_floor) does not: the same fall step breaks only the first."""
+    dt = 1.0 / 30.0
+    for action, expected in (("getup", False), ("recover", True)):
+        held = HeldSuccess(action, 1, dt)
+        for step in range(40):
+            held.update(step, np.array([True]), fell=np.array([step == 20]))
+        assert held.held.tolist() == [expected], action

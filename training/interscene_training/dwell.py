@@ -31,17 +31,20 @@ SCHEDULER_ACTION = {"sit": "sit", "lie": "lie", "getup": "getup", "getup_lying":
 
 class HeldSuccess:
     """Per trial, whether the scheduler's rule of `action` was met: steps that count (inside the
-    radius, and upright or lying where the rule asks, not fallen) without a break for the rule's
-    dwell, reached within its time limit (s; 15 for getup, 20 for sit and lie), at `dt` s per step."""
+    radius, and upright or lying where `rule` asks: the caller's part; not fallen where the rule
+    checks falls) without a break for the rule's dwell, reached within its time limit (s; 15 for
+    getup, 20 for sit and lie), at `dt` s per step."""
 
     def __init__(self, action: str, trials: int, dt: float):
-        rule = ACTION_RULES[action]
-        self.streak = DwellStreak(trials, int(round(rule.dwell_s / dt)))
-        self.limit_steps = int(round(rule.time_limit_s(None, StepRules()) / dt))
+        self.rule = ACTION_RULES[action]
+        self.streak = DwellStreak(trials, int(round(self.rule.dwell_s / dt)))
+        self.limit_steps = int(round(self.rule.time_limit_s(None, StepRules()) / dt))
         self.held = np.zeros(trials, dtype=bool)
 
-    def update(self, step: int, counts: np.ndarray) -> None:
-        """`step`: 0-based index of the control step just taken; `counts`: (trials,) bool."""
+    def update(self, step: int, counts: np.ndarray, fell: np.ndarray | None = None) -> None:
+        """`step`: 0-based index of the control step just taken; `counts`, `fell`: (trials,) bool."""
+        if fell is not None and self.rule.checks_fall:
+            counts = counts & ~fell
         reached = self.streak.update(counts)
         if step < self.limit_steps:
             self.held |= reached

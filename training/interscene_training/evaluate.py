@@ -106,15 +106,14 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
             inside = active & (result.target_distance < radius)
             first_time[inside & ~success] = (step + 1) * env.dt
             success |= inside
-            counts = inside & ~result.fell
-            if upright_head is not None:
-                upright |= inside & (body_pos[:, HEAD, 2] >= upright_head)
-                counts &= body_pos[:, HEAD, 2] >= upright_head
-            if lying_limit is not None:
-                lying |= inside & (body_pos[:, HEAD, 2] <= lying_limit)
-                counts &= body_pos[:, HEAD, 2] <= lying_limit
+            head = body_pos[:, HEAD, 2]
+            upright_now = inside if upright_head is None else inside & (head >= upright_head)
+            lying_now = inside if lying_limit is None else inside & (head <= lying_limit)
+            upright |= upright_now
+            lying |= lying_now
             if held is not None:
-                held.update(step, counts)
+                held.update(step, upright_now if held.rule.needs_upright else
+                            lying_now if held.rule.needs_lying else inside, result.fell)
             min_error[inside] = np.minimum(min_error[inside], result.target_distance[inside])
             closest[active] = np.minimum(closest[active], result.target_distance[active])
             fall_time[active & result.fell & ~fell] = (step + 1) * env.dt
