@@ -9,8 +9,9 @@ The sit controller reads, from `controllers.Goal` (world frame, m):
   * ``target`` (3,): the sit target (e.g. ObjectInfo.sit_target);
   * ``extra["object"]``: the target's `scene.ObjectInfo` (its bbox_corners and facing), or
     ``extra["bbox_corners"]`` (8, 3) and ``extra["facing"]`` (2,) directly.
-The getup controller reads the same, with ``target`` the standing point in front of the object
-(`standing_targets.standing_points`, what the scheduler's getup step carries). The lie controller
+The getup controller reads the same, with ``target`` the standing point above the feet of the
+state it starts from (`standing_targets.feet_standing_points`, what the scheduler's getup step
+from sitting carries). The lie controller
 reads the same with ``target`` the lie target (ObjectInfo.lie_target), getup_lying with the
 standing point of the object the character lies on (the scheduler takes the lie target as the
 seat point).

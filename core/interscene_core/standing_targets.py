@@ -1,9 +1,17 @@
 """Where a character that gets up from a seat should stand: the get-up target, shared by the
 get-up training task and the scheduler (world frame, metres, vectorised over n objects).
 
-The target lies GETUP_STEP_OUT in front of the object's front face (the bounding-box side its
-facing points to), level sideways with the seat point the character sat on (the sofa end it
-used), at STANDING_ROOT_HEIGHT: the root height of the standing pose. A get-up (or a recovery)
+Getting up from sitting (:func:`feet_standing_points`, the paper's "computed online according to
+the states of foot bodies"): the target lies above the midpoint of the two feet (ankle body
+origins) of the state the get-up starts from, at STANDING_ROOT_HEIGHT: the root height of the
+standing pose, whose root is right above its ankles' midpoint. So the character stands up where
+its feet are; the point's distance in front of the object's front face (the bounding-box side its
+facing points to) is clamped to [FEET_TARGET_MIN_OUT, FEET_TARGET_MAX_OUT], so feet tucked under
+the seat or stretched far out still give a point in front of the object.
+
+Getting up from lying (:func:`standing_points`): the feet rest on the sofa, so the target lies
+GETUP_STEP_OUT in front of the front face, level sideways with the seat point the character
+lay at. A get-up (or a recovery)
 counts only when the character is also *upright*: its head at least UPRIGHT_HEAD_HEIGHT high; a
 lie-down only when it is *lying*: its head at most LYING_HEAD_CLEARANCE above the lie target.
 """
@@ -18,7 +26,12 @@ STANDING_ROOT_HEIGHT = SPAWN_HEIGHT
 """m: root height of the standing targets (the stand controller settles ~1 cm lower)."""
 
 GETUP_STEP_OUT = 0.25
-"""m from the object's front face to the get-up target."""
+"""m from the object's front face to the get-up-from-lying target."""
+
+FEET_TARGET_MIN_OUT = 0.05
+FEET_TARGET_MAX_OUT = 0.55
+"""m: the range in front of the front face a feet-based get-up target is clamped to (the seated
+databases' feet midpoints lie 0.06-0.52 m in front of it, 5th-95th percentile)."""
 
 UPRIGHT_HEAD_HEIGHT = 1.20
 """m: the lowest head (body origin) height of an upright character, 0.15 m below the standing pose's
@@ -42,4 +55,19 @@ def standing_points(bbox_corners, facing, origin, seat_xy) -> np.ndarray:
     front = np.max(np.einsum("nkj,nj->nk", corners - origin[:, None, :], facing), axis=1)
     lateral = np.einsum("nj,nj->n", np.asarray(seat_xy, dtype=float)[..., :2] - origin, left)
     xy = origin + facing * (front + GETUP_STEP_OUT)[:, None] + left * lateral[:, None]
+    return np.concatenate((xy, np.full((len(xy), 1), STANDING_ROOT_HEIGHT)), axis=1)
+
+
+def feet_standing_points(feet_xy, bbox_corners, facing, origin) -> np.ndarray:
+    """(n, 3) get-up targets from sitting: above the midpoint of the feet xy (n, 2, 2+), its
+    distance in front of the front face of the objects (world bbox corners (n, 8, 3), unit facing
+    (n, 2), origin (n, 2+)) clamped to [FEET_TARGET_MIN_OUT, FEET_TARGET_MAX_OUT]."""
+    corners = np.asarray(bbox_corners, dtype=float)[..., :2]
+    facing = np.asarray(facing, dtype=float)
+    origin = np.asarray(origin, dtype=float)[..., :2]
+    middle = np.asarray(feet_xy, dtype=float)[..., :2].mean(axis=1)
+    front = np.max(np.einsum("nkj,nj->nk", corners - origin[:, None, :], facing), axis=1)
+    out = np.einsum("nj,nj->n", middle - origin, facing) - front
+    clamped = np.clip(out, FEET_TARGET_MIN_OUT, FEET_TARGET_MAX_OUT)
+    xy = middle + facing * (clamped - out)[:, None]
     return np.concatenate((xy, np.full((len(xy), 1), STANDING_ROOT_HEIGHT)), axis=1)

@@ -7,8 +7,10 @@ import pytest
 
 from interscene_core.humanoid import SPAWN_HEIGHT
 from interscene_core.scene import load_scene, resolve_scene_file
-from interscene_core.scheduling import standing_point
-from interscene_core.standing_targets import GETUP_STEP_OUT, STANDING_ROOT_HEIGHT, UPRIGHT_HEAD_HEIGHT, standing_points
+from interscene_core.scheduling import ExecStep, anchored_to_feet, standing_point
+from interscene_core.standing_targets import (FEET_TARGET_MAX_OUT, FEET_TARGET_MIN_OUT, GETUP_STEP_OUT,
+                                              STANDING_ROOT_HEIGHT, UPRIGHT_HEAD_HEIGHT, feet_standing_points,
+                                              standing_points)
 from interscene_training.config import TrainConfig
 from interscene_training.env import TaskEnv
 from interscene_training.object_pool import build_pool, sample_primitive_objects
@@ -33,6 +35,41 @@ def test_standing_point_by_hand():
     target = standing_points(turned[None], np.array([[0.0, 1.0]]), np.array([[2.0, 1.0]]),
                              np.array([[1.8, 1.0]]))[0]
     np.testing.assert_allclose(target, [1.8, 1.0 + 0.25 + GETUP_STEP_OUT, STANDING_ROOT_HEIGHT], atol=1e-12)
+
+
+def test_feet_standing_point_by_hand():
+    """Above the feet midpoint; clamped along the facing to [0.05, 0.55] m in front of the front face."""
+    corners = box_corners(-0.25, 0.25, -0.3, 0.3)
+    feet = np.array([[[0.5, 0.1, 0.06], [0.6, -0.1, 0.06]],     # midpoint 0.30 m in front: kept
+                     [[0.2, 0.1, 0.06], [0.2, 0.3, 0.06]],      # under the seat: moved to 0.05 m
+                     [[1.2, 0.0, 0.06], [1.0, 0.0, 0.06]]])     # 0.85 m out: moved to 0.55 m
+    n = len(feet)
+    target = feet_standing_points(feet, np.tile(corners, (n, 1, 1)), np.tile([1.0, 0.0], (n, 1)), np.zeros((n, 3)))
+    assert (FEET_TARGET_MIN_OUT, FEET_TARGET_MAX_OUT) == (0.05, 0.55)
+    np.testing.assert_allclose(target, [[0.55, 0.0, STANDING_ROOT_HEIGHT], [0.30, 0.2, STANDING_ROOT_HEIGHT],
+                                        [0.80, 0.0, STANDING_ROOT_HEIGHT]], atol=1e-12)
+    # turned by 90 deg about +z and moved to (2, 1): facing +y, the front face at y = 1.25
+    turned = np.column_stack((-corners[:, 1] + 2.0, corners[:, 0] + 1.0, corners[:, 2]))
+    target = feet_standing_points(np.array([[[1.9, 1.2, 0.0], [2.1, 1.2, 0.0]]]), turned[None],
+                                  np.array([[0.0, 1.0]]), np.array([[2.0, 1.0]]))[0]
+    np.testing.assert_allclose(target, [2.0, 1.30, STANDING_ROOT_HEIGHT], atol=1e-12)
+
+
+def test_a_getup_from_sitting_is_anchored_to_the_feet_and_from_lying_not():
+    scene = load_scene(resolve_scene_file("living_room"))
+    info = next(i for i in scene.object_infos.values() if i.sit_target is not None)
+    body_pos = np.zeros((15, 3))
+    body_pos[FEET, :2] = info.position[:2] + info.facing * 0.1  # under the seat: clamped out
+    sitting = ExecStep("getup", "getup", 0, object_name=info.name, target=standing_point(info, info.sit_target))
+    moved = anchored_to_feet(sitting, info, body_pos)
+    expected = feet_standing_points(body_pos[FEET][None], info.bbox_corners[None], info.facing[None],
+                                    info.position[None])[0]
+    np.testing.assert_allclose(moved.target, expected)
+    assert not np.allclose(moved.target, sitting.target)
+    lying = ExecStep("getup", "getup_lying", 0, object_name=info.name, target=sitting.target)
+    assert anchored_to_feet(lying, info, body_pos) is lying
+    sit = ExecStep("sit", "sit", 0, object_name=info.name, target=info.sit_target)
+    assert anchored_to_feet(sit, info, body_pos) is sit
 
 
 def test_the_scheduler_uses_the_same_standing_point():
@@ -119,8 +156,14 @@ def test_getup_task_starts_targets_rewards_and_iet(tmp_path):
         k = np.flatnonzero(np.isclose(np.linalg.norm(database.qpos[:, :2], axis=1),
                                       np.linalg.norm(env.batch.root_pos[i, :2])))
         assert len(k) >= 1
-    expected = standing_points(task.bbox, task.facing, task.object_pos, env.batch.root_pos)
-    np.testing.assert_allclose(task.target, expected)
+    expected = feet_standing_points(env.batch.body_pos[:, FEET], task.bbox, task.facing, task.object_pos)
+    np.testing.assert_allclose(task.target, expected, atol=1e-9)  # the start state's feet
+    front = GetupTask(config.getup.__class__(**{**vars(config.getup), "target": "front"}), 4, "train")
+    front_env = TaskEnv(front, config.env, seed=0)
+    front_env.reset()
+    np.testing.assert_allclose(front.target, standing_points(front.bbox, front.facing, front.object_pos,
+                                                             front_env.batch.root_pos), atol=1e-9)
+    front_env.close()
     assert getup_task_reward(task.target, task.target) == pytest.approx(np.ones(4))
     assert getup_task_reward(task.target + [0.3, 0, 0], task.target)[0] == pytest.approx(np.exp(-0.9))
     batch = env.batch
@@ -230,18 +273,20 @@ def test_upright_gate_by_hand():
 
 def test_saved_get_up_configs_from_before_the_reward_option_keep_their_reward():
     """A run saved without getup.reward trained on r_near with IET on every step in the radius (a
-    lying run on r^G): resuming it must not switch to the new defaults."""
+    lying run on r^G), one without getup.target on the fixed standing point: resuming it must not
+    switch to the new defaults."""
     from interscene_training.config import config_from_dict, config_to_dict, upgrade_saved_config
 
     saved = config_to_dict(TrainConfig())
     for section in ("getup", "getup_lying"):
-        del saved[section]["reward"], saved[section]["iet_upright"]
+        del saved[section]["reward"], saved[section]["iet_upright"], saved[section]["target"]
     config = config_from_dict(TrainConfig, upgrade_saved_config(saved))
     assert (config.getup.reward, config.getup.iet_upright) == ("near", False)
     assert (config.getup_lying.reward, config.getup_lying.iet_upright) == ("stand_up", False)
+    assert (config.getup.target, config.getup_lying.target) == ("front", "front")
     assert "reward" not in saved["getup"]  # the input is left alone
     current = config_from_dict(TrainConfig, upgrade_saved_config(config_to_dict(TrainConfig())))
-    assert (current.getup.reward, current.getup.iet_upright) == ("stand_up", True)
+    assert (current.getup.reward, current.getup.iet_upright, current.getup.target) == ("stand_up", True, "feet")
 
 
 def test_policy_sampling_starts_where_asked(tmp_path, monkeypatch):
@@ -316,6 +361,7 @@ def test_clip_starts_follow_the_backplay_window_and_stand_at_the_seated_root(tmp
     config.getup.database = config.getup.test_database = str(tmp_path / "db")
     config.getup.rsi_probability, config.getup.backplay_window = 0.75, 0.5
     config.getup.rsi_phase_weights = "stand_up:1"  # this clip's seated frames overlap the seat by > 1 cm
+    config.getup.target = "front"
     task = GetupTask(config.getup, 64, "train", demos.getup_reference)
     env = TaskEnv(task, config.env, seed=0)
     env.reset()

@@ -178,6 +178,11 @@ class GetupTaskConfig(BackplayConfig):
                                      "upright: r^G with the root term gated by the head height",
                          choices=("near", "stand_up", "upright"))
     demo_kinds: str = option("getup", "clip kinds used as demonstrations (replaces --amp.demo-kinds)")
+    target: str = option("feet", "feet: stand above the start state's feet (standing_targets."
+                                 "feet_standing_points, what the scheduler's getup step from sitting "
+                                 "carries); front: a fixed point 0.25 m in front of the front face "
+                                 "(standing_targets.standing_points, the first get-up checkpoints)",
+                         choices=("feet", "front"))
 
 
 @dataclass
@@ -188,6 +193,9 @@ class GetupLyingTaskConfig(GetupTaskConfig):
                                                 "training episodes start from")
     test_database: str = option("data/lying/test", "lying-pose database (stem) for evaluation (test furniture)")
     demo_kinds: str = option("getup_lying", "clip kinds used as demonstrations (replaces --amp.demo-kinds)")
+    target: str = option("front", "front: 0.25 m in front of the front face, level with the lie target "
+                                  "(the scheduler's getup step from lying); feet: above the start state's "
+                                  "feet, as from sitting", choices=("feet", "front"))
 
 
 @dataclass
@@ -400,12 +408,15 @@ def config_to_dict(config: Any) -> dict:
 def upgrade_saved_config(data: dict) -> dict:
     """A run's saved config (`config_to_dict` output) written before a default changed, completed
     with the values that run was trained with: get-up runs without ``reward`` trained on r_near
-    ("near", seated) or r^G ("stand_up", lying), with IET counting every step in the radius."""
+    ("near", seated) or r^G ("stand_up", lying), with IET counting every step in the radius; get-up
+    runs without ``target`` stood at the fixed point in front of the seat ("front")."""
     data = copy.deepcopy(data)
     for section, reward in (("getup", "near"), ("getup_lying", "stand_up")):
         values = data.get(section)
         if isinstance(values, dict) and "reward" not in values:
             values.update(reward=reward, iet_upright=False)
+        if isinstance(values, dict) and "target" not in values:
+            values.update(target="front")
     return data
 
 

@@ -7,7 +7,7 @@ World frame (origin on the floor at the room centre, +z up), metres, simulation 
 
 from . import codes
 from .codes import InstructionError, error_name
-from .expansion import (GETUP_STEP_OUT, STANDING_ROOT_HEIGHT, expand, recover_step,
+from .expansion import (GETUP_STEP_OUT, STANDING_ROOT_HEIGHT, anchored_to_feet, expand, recover_step,
                         resume_after_fall, seat_after, standing_point)
 from .machine import (ACTION_RULES, CONTINUE, FELL, REPLAN, SUCCEEDED, TIMED_OUT, ActionRule, Decision,
                       StepProgress, StepRules, evaluate, path_deviation, policy_silence_reason,
@@ -21,7 +21,7 @@ __all__ = [
     "ACTION_RULES", "ALL_SKILLS", "CONTINUE", "DEFAULT_WAIT_S", "FELL", "GETUP_STEP_OUT", "RECOVER_SKILL",
     "REPLAN", "STANDING_ROOT_HEIGHT", "STAND_SKILL", "SUCCEEDED", "TIMED_OUT", "USER_ACTIONS", "ActionRule",
     "Decision", "ExecStep", "InstructionError", "Seat", "Step", "StepProgress", "StepRules",
-    "checkpoint_dir", "codes", "deployable_skills", "error_name", "evaluate", "expand",
+    "anchored_to_feet", "checkpoint_dir", "codes", "deployable_skills", "error_name", "evaluate", "expand",
     "has_checkpoint", "parse_text_instruction", "path_deviation", "policy_silence_reason",
     "recover_step", "resume_after_fall", "seat_after", "skill_for", "standing_point", "start_progress",
     "time_limit",

@@ -12,7 +12,9 @@ World frame, metres. Rules, applied in order while tracking where the character 
   (``--lie.seated-database``).
 * ``getup [X]``: the character must be on X (or on anything, when X is omitted). Its root target is
   a standing point in front of the seat (:func:`standing_point`); the skill depends on the posture
-  (skills.GETUP_SKILL_OF_POSTURE).
+  (skills.GETUP_SKILL_OF_POSTURE). Getting up from sitting, the runner moves that target above the
+  character's feet when the step starts (:func:`anchored_to_feet`), where the get-up policy is
+  trained to stand.
 * ``walk_to p``: [getup] + a follow step whose path to ``p`` is planned at run time.
 * ``follow waypoints``: [getup] + a follow step along the user's path (timed, not planned).
 * ``wait d``: standing: the stand skill; seated or lying: the skill that holds that posture.
@@ -23,16 +25,18 @@ re-expands the rest of the instruction from a standing character.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Mapping, Sequence
 
 import numpy as np
 
 from ..scene import ObjectInfo
-from ..standing_targets import GETUP_STEP_OUT, STANDING_ROOT_HEIGHT, standing_points
+from ..humanoid import BODY_NAMES
+from ..standing_targets import GETUP_STEP_OUT, STANDING_ROOT_HEIGHT, feet_standing_points, standing_points
 from . import codes
 from .codes import InstructionError
-from .skills import skill_for
+from .skills import GETUP_SKILL_OF_POSTURE, skill_for
 from .steps import DEFAULT_WAIT_S, USER_ACTIONS, ExecStep, Seat, Step, finite_xy
 
 SAME_POINT_RADIUS = 0.2
@@ -44,6 +48,21 @@ def standing_point(info: ObjectInfo, seat_target) -> np.ndarray:
     (:func:`interscene_core.standing_targets.standing_points`)."""
     return standing_points(np.asarray(info.bbox_corners)[None], np.asarray(info.facing)[None],
                            np.asarray(info.position)[None], np.asarray(seat_target)[None])[0]
+
+
+_FEET = [BODY_NAMES.index("right_foot"), BODY_NAMES.index("left_foot")]
+
+
+def anchored_to_feet(step: ExecStep, info: ObjectInfo, body_pos) -> ExecStep:
+    """A getup step from sitting on ``info`` with its target above the feet of the character's
+    body origins ``body_pos`` (15, 3) (world, m; standing_targets.feet_standing_points: what the
+    get-up policy trains on, from the state it starts in); any other step unchanged."""
+    if step.action != "getup" or step.skill != GETUP_SKILL_OF_POSTURE["sit"]:
+        return step
+    feet = np.asarray(body_pos, dtype=float)[_FEET]
+    target = feet_standing_points(feet[None], np.asarray(info.bbox_corners)[None], np.asarray(info.facing)[None],
+                                  np.asarray(info.position)[None])[0]
+    return dataclasses.replace(step, target=target)
 
 
 def recover_step(root_xy, source_index: int = -1) -> ExecStep:

@@ -6,6 +6,8 @@ module only sequences them with the graph: PlanPath for follow steps, the lifecy
 policy nodes, goals on POLICY_GOAL and a status report on every change. Time is simulation time
 from the character states; service time-outs are wall time.
 
+* A getup step from sitting takes its target when it starts: above the character's feet
+  (expansion.anchored_to_feet), where the get-up policy trains to stand.
 * A step whose planning fails ends the instruction with the planner's code (3xx) or
   PLANNING_FAILED when the planner does not answer.
 * A step whose skill has no usable policy node fails with POLICY_UNAVAILABLE.
@@ -23,17 +25,18 @@ from __future__ import annotations
 import math
 import traceback
 from dataclasses import dataclass, field
-from typing import Callable, Protocol
+from typing import Callable, Mapping, Protocol
 
 import numpy as np
 from interscene_msgs.msg import Instruction, PlanStepResult, SchedulerStatus
 from interscene_msgs.srv import PlanPath
 
 from interscene_core.planning import time_path
-from interscene_core.scene import Scene
+from interscene_core.scene import ObjectInfo, Scene
 from interscene_core.scheduling import (ALL_SKILLS, CONTINUE, FELL, REPLAN, SUCCEEDED, ExecStep, InstructionError,
-                                        Seat, Step, StepRules, codes, error_name, evaluate, expand,
-                                        policy_silence_reason, resume_after_fall, seat_after, start_progress)
+                                        Seat, Step, StepRules, anchored_to_feet, codes, error_name, evaluate,
+                                        expand, policy_silence_reason, resume_after_fall, seat_after,
+                                        start_progress)
 from interscene_core.state import CharacterState
 
 from .async_tools import call, wait_until
@@ -95,6 +98,7 @@ class InstructionRun:
         self.stop, self.feedback = stop, feedback
         self.steps: list[Step] = []
         self.exec_steps: list[ExecStep] = []
+        self.objects: Mapping[str, ObjectInfo] = {}
         self.index = 0
         self.results: list[PlanStepResult] = []
         self.state, self.code, self.reason = SchedulerStatus.STATE_PLANNING, codes.NONE, ""
@@ -140,6 +144,7 @@ class InstructionRun:
         try:
             self.steps = steps_from_instruction(self.instruction, scene.object_infos)
             self.exec_steps = expand(self.steps, scene.object_infos, self.seat)
+            self.objects = scene.object_infos
         except InstructionError as error:
             return self._finish(False, error.code, str(error))
         self.graph.report(self)
@@ -177,6 +182,9 @@ class InstructionRun:
                 step, failure = await self._plan(step)
                 if failure is not None:
                     return failure
+                self.exec_steps[self.index] = step
+            if step.object_name in self.objects:  # a getup from sitting stands where the feet are now
+                step = anchored_to_feet(step, self.objects[step.object_name], self.graph.latest_state().body_pos)
                 self.exec_steps[self.index] = step
             failure, start = await self._engage(step)
             if failure is not None:
