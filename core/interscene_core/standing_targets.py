@@ -6,8 +6,8 @@ the states of foot bodies"): the target lies above the midpoint of the two feet 
 origins) of the state the get-up starts from, at STANDING_ROOT_HEIGHT: the root height of the
 standing pose, whose root is right above its ankles' midpoint. So the character stands up where
 its feet are; the point's distance in front of the object's front face (the bounding-box side its
-facing points to) is clamped to [FEET_TARGET_MIN_OUT, FEET_TARGET_MAX_OUT], so feet tucked under
-the seat or stretched far out still give a point in front of the object.
+facing points to) is clamped to [FEET_TARGET_MIN_OUT, FEET_TARGET_MAX_OUT], so feet below a high
+seat or stretched far out still give a point in front of the object that sitting cannot reach.
 
 Getting up from lying (:func:`standing_points`): the feet rest on the sofa, so the target lies
 GETUP_STEP_OUT in front of the front face, level sideways with the seat point the character
@@ -28,10 +28,14 @@ STANDING_ROOT_HEIGHT = SPAWN_HEIGHT
 GETUP_STEP_OUT = 0.25
 """m from the object's front face to the get-up-from-lying target."""
 
-FEET_TARGET_MIN_OUT = 0.05
+FEET_TARGET_MIN_OUT = GETUP_STEP_OUT
 FEET_TARGET_MAX_OUT = 0.55
 """m: the range in front of the front face a feet-based get-up target is clamped to (the seated
-databases' feet midpoints lie 0.06-0.52 m in front of it, 5th-95th percentile)."""
+databases' feet midpoints lie 0.06-0.52 m in front of it, 5th-95th percentile). Sitting on the
+front edge of a high stool with the feet below puts the root ~0.1 m under the standing height with
+the head ~1.2 m (upright by UPRIGHT_HEAD_HEIGHT): with a minimum of 0.2 m, 2.9 % of 512 starts
+drawn from the training database (a 0.77 m stool) were at the target and upright before moving;
+with 0.25 m none of the training or test starts are, as with the front-face point."""
 
 UPRIGHT_HEAD_HEIGHT = 1.20
 """m: the lowest head (body origin) height of an upright character, 0.15 m below the standing pose's

@@ -38,34 +38,34 @@ def test_standing_point_by_hand():
 
 
 def test_feet_standing_point_by_hand():
-    """Above the feet midpoint; clamped along the facing to [0.05, 0.55] m in front of the front face."""
+    """Above the feet midpoint; clamped along the facing to [0.25, 0.55] m in front of the front face."""
     corners = box_corners(-0.25, 0.25, -0.3, 0.3)
     feet = np.array([[[0.5, 0.1, 0.06], [0.6, -0.1, 0.06]],     # midpoint 0.30 m in front: kept
-                     [[0.2, 0.1, 0.06], [0.2, 0.3, 0.06]],      # under the seat: moved to 0.05 m
+                     [[0.2, 0.1, 0.06], [0.2, 0.3, 0.06]],      # under the seat: moved to 0.25 m
                      [[1.2, 0.0, 0.06], [1.0, 0.0, 0.06]]])     # 0.85 m out: moved to 0.55 m
     n = len(feet)
     target = feet_standing_points(feet, np.tile(corners, (n, 1, 1)), np.tile([1.0, 0.0], (n, 1)), np.zeros((n, 3)))
-    assert (FEET_TARGET_MIN_OUT, FEET_TARGET_MAX_OUT) == (0.05, 0.55)
-    np.testing.assert_allclose(target, [[0.55, 0.0, STANDING_ROOT_HEIGHT], [0.30, 0.2, STANDING_ROOT_HEIGHT],
+    assert (FEET_TARGET_MIN_OUT, FEET_TARGET_MAX_OUT) == (0.25, 0.55)
+    np.testing.assert_allclose(target, [[0.55, 0.0, STANDING_ROOT_HEIGHT], [0.50, 0.2, STANDING_ROOT_HEIGHT],
                                         [0.80, 0.0, STANDING_ROOT_HEIGHT]], atol=1e-12)
     # turned by 90 deg about +z and moved to (2, 1): facing +y, the front face at y = 1.25
     turned = np.column_stack((-corners[:, 1] + 2.0, corners[:, 0] + 1.0, corners[:, 2]))
     target = feet_standing_points(np.array([[[1.9, 1.2, 0.0], [2.1, 1.2, 0.0]]]), turned[None],
                                   np.array([[0.0, 1.0]]), np.array([[2.0, 1.0]]))[0]
-    np.testing.assert_allclose(target, [2.0, 1.30, STANDING_ROOT_HEIGHT], atol=1e-12)
+    np.testing.assert_allclose(target, [2.0, 1.50, STANDING_ROOT_HEIGHT], atol=1e-12)
 
 
 def test_a_getup_from_sitting_is_anchored_to_the_feet_and_from_lying_not():
     scene = load_scene(resolve_scene_file("living_room"))
     info = next(i for i in scene.object_infos.values() if i.sit_target is not None)
+    left = np.array([-info.facing[1], info.facing[0]])
+    front = np.max((info.bbox_corners[:, :2] - info.position[:2]) @ info.facing)
+    middle = info.position[:2] + info.facing * (front + 0.4) + left * 0.3  # in range: the target
     body_pos = np.zeros((15, 3))
-    body_pos[FEET, :2] = info.position[:2] + info.facing * 0.1  # under the seat: clamped out
+    body_pos[FEET, :2] = middle + np.outer([1, -1], left * 0.1)
     sitting = ExecStep("getup", "getup", 0, object_name=info.name, target=standing_point(info, info.sit_target))
     moved = anchored_to_feet(sitting, info, body_pos)
-    expected = feet_standing_points(body_pos[FEET][None], info.bbox_corners[None], info.facing[None],
-                                    info.position[None])[0]
-    np.testing.assert_allclose(moved.target, expected)
-    assert not np.allclose(moved.target, sitting.target)
+    np.testing.assert_allclose(moved.target, [*middle, STANDING_ROOT_HEIGHT], atol=1e-9)
     lying = ExecStep("getup", "getup_lying", 0, object_name=info.name, target=sitting.target)
     assert anchored_to_feet(lying, info, body_pos) is lying
     sit = ExecStep("sit", "sit", 0, object_name=info.name, target=info.sit_target)
