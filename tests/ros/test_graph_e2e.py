@@ -17,8 +17,11 @@ from interscene_msgs.msg import CharacterState  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 
 from interscene_core import graph_names as names  # noqa: E402
-from interscene_core.bagio import read_character_states, topic_message_counts  # noqa: E402
+from interscene_core.bagio import open_bag_reader, read_character_states, topic_message_counts  # noqa: E402
 from interscene_core.scene import load_scene, scene_path  # noqa: E402
+from interscene_core.humanoid import BODY_NAMES  # noqa: E402
+from interscene_core.scheduling import standing_point  # noqa: E402
+from interscene_core.standing_targets import feet_standing_points  # noqa: E402
 from interscene_sim.ros_common import STATE_QOS  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -121,26 +124,40 @@ def test_plan_command_rejects_an_unknown_object_before_starting_anything(child_e
 
 
 def test_plan_command_starts_seated_and_runs_the_getup_policy(child_env, tmp_path):
-    """--start-on: the simulator starts the character seated on chair_1 (the bag's first state sits
-    on its sit target), the scheduler expands "get up" from there and runs the learned getup node.
-    Whether this checkpoint stands up is the evaluation's business: the step must end with a verdict."""
+    """--start-on: the simulator starts the character seated on stool_2 (the bag's first state sits
+    on its sit target), the scheduler expands "get up" from there and runs the learned getup node,
+    whose goal stands above the feet of the state the step started from (on stool_2 the template's
+    feet are far out: 0.3 m from the fixed point in front of the stool). Whether this checkpoint
+    stands up is the evaluation's business: the step must end with a verdict."""
     policies = tmp_path / "policies"
     policies.mkdir()
     (policies / "getup").symlink_to(REPO / "policies" / "getup")
     result = subprocess.run(
-        ["ros2", "run", "interscene_scheduler", "plan", "--start-on", "chair_1", "--plan", "get up",
+        ["ros2", "run", "interscene_scheduler", "plan", "--start-on", "stool_2", "--plan", "get up",
          "--mode", "lockstep", "--no-video", "--policies-dir", str(policies), "--out-root", str(tmp_path)],
         env=child_env, capture_output=True, text=True, timeout=240)
     assert result.returncode in (0, 1), result.stdout + result.stderr
-    assert "starting chair_1:sit" in result.stdout
+    assert "starting stool_2:sit" in result.stdout
     summary = json.loads(((tmp_path / "latest").resolve() / "summary.json").read_text())
-    assert summary["start_on"] == "chair_1:sit" and summary["skills"] == ["stand", "getup"]
+    assert summary["start_on"] == "stool_2:sit" and summary["skills"] == ["stand", "getup"]
     step = summary["steps"][0]
-    assert len(summary["steps"]) == 1 and (step["action"], step["target"], step["not_run"]) == ("getup", "chair_1", False)
+    assert len(summary["steps"]) == 1 and (step["action"], step["target"], step["not_run"]) == ("getup", "stool_2", False)
     assert step["success"] or step["error_name"] in ("STEP_TIMEOUT", "FELL"), step
-    track = read_character_states((tmp_path / "latest").resolve() / "bag")
-    sit_target = load_scene(scene_path("living_room")).object_infos["chair_1"].sit_target
-    assert np.linalg.norm(track.root_pos[0] - sit_target) < 0.2
+    bag = (tmp_path / "latest").resolve() / "bag"
+    track = read_character_states(bag)
+    stool = load_scene(scene_path("living_room")).object_infos["stool_2"]
+    assert np.linalg.norm(track.root_pos[0] - stool.sit_target) < 0.2
+    # the getup goal stands above the feet of the state the step started from
+    with open_bag_reader(bag) as reader:
+        connections = [c for c in reader.connections if c.topic == names.POLICY_GOAL]
+        goals = [reader.deserialize(data, c.msgtype) for c, _, data in reader.messages(connections=connections)]
+    goal = next(g for g in goals if g.skill == "getup")
+    stamp = goal.header.stamp.sec + 1e-9 * goal.header.stamp.nanosec
+    state = int(np.searchsorted(track.time, stamp + 1e-6)) - 1
+    feet = track.body_pos[state, [BODY_NAMES.index("right_foot"), BODY_NAMES.index("left_foot")]]
+    expected = feet_standing_points(feet[None], stool.bbox_corners[None], stool.facing[None], stool.position[None])[0]
+    np.testing.assert_allclose([goal.target.x, goal.target.y, goal.target.z], expected, atol=0.01)
+    assert np.linalg.norm(expected - standing_point(stool, stool.sit_target)) > 0.2
 
 
 def test_plan_command_attaches_to_a_running_graph(spawn, child_env, tmp_path):

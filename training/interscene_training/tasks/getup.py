@@ -2,10 +2,12 @@
 
 World frame per environment: the object at the origin with a random yaw; the character starts in
 a state of a seated-pose database (`seated_poses.py`; the training database for the train split,
-the test one for evaluation) turned with the object. Target: the standing point of
-`interscene_core.standing_targets` (0.25 m in front of the seat's front face, level sideways with
-where the character sits, at the standing root height 0.89 m), the same point the scheduler checks
-for completion. The policy sees the sit task's goal layout (bounding box corners, facing, target
+the test one for evaluation) turned with the object. Target (`config.target`): "feet" (default),
+above the feet of the start state at the standing root height 0.89 m, kept 0.25-0.55 m in front of
+the seat's front face (`standing_targets.feet_standing_points`, the paper's target "computed
+online according to the states of foot bodies"; the scheduler anchors its getup step from
+sitting to the feet the same way), or "front", 0.25 m in front of the front face, level sideways
+with where the character sits (`standing_targets.standing_points`, the earlier checkpoints). The policy sees the sit task's goal layout (bounding box corners, facing, target
 minus root) with this target. Reward (`config.reward`): "near", the near term only,
 exp(-10 |target - root|^2), as the paper says for this task, "stand_up" (default), the paper's
 r^G of getting up from lying, whose feet and head height terms score an arched pose with the root
@@ -18,8 +20,8 @@ task, counting only upright steps (head at least `UPRIGHT_HEAD_HEIGHT`) with `ie
 
 Clip starts (training only, `rsi_probability` of the resets): a frame of a get-up clip (seated,
 then standing up; the walk away left out by `rsi_phase_weights`) with its fitted object at the
-origin, turned by a random yaw, whose standing point takes the clip's seated root (its first
-frame) as the seat point, as the database starts take theirs. With `backplay_window` the clip
+origin, turned by a random yaw, whose target comes from the clip frame's feet ("feet") or takes
+the clip's seated root (its first frame) as the seat point ("front"), as the database starts. With `backplay_window` the clip
 frames follow the backplay curriculum (`backplay.py`): first only the last moments of standing
 up, then earlier frames as the frontier finishes upright (`backplay_metric` "finished"), until
 the seated frames are in.
