@@ -237,6 +237,14 @@ def test_getup_rewards_and_iet_judge_the_posture(tmp_path):
     np.testing.assert_allclose(task.reward(batch, batch.root_pos, 1 / 30), [1.0, 0.8 + 0.2 * np.exp(-1.6)], atol=1e-4)
     task.config.reward = "near"
     np.testing.assert_allclose(task.reward(batch, batch.root_pos, 1 / 30), [1.0, 1.0])
+    # near_upright: the arch keeps exp(-40 * 0.25^2) = exp(-2.5) of it; 0.3 m off, upright: exp(-0.9)
+    task.config.reward = "near_upright"
+    np.testing.assert_allclose(task.reward(batch, batch.root_pos, 1 / 30), [1.0, np.exp(-2.5)], atol=1e-4)
+    batch.root_pos[:] = task.target + [0.3, 0.0, 0.0]
+    batch.body_pos[:, HEAD, 2] = head
+    np.testing.assert_allclose(task.reward(batch, batch.root_pos, 1 / 30), [np.exp(-0.9)] * 2)
+    batch.root_pos[:] = task.target
+    batch.body_pos[:, HEAD, 2] = [head, head - 0.4]
     assert task.finished(batch).tolist() == [True, False]
     task.config.iet_upright = False
     assert task.iet_inside(batch).tolist() == [True, True]

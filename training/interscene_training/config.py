@@ -175,8 +175,10 @@ class GetupTaskConfig(BackplayConfig):
     reward: str = option("stand_up", "near: exp(-10 d^2) of the root only (the paper's seated get-up); "
                                      "stand_up: r^G, root + feet + head height terms (the paper's get-up "
                                      "from lying), which scores an arched pose against the backrest lower; "
-                                     "upright: r^G with the root term gated by the head height",
-                         choices=("near", "stand_up", "upright"))
+                                     "upright: r^G with the root term gated by the head height; "
+                                     "near_upright: the near term gated by the head height (sitting "
+                                     "earns ~0)",
+                         choices=("near", "stand_up", "upright", "near_upright"))
     demo_kinds: str = option("getup", "clip kinds used as demonstrations (replaces --amp.demo-kinds)")
     target: str = option("feet", "feet: stand above the start state's feet (standing_targets."
                                  "feet_standing_points, what the scheduler's getup step from sitting "

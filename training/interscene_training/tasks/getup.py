@@ -13,7 +13,9 @@ exp(-10 |target - root|^2), as the paper says for this task, "stand_up" (default
 r^G of getting up from lying, whose feet and head height terms score an arched pose with the root
 at the target (head against the backrest, ~0.9-1.0 m) below standing (0.84 against 1), or
 "upright", r^G with its root term gated by the head height (`upright_gate`: the arch keeps ~8 % of
-it, so it scores below sitting still): with "near" and a
+it, so it scores below sitting still), or "near_upright", the near term gated by the head height,
+which pays next to nothing for sitting (~0.006; r^G pays 0.36 for its feet and head terms): with
+"near" and a
 discriminator that tells policy from clips apart (style reward ~0.1), the first get-up run learned
 exactly that pose. Success: the root within `iet_radius` (0.2 m) of the target; IET as in the sit
 task, counting only upright steps (head at least `UPRIGHT_HEAD_HEIGHT`) with `iet_upright`.
@@ -84,7 +86,8 @@ UPRIGHT_GATE_SCALE = 40.0
 
 def upright_gate(head_height) -> np.ndarray:
     """(n,) exp(-40 max(0, UPRIGHT_HEAD_HEIGHT - head)^2): 1 for an upright head, small for an
-    arched pose's (~0.95 m); multiplies the root term of the "upright" get-up reward."""
+    arched pose's (~0.95 m); multiplies the root term of the "upright" get-up reward and the
+    whole "near_upright" one."""
     deficit = np.maximum(0.0, UPRIGHT_HEAD_HEIGHT - np.asarray(head_height, dtype=np.float64))
     return np.exp(-UPRIGHT_GATE_SCALE * deficit ** 2)
 
@@ -196,10 +199,12 @@ class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
                                      self.facing[env_ids])
 
     def reward(self, batch: CharacterBatch, prev_root_pos, dt: float) -> np.ndarray:
+        head_height = batch.body_pos[:, HEAD, 2]
         if self.config.reward == "near":
             return getup_task_reward(batch.root_pos, self.target)
+        if self.config.reward == "near_upright":
+            return upright_gate(head_height) * getup_task_reward(batch.root_pos, self.target)
         head, foot = standing_heights()
-        head_height = batch.body_pos[:, HEAD, 2]
         gate = upright_gate(head_height) if self.config.reward == "upright" else 1.0
         return stand_up_reward(batch.root_pos, head_height, batch.body_pos[:, FEET, 2],
                                self.target, head, foot, root_gate=gate)
