@@ -5,9 +5,10 @@ Getting up from sitting (:func:`feet_standing_points`, the paper's "computed onl
 the states of foot bodies"): the target lies above the midpoint of the two feet (ankle body
 origins) of the state the get-up starts from, at STANDING_ROOT_HEIGHT: the root height of the
 standing pose, whose root is right above its ankles' midpoint. So the character stands up where
-its feet are; the point's distance in front of the object's front face (the bounding-box side its
-facing points to) is clamped to [FEET_TARGET_MIN_OUT, FEET_TARGET_MAX_OUT], so feet below a high
-seat or stretched far out still give a point in front of the object that sitting cannot reach.
+its feet are. Along the object's facing the point is moved out to at least FEET_TARGET_MIN_AHEAD
+ahead of the start root (so the seated state is never within the success radius) and
+FEET_TARGET_MIN_OUT in front of the object's front face (the bounding-box side its facing points
+to), and in to at most FEET_TARGET_MAX_OUT in front of it (feet stretched far out).
 
 Getting up from lying (:func:`standing_points`): the feet rest on the sofa, so the target lies
 GETUP_STEP_OUT in front of the front face, level sideways with the seat point the character
@@ -28,14 +29,19 @@ STANDING_ROOT_HEIGHT = SPAWN_HEIGHT
 GETUP_STEP_OUT = 0.25
 """m from the object's front face to the get-up-from-lying target."""
 
-FEET_TARGET_MIN_OUT = GETUP_STEP_OUT
+FEET_TARGET_MIN_AHEAD = 0.25
+"""m: the least a feet-based get-up target lies ahead of the start root along the facing. Sitting on
+the front edge of a high stool with the feet below puts the root ~0.1 m under the standing height
+with the head ~1.2 m (upright by UPRIGHT_HEAD_HEIGHT); with only a front-face margin of 0.2 m,
+3.1 % of 256 training-database starts (a 0.77 m stool) were upright at the target before moving."""
+
+FEET_TARGET_MIN_OUT = 0.10
 FEET_TARGET_MAX_OUT = 0.55
-"""m: the range in front of the front face a feet-based get-up target is clamped to (the seated
-databases' feet midpoints lie 0.06-0.52 m in front of it, 5th-95th percentile). Sitting on the
-front edge of a high stool with the feet below puts the root ~0.1 m under the standing height with
-the head ~1.2 m (upright by UPRIGHT_HEAD_HEIGHT): with a minimum of 0.2 m, 2.9 % of 512 starts
-drawn from the training database (a 0.77 m stool) were at the target and upright before moving;
-with 0.25 m none of the training or test starts are, as with the front-face point."""
+"""m: the range in front of the front face a feet-based get-up target is kept in (the seated
+databases' feet midpoints lie 0.06-0.52 m in front of it, 5th-95th percentile). Standing up where
+they sat, get-up policies put the root ~0-0.15 m in front of the front face: a minimum of 0.25 m
+instead of 0.10 m halved the held successes counted on the same 256 training-database trials
+(6.6 % against 14.5 %)."""
 
 UPRIGHT_HEAD_HEIGHT = 1.20
 """m: the lowest head (body origin) height of an upright character, 0.15 m below the standing pose's
@@ -62,16 +68,19 @@ def standing_points(bbox_corners, facing, origin, seat_xy) -> np.ndarray:
     return np.concatenate((xy, np.full((len(xy), 1), STANDING_ROOT_HEIGHT)), axis=1)
 
 
-def feet_standing_points(feet_xy, bbox_corners, facing, origin) -> np.ndarray:
-    """(n, 3) get-up targets from sitting: above the midpoint of the feet xy (n, 2, 2+), its
-    distance in front of the front face of the objects (world bbox corners (n, 8, 3), unit facing
-    (n, 2), origin (n, 2+)) clamped to [FEET_TARGET_MIN_OUT, FEET_TARGET_MAX_OUT]."""
+def feet_standing_points(feet_xy, root_xy, bbox_corners, facing, origin) -> np.ndarray:
+    """(n, 3) get-up targets from sitting: above the midpoint of the feet xy (n, 2, 2+) of the start
+    states, moved along the facing to at least FEET_TARGET_MIN_AHEAD ahead of their roots xy (n, 2+)
+    and FEET_TARGET_MIN_OUT in front of the front face of the objects (world bbox corners (n, 8, 3),
+    unit facing (n, 2), origin (n, 2+)), then to at most FEET_TARGET_MAX_OUT in front of it."""
     corners = np.asarray(bbox_corners, dtype=float)[..., :2]
     facing = np.asarray(facing, dtype=float)
     origin = np.asarray(origin, dtype=float)[..., :2]
     middle = np.asarray(feet_xy, dtype=float)[..., :2].mean(axis=1)
     front = np.max(np.einsum("nkj,nj->nk", corners - origin[:, None, :], facing), axis=1)
-    out = np.einsum("nj,nj->n", middle - origin, facing) - front
-    clamped = np.clip(out, FEET_TARGET_MIN_OUT, FEET_TARGET_MAX_OUT)
-    xy = middle + facing * (clamped - out)[:, None]
+    along = np.einsum("nj,nj->n", middle - origin, facing)
+    root_along = np.einsum("nj,nj->n", np.asarray(root_xy, dtype=float)[..., :2] - origin, facing)
+    moved = np.maximum.reduce([along, root_along + FEET_TARGET_MIN_AHEAD, front + FEET_TARGET_MIN_OUT])
+    moved = np.minimum(moved, front + FEET_TARGET_MAX_OUT)
+    xy = middle + facing * (moved - along)[:, None]
     return np.concatenate((xy, np.full((len(xy), 1), STANDING_ROOT_HEIGHT)), axis=1)

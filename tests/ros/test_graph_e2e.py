@@ -155,7 +155,8 @@ def test_plan_command_starts_seated_and_runs_the_getup_policy(child_env, tmp_pat
     stamp = goal.header.stamp.sec + 1e-9 * goal.header.stamp.nanosec
     state = int(np.searchsorted(track.time, stamp + 1e-6)) - 1
     feet = track.body_pos[state, [BODY_NAMES.index("right_foot"), BODY_NAMES.index("left_foot")]]
-    expected = feet_standing_points(feet[None], stool.bbox_corners[None], stool.facing[None], stool.position[None])[0]
+    expected = feet_standing_points(feet[None], track.root_pos[state][None], stool.bbox_corners[None],
+                                    stool.facing[None], stool.position[None])[0]
     np.testing.assert_allclose([goal.target.x, goal.target.y, goal.target.z], expected, atol=0.01)
     assert np.linalg.norm(expected - standing_point(stool, stool.sit_target)) > 0.2
 

@@ -8,7 +8,8 @@ import pytest
 from interscene_core.humanoid import SPAWN_HEIGHT
 from interscene_core.scene import load_scene, resolve_scene_file
 from interscene_core.scheduling import ExecStep, anchored_to_feet, standing_point
-from interscene_core.standing_targets import (FEET_TARGET_MAX_OUT, FEET_TARGET_MIN_OUT, GETUP_STEP_OUT,
+from interscene_core.standing_targets import (FEET_TARGET_MAX_OUT, FEET_TARGET_MIN_AHEAD, FEET_TARGET_MIN_OUT,
+                                              GETUP_STEP_OUT,
                                               STANDING_ROOT_HEIGHT, UPRIGHT_HEAD_HEIGHT, feet_standing_points,
                                               standing_points)
 from interscene_training.config import TrainConfig
@@ -38,21 +39,25 @@ def test_standing_point_by_hand():
 
 
 def test_feet_standing_point_by_hand():
-    """Above the feet midpoint; clamped along the facing to [0.25, 0.55] m in front of the front face."""
-    corners = box_corners(-0.25, 0.25, -0.3, 0.3)
-    feet = np.array([[[0.5, 0.1, 0.06], [0.6, -0.1, 0.06]],     # midpoint 0.30 m in front: kept
-                     [[0.2, 0.1, 0.06], [0.2, 0.3, 0.06]],      # under the seat: moved to 0.25 m
-                     [[1.2, 0.0, 0.06], [1.0, 0.0, 0.06]]])     # 0.85 m out: moved to 0.55 m
+    """Above the feet midpoint, moved along the facing to at least 0.25 m ahead of the root and 0.10 m
+    in front of the front face, then to at most 0.55 m in front of it."""
+    corners = box_corners(-0.25, 0.25, -0.3, 0.3)                    # front face at x = 0.25
+    feet = np.array([[[0.5, 0.1, 0.06], [0.6, -0.1, 0.06]],     # midpoint x 0.55: kept
+                     [[0.2, 0.1, 0.06], [0.2, 0.3, 0.06]],      # under the seat: to x 0.35
+                     [[0.3, 0.0, 0.06], [0.3, 0.0, 0.06]],      # 0.1 m ahead of an edge root: to x 0.45
+                     [[1.2, 0.0, 0.06], [1.0, 0.0, 0.06]]])     # 0.85 m out: to x 0.80
+    roots = np.array([[0.0, 0.0], [0.0, 0.2], [0.2, 0.0], [0.0, 0.0]])
     n = len(feet)
-    target = feet_standing_points(feet, np.tile(corners, (n, 1, 1)), np.tile([1.0, 0.0], (n, 1)), np.zeros((n, 3)))
-    assert (FEET_TARGET_MIN_OUT, FEET_TARGET_MAX_OUT) == (0.25, 0.55)
-    np.testing.assert_allclose(target, [[0.55, 0.0, STANDING_ROOT_HEIGHT], [0.50, 0.2, STANDING_ROOT_HEIGHT],
-                                        [0.80, 0.0, STANDING_ROOT_HEIGHT]], atol=1e-12)
+    target = feet_standing_points(feet, roots, np.tile(corners, (n, 1, 1)), np.tile([1.0, 0.0], (n, 1)),
+                                  np.zeros((n, 3)))
+    assert (FEET_TARGET_MIN_AHEAD, FEET_TARGET_MIN_OUT, FEET_TARGET_MAX_OUT) == (0.25, 0.10, 0.55)
+    z = STANDING_ROOT_HEIGHT
+    np.testing.assert_allclose(target, [[0.55, 0.0, z], [0.35, 0.2, z], [0.45, 0.0, z], [0.80, 0.0, z]], atol=1e-12)
     # turned by 90 deg about +z and moved to (2, 1): facing +y, the front face at y = 1.25
     turned = np.column_stack((-corners[:, 1] + 2.0, corners[:, 0] + 1.0, corners[:, 2]))
-    target = feet_standing_points(np.array([[[1.9, 1.2, 0.0], [2.1, 1.2, 0.0]]]), turned[None],
-                                  np.array([[0.0, 1.0]]), np.array([[2.0, 1.0]]))[0]
-    np.testing.assert_allclose(target, [2.0, 1.50, STANDING_ROOT_HEIGHT], atol=1e-12)
+    target = feet_standing_points(np.array([[[1.9, 1.3, 0.0], [2.1, 1.3, 0.0]]]), np.array([[2.0, 1.0]]),
+                                  turned[None], np.array([[0.0, 1.0]]), np.array([[2.0, 1.0]]))[0]
+    np.testing.assert_allclose(target, [2.0, 1.35, z], atol=1e-12)
 
 
 def test_a_getup_from_sitting_is_anchored_to_the_feet_and_from_lying_not():
@@ -62,6 +67,7 @@ def test_a_getup_from_sitting_is_anchored_to_the_feet_and_from_lying_not():
     front = np.max((info.bbox_corners[:, :2] - info.position[:2]) @ info.facing)
     middle = info.position[:2] + info.facing * (front + 0.4) + left * 0.3  # in range: the target
     body_pos = np.zeros((15, 3))
+    body_pos[0, :2] = info.sit_target[:2]  # the pelvis on the seat
     body_pos[FEET, :2] = middle + np.outer([1, -1], left * 0.1)
     sitting = ExecStep("getup", "getup", 0, object_name=info.name, target=standing_point(info, info.sit_target))
     moved = anchored_to_feet(sitting, info, body_pos)
@@ -156,7 +162,8 @@ def test_getup_task_starts_targets_rewards_and_iet(tmp_path):
         k = np.flatnonzero(np.isclose(np.linalg.norm(database.qpos[:, :2], axis=1),
                                       np.linalg.norm(env.batch.root_pos[i, :2])))
         assert len(k) >= 1
-    expected = feet_standing_points(env.batch.body_pos[:, FEET], task.bbox, task.facing, task.object_pos)
+    expected = feet_standing_points(env.batch.body_pos[:, FEET], env.batch.root_pos, task.bbox, task.facing,
+                                    task.object_pos)
     np.testing.assert_allclose(task.target, expected, atol=1e-9)  # the start state's feet
     front = GetupTask(config.getup.__class__(**{**vars(config.getup), "target": "front"}), 4, "train")
     front_env = TaskEnv(front, config.env, seed=0)

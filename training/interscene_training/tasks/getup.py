@@ -3,8 +3,8 @@
 World frame per environment: the object at the origin with a random yaw; the character starts in
 a state of a seated-pose database (`seated_poses.py`; the training database for the train split,
 the test one for evaluation) turned with the object. Target (`config.target`): "feet" (default),
-above the feet of the start state at the standing root height 0.89 m, kept 0.25-0.55 m in front of
-the seat's front face (`standing_targets.feet_standing_points`, the paper's target "computed
+above the feet of the start state at the standing root height 0.89 m, at least 0.25 m ahead of
+the start root and 0.10-0.55 m in front of the seat's front face (`standing_targets.feet_standing_points`, the paper's target "computed
 online according to the states of foot bodies"; the scheduler anchors its getup step from
 sitting to the feet the same way), or "front", 0.25 m in front of the front face, level sideways
 with where the character sits (`standing_targets.standing_points`, the earlier checkpoints). The policy sees the sit task's goal layout (bounding box corners, facing, target
@@ -147,12 +147,13 @@ class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
     def sample_starts(self, env_ids, rng) -> EpisodeStarts:
         return self._mixed_starts(np.asarray(env_ids), rng, self.config.rsi_probability, self._database_starts)
 
-    def _set_object(self, env_ids, index, position, yaw, seat_points, feet) -> None:
-        """Place the objects and set the targets: from the start states' feet (n, 2, 3) (world)
-        with ``target`` "feet", else in front of the front face, level with `seat_points`."""
+    def _set_object(self, env_ids, index, position, yaw, seat_points, feet, roots) -> None:
+        """Place the objects and set the targets: from the start states' feet (n, 2, 3) and roots
+        (n, 3+) (world) with ``target`` "feet", else in front of the front face, level with
+        `seat_points`."""
         self._place_objects(env_ids, index, position, yaw)
         if self.config.target == "feet":
-            self.target[env_ids] = feet_standing_points(feet, self.bbox[env_ids], self.facing[env_ids], position)
+            self.target[env_ids] = feet_standing_points(feet, roots, self.bbox[env_ids], self.facing[env_ids], position)
         else:
             self.target[env_ids] = standing_points(self.bbox[env_ids], self.facing[env_ids], position, seat_points)
 
@@ -161,7 +162,7 @@ class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
         index = ref.object_index + self._reference_offset
         seat = object_to_world(self.reference.first_roots[ref.object_index], ref.object_pos, ref.object_yaw)
         feet = forward_kinematics(ref.qpos)[0][:, FEET] if self.config.target == "feet" else None
-        self._set_object(env_ids, index, ref.object_pos, ref.object_yaw, seat, feet)
+        self._set_object(env_ids, index, ref.object_pos, ref.object_yaw, seat, feet, ref.qpos[:, :3])
         self.start_kind[env_ids] = self._start_kinds(ref.entry)
         return EpisodeStarts(index, ref.qpos, ref.qvel, ref.object_pos, yaw_to_quat(ref.object_yaw),
                              ref.disc_history)
@@ -176,7 +177,8 @@ class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
         feet = None
         if self._database_feet is not None:  # turned with the states: about the origin by yaw
             feet = quat_rotate(turn[:, None, :], self._database_feet[pick])
-        self._set_object(env_ids, index, position, yaw, self._seat_points(index, position, yaw, qpos), feet)
+        self._set_object(env_ids, index, position, yaw, self._seat_points(index, position, yaw, qpos), feet,
+                         qpos[:, :3])
         if self.reference is not None:
             self.start_kind[env_ids] = "database"
         return EpisodeStarts(index, qpos, qvel, position, turn)
