@@ -2,31 +2,37 @@
 
 World frame per environment: the object at the origin with a random yaw; the character starts in
 a state of a seated-pose database (`seated_poses.py`; the training database for the train split,
-the test one for evaluation) turned with the object. Target (`config.target`): "feet" (default),
-above the feet of the start state at the standing root height 0.89 m, at least 0.25 m ahead of
-the start root and 0.10-0.55 m in front of the seat's front face (`standing_targets.feet_standing_points`, the paper's target "computed
-online according to the states of foot bodies"; the scheduler anchors its getup step from
-sitting to the feet the same way), or "front", 0.25 m in front of the front face, level sideways
-with where the character sits (`standing_targets.standing_points`, the earlier checkpoints). The policy sees the sit task's goal layout (bounding box corners, facing, target
-minus root) with this target. Reward (`config.reward`): "near", the near term only,
-exp(-10 |target - root|^2), as the paper says for this task, "stand_up" (default), the paper's
-r^G of getting up from lying, whose feet and head height terms score an arched pose with the root
-at the target (head against the backrest, ~0.9-1.0 m) below standing (0.84 against 1), or
-"upright", r^G with its root term gated by the head height (`upright_gate`: the arch keeps ~8 % of
-it, so it scores below sitting still), or "near_upright", the near term gated by the head height,
-which pays next to nothing for sitting (~0.006; r^G pays 0.36 for its feet and head terms): with
-"near" and a
-discriminator that tells policy from clips apart (style reward ~0.1), the first get-up run learned
-exactly that pose. Success: the root within `iet_radius` (0.2 m) of the target; IET as in the sit
-task, counting only upright steps (head at least `UPRIGHT_HEAD_HEIGHT`) with `iet_upright`.
+the test one for evaluation) turned with the object.
+
+Target (`config.target`): "feet" (default), above the feet of the start state at the standing
+root height 0.89 m, at least 0.25 m ahead of the start root and 0.10-0.55 m in front of the
+seat's front face (`standing_targets.feet_standing_points`, the paper's target "computed online
+according to the states of foot bodies"; the scheduler anchors its getup step from sitting to
+the feet the same way); or "front", 0.25 m in front of the front face, level sideways with where
+the character sits (`standing_targets.standing_points`, the earlier checkpoints). The policy sees
+the sit task's goal layout (bounding box corners, facing, target minus root) with this target.
+
+Reward (`config.reward`):
+* "near": the near term only, exp(-10 |target - root|^2), as the paper says for this task. With
+  a discriminator that tells policy from clips apart (style reward ~0.1), the first get-up run
+  learned an arched pose with the root at the target and the head against the backrest.
+* "stand_up" (default): the paper's r^G of getting up from lying, whose feet and head height
+  terms score that arch (head ~0.9-1.0 m) below standing (0.84 against 1).
+* "upright": r^G with its root term gated by the head height (`upright_gate`: the arch keeps
+  ~8 % of it, so it scores below sitting still).
+* "near_upright": the near term gated by the head height, which pays next to nothing for sitting
+  (~0.006, where r^G pays 0.36 for its feet and head terms).
+
+Success: the root within `iet_radius` (0.2 m) of the target; IET as in the sit task, counting
+only upright steps (head at least `UPRIGHT_HEAD_HEIGHT`) with `iet_upright`.
 
 Clip starts (training only, `rsi_probability` of the resets): a frame of a get-up clip (seated,
 then standing up; the walk away left out by `rsi_phase_weights`) with its fitted object at the
-origin, turned by a random yaw, whose target comes from the clip frame's feet ("feet") or takes
-the clip's seated root (its first frame) as the seat point ("front"), as the database starts. With `backplay_window` the clip
-frames follow the backplay curriculum (`backplay.py`): first only the last moments of standing
-up, then earlier frames as the frontier finishes upright (`backplay_metric` "finished"), until
-the seated frames are in.
+origin, turned by a random yaw, whose target comes from the clip frame's feet and root ("feet")
+or takes the clip's seated root (its first frame) as the seat point ("front"), as the database
+starts do. With `backplay_window` the clip frames follow the backplay curriculum (`backplay.py`):
+first only the last moments of standing up, then earlier frames as the frontier finishes upright
+(`backplay_metric` "finished"), until the seated frames are in.
 
 The getup_lying task (`GetupLyingTask`, paper Sec. "Learning to Lie Down") is the same from the
 lying states of a database sampled with ``--posture lie`` (sofas and beds). Its target is the
