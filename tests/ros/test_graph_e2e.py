@@ -128,7 +128,8 @@ def test_plan_command_starts_seated_and_runs_the_getup_policy(child_env, tmp_pat
     on its sit target), the scheduler expands "get up" from there and runs the learned getup node,
     whose goal stands above the feet of the state the step started from (on stool_2 the template's
     feet are far out: 0.3 m from the fixed point in front of the stool). Whether this checkpoint
-    stands up is the evaluation's business: the step must end with a verdict."""
+    stands up is the evaluation's business: the step must end with a verdict (after a fall, the
+    recovery step that the scheduler inserts)."""
     policies = tmp_path / "policies"
     policies.mkdir()
     (policies / "getup").symlink_to(REPO / "policies" / "getup")
@@ -140,9 +141,11 @@ def test_plan_command_starts_seated_and_runs_the_getup_policy(child_env, tmp_pat
     assert "starting stool_2:sit" in result.stdout
     summary = json.loads(((tmp_path / "latest").resolve() / "summary.json").read_text())
     assert summary["start_on"] == "stool_2:sit" and summary["skills"] == ["stand", "getup"]
-    step = summary["steps"][0]
-    assert len(summary["steps"]) == 1 and (step["action"], step["target"], step["not_run"]) == ("getup", "stool_2", False)
+    step, *after = summary["steps"]
+    assert (step["action"], step["target"], step["not_run"]) == ("getup", "stool_2", False)
     assert step["success"] or step["error_name"] in ("STEP_TIMEOUT", "FELL"), step
+    # a fall inserts a recovery, which fails here: no getup_floor checkpoint in this policies folder
+    assert [s["action"] for s in after] == (["recover"] if step["error_name"] == "FELL" else []), after
     bag = (tmp_path / "latest").resolve() / "bag"
     track = read_character_states(bag)
     stool = load_scene(scene_path("living_room")).object_infos["stool_2"]
