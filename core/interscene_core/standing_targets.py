@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .humanoid import SPAWN_HEIGHT
+from .humanoid import BODY_NAMES, SPAWN_HEIGHT
 
 STANDING_ROOT_HEIGHT = SPAWN_HEIGHT
 """m: root height of the standing targets (the stand controller settles ~1 cm lower)."""
@@ -55,31 +55,40 @@ in the lie clips, it rests ~1 cm above it; sitting on a sofa's edge at the same 
 target is the sit target there) puts it ~0.7 m above, which is not lying."""
 
 
+def _front_extent(corners_xy: np.ndarray, facing: np.ndarray, origin_xy: np.ndarray) -> np.ndarray:
+    """(n,) m from each object's origin to its front face along its facing."""
+    return np.max(np.einsum("nkj,nj->nk", corners_xy - origin_xy[:, None, :], facing), axis=1)
+
+
 def standing_points(bbox_corners, facing, origin, seat_xy) -> np.ndarray:
     """(n, 3) get-up targets for objects with world bbox corners (n, 8, 3), unit facing (n, 2),
     origin (n, 2+) and the seat points (n, 2+) the characters sat on (only xy is used)."""
-    corners = np.asarray(bbox_corners, dtype=float)[..., :2]
     facing = np.asarray(facing, dtype=float)
     origin = np.asarray(origin, dtype=float)[..., :2]
     left = np.stack((-facing[..., 1], facing[..., 0]), axis=-1)
-    front = np.max(np.einsum("nkj,nj->nk", corners - origin[:, None, :], facing), axis=1)
+    front = _front_extent(np.asarray(bbox_corners, dtype=float)[..., :2], facing, origin)
     lateral = np.einsum("nj,nj->n", np.asarray(seat_xy, dtype=float)[..., :2] - origin, left)
     xy = origin + facing * (front + GETUP_STEP_OUT)[:, None] + left * lateral[:, None]
     return np.concatenate((xy, np.full((len(xy), 1), STANDING_ROOT_HEIGHT)), axis=1)
 
 
-def feet_standing_points(feet_xy, root_xy, bbox_corners, facing, origin) -> np.ndarray:
-    """(n, 3) get-up targets from sitting: above the midpoint of the feet xy (n, 2, 2+) of the start
-    states, moved along the facing to at least FEET_TARGET_MIN_AHEAD ahead of their roots xy (n, 2+)
-    and FEET_TARGET_MIN_OUT in front of the front face of the objects (world bbox corners (n, 8, 3),
-    unit facing (n, 2), origin (n, 2+)), then to at most FEET_TARGET_MAX_OUT in front of it."""
-    corners = np.asarray(bbox_corners, dtype=float)[..., :2]
+_ROOT = BODY_NAMES.index("pelvis")
+_FEET = [BODY_NAMES.index("right_foot"), BODY_NAMES.index("left_foot")]
+
+
+def feet_standing_points(body_pos, bbox_corners, facing, origin) -> np.ndarray:
+    """(n, 3) get-up targets from sitting for start states with body origins (n, 15, 3) (world,
+    BODY_NAMES order): above the midpoint of the feet, moved along the facing to at least
+    FEET_TARGET_MIN_AHEAD ahead of the root (pelvis) and FEET_TARGET_MIN_OUT in front of the front
+    face of the objects (world bbox corners (n, 8, 3), unit facing (n, 2), origin (n, 2+)), then
+    to at most FEET_TARGET_MAX_OUT in front of it."""
+    body_xy = np.asarray(body_pos, dtype=float)[..., :2]
     facing = np.asarray(facing, dtype=float)
     origin = np.asarray(origin, dtype=float)[..., :2]
-    middle = np.asarray(feet_xy, dtype=float)[..., :2].mean(axis=1)
-    front = np.max(np.einsum("nkj,nj->nk", corners - origin[:, None, :], facing), axis=1)
+    middle = body_xy[:, _FEET].mean(axis=1)
+    front = _front_extent(np.asarray(bbox_corners, dtype=float)[..., :2], facing, origin)
     along = np.einsum("nj,nj->n", middle - origin, facing)
-    root_along = np.einsum("nj,nj->n", np.asarray(root_xy, dtype=float)[..., :2] - origin, facing)
+    root_along = np.einsum("nj,nj->n", body_xy[:, _ROOT] - origin, facing)
     moved = np.maximum.reduce([along, root_along + FEET_TARGET_MIN_AHEAD, front + FEET_TARGET_MIN_OUT])
     moved = np.minimum(moved, front + FEET_TARGET_MAX_OUT)
     xy = middle + facing * (moved - along)[:, None]

@@ -19,7 +19,6 @@ from rclpy.node import Node  # noqa: E402
 from interscene_core import graph_names as names  # noqa: E402
 from interscene_core.bagio import open_bag_reader, read_character_states, topic_message_counts  # noqa: E402
 from interscene_core.scene import load_scene, scene_path  # noqa: E402
-from interscene_core.humanoid import BODY_NAMES  # noqa: E402
 from interscene_core.scheduling import standing_point  # noqa: E402
 from interscene_core.standing_targets import feet_standing_points  # noqa: E402
 from interscene_sim.ros_common import STATE_QOS  # noqa: E402
@@ -157,9 +156,8 @@ def test_plan_command_starts_seated_and_runs_the_getup_policy(child_env, tmp_pat
     goal = next(g for g in goals if g.skill == "getup")
     stamp = goal.header.stamp.sec + 1e-9 * goal.header.stamp.nanosec
     state = int(np.searchsorted(track.time, stamp + 1e-6)) - 1
-    feet = track.body_pos[state, [BODY_NAMES.index("right_foot"), BODY_NAMES.index("left_foot")]]
-    expected = feet_standing_points(feet[None], track.root_pos[state][None], stool.bbox_corners[None],
-                                    stool.facing[None], stool.position[None])[0]
+    expected = feet_standing_points(track.body_pos[state][None], stool.bbox_corners[None], stool.facing[None],
+                                    stool.position[None])[0]
     np.testing.assert_allclose([goal.target.x, goal.target.y, goal.target.z], expected, atol=0.01)
     assert np.linalg.norm(expected - standing_point(stool, stool.sit_target)) > 0.2
 

@@ -38,6 +38,15 @@ def test_standing_point_by_hand():
     np.testing.assert_allclose(target, [1.8, 1.0 + 0.25 + GETUP_STEP_OUT, STANDING_ROOT_HEIGHT], atol=1e-12)
 
 
+def bodies(roots_xy, feet):
+    """(n, 15, 3) body origins with the pelvis at roots_xy (n, 2) and the feet at feet (n, 2, 3);
+    every other body far away, so that only these can matter."""
+    body_pos = np.full((len(roots_xy), 15, 3), 99.0)
+    body_pos[:, 0, :2], body_pos[:, 0, 2] = roots_xy, 0.6
+    body_pos[:, FEET] = feet
+    return body_pos
+
+
 def test_feet_standing_point_by_hand():
     """Above the feet midpoint, moved along the facing to at least 0.25 m ahead of the root and 0.10 m
     in front of the front face, then to at most 0.55 m in front of it."""
@@ -48,14 +57,14 @@ def test_feet_standing_point_by_hand():
                      [[1.2, 0.0, 0.06], [1.0, 0.0, 0.06]]])     # 0.85 m out: to x 0.80
     roots = np.array([[0.0, 0.0], [0.0, 0.2], [0.2, 0.0], [0.0, 0.0]])
     n = len(feet)
-    target = feet_standing_points(feet, roots, np.tile(corners, (n, 1, 1)), np.tile([1.0, 0.0], (n, 1)),
+    target = feet_standing_points(bodies(roots, feet), np.tile(corners, (n, 1, 1)), np.tile([1.0, 0.0], (n, 1)),
                                   np.zeros((n, 3)))
     assert (FEET_TARGET_MIN_AHEAD, FEET_TARGET_MIN_OUT, FEET_TARGET_MAX_OUT) == (0.25, 0.10, 0.55)
     z = STANDING_ROOT_HEIGHT
     np.testing.assert_allclose(target, [[0.55, 0.0, z], [0.35, 0.2, z], [0.45, 0.0, z], [0.80, 0.0, z]], atol=1e-12)
     # turned by 90 deg about +z and moved to (2, 1): facing +y, the front face at y = 1.25
     turned = np.column_stack((-corners[:, 1] + 2.0, corners[:, 0] + 1.0, corners[:, 2]))
-    target = feet_standing_points(np.array([[[1.9, 1.3, 0.0], [2.1, 1.3, 0.0]]]), np.array([[2.0, 1.0]]),
+    target = feet_standing_points(bodies(np.array([[2.0, 1.0]]), np.array([[[1.9, 1.3, 0.0], [2.1, 1.3, 0.0]]])),
                                   turned[None], np.array([[0.0, 1.0]]), np.array([[2.0, 1.0]]))[0]
     np.testing.assert_allclose(target, [2.0, 1.35, z], atol=1e-12)
 
@@ -162,8 +171,7 @@ def test_getup_task_starts_targets_rewards_and_iet(tmp_path):
         k = np.flatnonzero(np.isclose(np.linalg.norm(database.qpos[:, :2], axis=1),
                                       np.linalg.norm(env.batch.root_pos[i, :2])))
         assert len(k) >= 1
-    expected = feet_standing_points(env.batch.body_pos[:, FEET], env.batch.root_pos, task.bbox, task.facing,
-                                    task.object_pos)
+    expected = feet_standing_points(env.batch.body_pos, task.bbox, task.facing, task.object_pos)
     np.testing.assert_allclose(task.target, expected, atol=1e-9)  # the start state's feet
     front = GetupTask(config.getup.__class__(**{**vars(config.getup), "target": "front"}), 4, "train")
     front_env = TaskEnv(front, config.env, seed=0)

@@ -32,7 +32,6 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from ..scene import ObjectInfo
-from ..humanoid import BODY_NAMES
 from ..standing_targets import GETUP_STEP_OUT, STANDING_ROOT_HEIGHT, feet_standing_points, standing_points
 from . import codes
 from .codes import InstructionError
@@ -50,19 +49,13 @@ def standing_point(info: ObjectInfo, seat_target) -> np.ndarray:
                            np.asarray(info.position)[None], np.asarray(seat_target)[None])[0]
 
 
-_FEET = [BODY_NAMES.index("right_foot"), BODY_NAMES.index("left_foot")]
-_ROOT = BODY_NAMES.index("pelvis")
-
-
 def anchored_to_feet(step: ExecStep, info: ObjectInfo, body_pos) -> ExecStep:
     """A getup step from sitting on ``info`` with its target above the feet of the character's
-    body origins ``body_pos`` (15, 3) (world, m; standing_targets.feet_standing_points, with the
-    pelvis as the root: what the get-up policy trains on, from the state it starts in); any other
-    step unchanged."""
+    body origins ``body_pos`` (15, 3) (world, m; standing_targets.feet_standing_points: what the
+    get-up policy trains on, from the state it starts in); any other step unchanged."""
     if step.action != "getup" or step.skill != GETUP_SKILL_OF_POSTURE["sit"]:
         return step
-    body_pos = np.asarray(body_pos, dtype=float)
-    target = feet_standing_points(body_pos[_FEET][None], body_pos[_ROOT][None], np.asarray(info.bbox_corners)[None],
+    target = feet_standing_points(np.asarray(body_pos, dtype=float)[None], np.asarray(info.bbox_corners)[None],
                                   np.asarray(info.facing)[None], np.asarray(info.position)[None])[0]
     return dataclasses.replace(step, target=target)
 

@@ -53,7 +53,6 @@ import numpy as np
 from interscene_core.features import OBJECT_STATE_LAYOUT, SIT_GOAL_LAYOUT, object_state_features, sit_goal_features
 from interscene_core.humanoid import BODY_NAMES, SPAWN_HEIGHT, build_humanoid_model
 from interscene_core.motion.clip import forward_kinematics
-from interscene_core.rotations import quat_rotate
 from interscene_core.standing_targets import UPRIGHT_HEAD_HEIGHT, feet_standing_points, standing_points
 
 from ..config import GetupLyingTaskConfig, GetupTaskConfig
@@ -144,7 +143,6 @@ class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
         if np.isnan(self._pool.target(self.posture)).any():
             raise ValueError(f"{self.name} task: {path} has objects without a {self.posture} target")
         self._allocate_object_goals(num_envs)
-        self._database_feet = forward_kinematics(self.database.qpos)[0][:, FEET] if config.target == "feet" else None
 
     @property
     def pool(self) -> ObjectPool:
@@ -153,13 +151,13 @@ class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
     def sample_starts(self, env_ids, rng) -> EpisodeStarts:
         return self._mixed_starts(np.asarray(env_ids), rng, self.config.rsi_probability, self._database_starts)
 
-    def _set_object(self, env_ids, index, position, yaw, seat_points, feet, roots) -> None:
-        """Place the objects and set the targets: from the start states' feet (n, 2, 3) and roots
-        (n, 3+) (world) with ``target`` "feet", else in front of the front face, level with
-        `seat_points`."""
+    def _set_object(self, env_ids, index, position, yaw, seat_points, qpos) -> None:
+        """Place the objects and set the targets: from the start states qpos (n, 35) (world) with
+        ``target`` "feet", else in front of the front face, level with `seat_points`."""
         self._place_objects(env_ids, index, position, yaw)
         if self.config.target == "feet":
-            self.target[env_ids] = feet_standing_points(feet, roots, self.bbox[env_ids], self.facing[env_ids], position)
+            self.target[env_ids] = feet_standing_points(forward_kinematics(qpos)[0], self.bbox[env_ids],
+                                                        self.facing[env_ids], position)
         else:
             self.target[env_ids] = standing_points(self.bbox[env_ids], self.facing[env_ids], position, seat_points)
 
@@ -167,8 +165,7 @@ class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
         ref = self.reference.sample(len(env_ids), rng)
         index = ref.object_index + self._reference_offset
         seat = object_to_world(self.reference.first_roots[ref.object_index], ref.object_pos, ref.object_yaw)
-        feet = forward_kinematics(ref.qpos)[0][:, FEET] if self.config.target == "feet" else None
-        self._set_object(env_ids, index, ref.object_pos, ref.object_yaw, seat, feet, ref.qpos[:, :3])
+        self._set_object(env_ids, index, ref.object_pos, ref.object_yaw, seat, ref.qpos)
         self.start_kind[env_ids] = self._start_kinds(ref.entry)
         return EpisodeStarts(index, ref.qpos, ref.qvel, ref.object_pos, yaw_to_quat(ref.object_yaw),
                              ref.disc_history)
@@ -180,11 +177,7 @@ class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
         yaw = rng.uniform(-np.pi, np.pi, n)
         qpos, qvel, turn = turned_about_origin(self.database.qpos[pick], self.database.qvel[pick], yaw)
         position = np.zeros((n, 3))
-        feet = None
-        if self._database_feet is not None:  # turned with the states: about the origin by yaw
-            feet = quat_rotate(turn[:, None, :], self._database_feet[pick])
-        self._set_object(env_ids, index, position, yaw, self._seat_points(index, position, yaw, qpos), feet,
-                         qpos[:, :3])
+        self._set_object(env_ids, index, position, yaw, self._seat_points(index, position, yaw, qpos), qpos)
         if self.reference is not None:
             self.start_kind[env_ids] = "database"
         return EpisodeStarts(index, qpos, qvel, position, turn)
