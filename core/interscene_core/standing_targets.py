@@ -37,11 +37,13 @@ with the head ~1.2 m (upright by UPRIGHT_HEAD_HEIGHT); with only a front-face ma
 
 FEET_TARGET_MIN_OUT = 0.10
 FEET_TARGET_MAX_OUT = 0.55
-"""m: the range in front of the front face a feet-based get-up target is kept in (the seated
-databases' feet midpoints lie 0.06-0.52 m in front of it, 5th-95th percentile). Standing up where
-they sat, get-up policies put the root ~0-0.15 m in front of the front face: a minimum of 0.25 m
-instead of 0.10 m halved the held successes counted on the same 256 training-database trials
-(6.6 % against 14.5 %)."""
+"""m: the range in front of the front face a feet-based get-up target is kept in (the feet
+midpoints of the test database's states lie 0.06-0.52 m in front of it, of the hand-over states
+0.02-0.55 m, 5th-95th percentile). Standing up where it sat, the get-up checkpoint of
+`runs/getup_hold2` held its root a median 0.06 m in front of the front face (0.10 m behind to
+0.27 m in front, 5th-95th percentile, 256 test trials): a minimum of 0.25 m instead of 0.10 m
+halved the held successes counted on the same 256 training-database rollouts of a later
+checkpoint (6.6 % against 14.5 %)."""
 
 UPRIGHT_HEAD_HEIGHT = 1.20
 """m: the lowest head (body origin) height of an upright character, 0.15 m below the standing pose's

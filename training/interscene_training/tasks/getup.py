@@ -20,8 +20,10 @@ Reward (`config.reward`):
   terms score that arch (head ~0.9-1.0 m) below standing (0.84 against 1).
 * "upright": r^G with its root term gated by the head height (`upright_gate`: the arch keeps
   ~8 % of it, so it scores below sitting still).
-* "near_upright": the near term gated by the head height, which pays next to nothing for sitting
-  (~0.006, where r^G pays 0.36 for its feet and head terms).
+* "near_upright": the near term gated by the head height, which pays little for sitting: at the
+  seated starts of the test database a median 0.0006 (training database: 0.012), where "upright"
+  pays 0.35 (0.39) for its feet and head terms; on high stools, whose seated root is near
+  standing height, up to ~0.48 (95th percentile) under both.
 
 Success: the root within `iet_radius` (0.2 m) of the target; IET as in the sit task, counting
 only upright steps (head at least `UPRIGHT_HEAD_HEIGHT`) with `iet_upright`.
