@@ -98,7 +98,6 @@ class InstructionRun:
         self.stop, self.feedback = stop, feedback
         self.steps: list[Step] = []
         self.exec_steps: list[ExecStep] = []
-        self.objects: Mapping[str, ObjectInfo] = {}
         self.index = 0
         self.results: list[PlanStepResult] = []
         self.state, self.code, self.reason = SchedulerStatus.STATE_PLANNING, codes.NONE, ""
@@ -144,7 +143,6 @@ class InstructionRun:
         try:
             self.steps = steps_from_instruction(self.instruction, scene.object_infos)
             self.exec_steps = expand(self.steps, scene.object_infos, self.seat)
-            self.objects = scene.object_infos
         except InstructionError as error:
             return self._finish(False, error.code, str(error))
         self.graph.report(self)
@@ -152,7 +150,7 @@ class InstructionRun:
         recoveries = 0
         while self.index < len(self.exec_steps):
             step = self.exec_steps[self.index]
-            outcome = await self._run_step(step)
+            outcome = await self._run_step(step, scene.object_infos)
             step = self.exec_steps[self.index]
             self.results.append(step_result_msg(step, outcome.success, outcome.duration_s, outcome.final_error,
                                                 outcome.code, outcome.reason))
@@ -174,7 +172,7 @@ class InstructionRun:
         return self._finish(True, codes.NONE, f"all {len(self.exec_steps)} steps succeeded")
 
     # --- one step -------------------------------------------------------------------------------
-    async def _run_step(self, step: ExecStep) -> StepOutcome:
+    async def _run_step(self, step: ExecStep, objects: Mapping[str, ObjectInfo]) -> StepOutcome:
         while True:
             if self.stop():
                 return StepOutcome(False, codes.CANCELED, "canceled by the client")
@@ -183,8 +181,8 @@ class InstructionRun:
                 if failure is not None:
                     return failure
                 self.exec_steps[self.index] = step
-            if step.object_name in self.objects:  # a getup from sitting stands where the feet are now
-                step = anchored_to_feet(step, self.objects[step.object_name], self.graph.latest_state().body_pos)
+            if step.object_name in objects:  # a getup from sitting stands where the feet are now
+                step = anchored_to_feet(step, objects[step.object_name], self.graph.latest_state().body_pos)
                 self.exec_steps[self.index] = step
             failure, start = await self._engage(step)
             if failure is not None:
