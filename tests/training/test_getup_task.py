@@ -9,9 +9,8 @@ from interscene_core.humanoid import SPAWN_HEIGHT
 from interscene_core.scene import load_scene, resolve_scene_file
 from interscene_core.scheduling import ExecStep, anchored_to_feet, standing_point
 from interscene_core.standing_targets import (FEET_TARGET_MAX_OUT, FEET_TARGET_MIN_AHEAD, FEET_TARGET_MIN_OUT,
-                                              GETUP_STEP_OUT,
-                                              STANDING_ROOT_HEIGHT, UPRIGHT_HEAD_HEIGHT, feet_standing_points,
-                                              standing_points)
+                                              GETUP_STEP_OUT, STANDING_ROOT_HEIGHT, UPRIGHT_HEAD_HEIGHT,
+                                              feet_standing_points, standing_points)
 from interscene_training.config import TrainConfig
 from interscene_training.env import TaskEnv
 from interscene_training.object_pool import build_pool, sample_primitive_objects
