@@ -185,6 +185,17 @@ class GetupTaskConfig(BackplayConfig):
                                  "carries); front: a fixed point 0.25 m in front of the front face "
                                  "(standing_targets.standing_points, the first get-up checkpoints)",
                          choices=("feet", "front"))
+    assist: float = option(0.0, "assisted rising (training only, tasks/assist.py): start strength of a force "
+                                "pulling the root towards the target, as a share of the body weight; 0 = off")
+    assist_saturation: float = option(0.3, "assist: distance (m) beyond which the force has its full strength "
+                                           "(linear to 0 at the target)")
+    assist_decay: float = option(0.9, "assist: factor on the strength whenever the held share reaches "
+                                      "assist_success")
+    assist_success: float = option(0.6, "assist: share of ended episodes that held the stand (assist_hold_steps "
+                                        "upright within the radius without a break) that weakens the assist")
+    assist_episodes: int = option(200, "assist: ended episodes per decision")
+    assist_hold_steps: int = option(30, "assist: consecutive upright steps within the radius that count as held")
+    assist_floor: float = option(0.02, "assist: strength under which it is switched off for good")
 
 
 @dataclass

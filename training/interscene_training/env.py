@@ -142,6 +142,8 @@ class TaskEnv:
 
     def step(self, actions: np.ndarray) -> StepResult:
         prev_root = self.batch.root_pos.copy()
+        forces = self.task.root_forces(self.batch)
+        self.physics.root_force[:] = 0.0 if forces is None else forces
         self.physics.step(action_to_pd_target(actions))
         batch = self.physics.character_batch()
         self.batch = batch

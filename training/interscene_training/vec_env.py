@@ -90,6 +90,7 @@ class VecPhysics:
         self._views = [_DataViews(d) for d in self.datas]
         self.model_index = np.zeros(num_envs, dtype=np.int64)
         self.ctrl = np.zeros((num_envs, NUM_DOF))
+        self.root_force = np.zeros((num_envs, 3))  # N, world frame, on the pelvis's centre of mass
         self.diverged = np.zeros(num_envs, dtype=bool)
         self._qpos = np.zeros((num_envs, NQ))
         self._qvel = np.zeros((num_envs, NV))
@@ -120,6 +121,7 @@ class VecPhysics:
             model, data = models[model_index[i]], datas[i]
             view = views[i]
             view.ctrl[:] = self.ctrl[i]
+            view.root_force[:] = self.root_force[i]
             for _ in range(substeps):
                 mujoco.mj_step(model, data)
             mujoco.mj_kinematics(model, data)
@@ -139,7 +141,8 @@ class VecPhysics:
         self._com[i] = view.com
 
     def step(self, pd_targets: np.ndarray) -> None:
-        """One control step of every env with PD targets (num_envs, 28) in rad."""
+        """One control step of every env with PD targets (num_envs, 28) in rad and the forces in
+        `root_force` (num_envs, 3; N, world frame, zero unless set) on the pelvis's centre of mass."""
         np.copyto(self.ctrl, pd_targets)
         if self._pool is None:
             self._step_chunk(self._chunks[0])
@@ -198,6 +201,7 @@ class _DataViews:
 
     def __init__(self, data: mujoco.MjData):
         self.ctrl = data.ctrl
+        self.root_force = data.xfrc_applied[1, :3]
         self.qpos = data.qpos
         self.qvel = data.qvel
         self.xpos = data.xpos[_BODIES]

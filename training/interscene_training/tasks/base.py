@@ -118,6 +118,12 @@ class Task(ABC):
     def goal_features(self, batch: CharacterBatch, env_ids: np.ndarray) -> np.ndarray:
         """(n, goal size) for the characters `batch` of environments `env_ids`."""
 
+    def root_forces(self, batch: CharacterBatch) -> np.ndarray | None:
+        """(n, 3) world-frame forces (N) on the pelvis's centre of mass during the next control
+        step, from the current states `batch`; None (the default) for none. Training aids only
+        (e.g. `assist.py`): a task returns None in eval mode."""
+        return None
+
     def advance(self, dt: float) -> None:
         """One control step of `dt` s has passed in every env (called after the physics, before
         `reward`); nothing by default."""

@@ -36,6 +36,10 @@ starts do. With `backplay_window` the clip frames follow the backplay curriculum
 first only the last moments of standing up, then earlier frames as the frontier finishes upright
 (`backplay_metric` "finished"), until the seated frames are in.
 
+Assisted rising (training only, `assist` > 0; `assist.py`): a force on the pelvis pulls the root
+towards the target, weakened step by step as the share of episodes that held the stand grows, so
+that standing up from low seats is seen before the policy can do it alone.
+
 The getup_lying task (`GetupLyingTask`, paper Sec. "Learning to Lie Down") is the same from the
 lying states of a database sampled with ``--posture lie`` (sofas and beds). Its target is the
 standing point of the object with the object's *lie target* as the seat point: what the
@@ -61,6 +65,7 @@ from ..config import GetupLyingTaskConfig, GetupTaskConfig
 from ..object_pool import ObjectPool, build_pool, object_to_world, yaw_to_quat
 from ..seated_poses import SeatedPoseDatabase, object_from_record
 from ..vec_env import CharacterBatch
+from .assist import AssistCurriculum, spring_force
 from .backplay import ReferenceCurriculum
 from .base import EpisodeStarts, TargetWithIET, Task, draw_rows, register_task, turned_about_origin
 
@@ -145,12 +150,19 @@ class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
         if np.isnan(self._pool.target(self.posture)).any():
             raise ValueError(f"{self.name} task: {path} has objects without a {self.posture} target")
         self._allocate_object_goals(num_envs)
+        self.assist = None
+        if config.assist > 0:
+            self.assist = AssistCurriculum(num_envs, config.assist, config.assist_decay, config.assist_success,
+                                           config.assist_episodes, config.assist_hold_steps, config.assist_floor)
+            self._character_mass = float(self._pool.models[0].body_subtreemass[1])
 
     @property
     def pool(self) -> ObjectPool:
         return self._pool
 
     def sample_starts(self, env_ids, rng) -> EpisodeStarts:
+        if self.assist is not None:
+            self.assist.episode_ended(np.asarray(env_ids))
         return self._mixed_starts(np.asarray(env_ids), rng, self.config.rsi_probability, self._database_starts)
 
     def _set_object(self, env_ids, index, position, yaw, seat_points, qpos) -> None:
@@ -201,8 +213,18 @@ class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
                                      yaw_to_quat(self.object_yaw[env_ids]), self.bbox[env_ids],
                                      self.facing[env_ids])
 
+    def root_forces(self, batch: CharacterBatch) -> np.ndarray | None:
+        if self.assist is None or not self.assist.active or self.eval_mode:
+            return None
+        return spring_force(batch.root_pos, self.target, self.assist.scale, self._character_mass,
+                            self.config.assist_saturation)
+
     def reward(self, batch: CharacterBatch, prev_root_pos, dt: float) -> np.ndarray:
+        """The task reward (`config.reward`); with an assist, also its per-step hold tracking."""
         head_height = batch.body_pos[:, HEAD, 2]
+        if self.assist is not None:
+            self.assist.track((self.target_distance(batch) < self.config.iet_radius)
+                              & (head_height >= UPRIGHT_HEAD_HEIGHT))
         if self.config.reward == "near":
             return getup_task_reward(batch.root_pos, self.target)
         if self.config.reward == "near_upright":
@@ -217,6 +239,19 @@ class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
         if self.config.iet_upright:
             inside &= batch.body_pos[:, HEAD, 2] >= UPRIGHT_HEAD_HEIGHT
         return inside
+
+    def observe_episodes(self, summary: dict[str, float]) -> dict[str, float]:
+        out = super().observe_episodes(summary)
+        return out if self.assist is None else out | self.assist.observe()
+
+    def curriculum_state(self) -> dict:
+        state = super().curriculum_state()
+        return state if self.assist is None else state | {"assist": self.assist.state()}
+
+    def restore_curriculum_state(self, state: dict) -> None:
+        super().restore_curriculum_state(state)
+        if self.assist is not None and "assist" in state:
+            self.assist.restore(state["assist"])
 
 
 class GetupLyingTask(GetupTask):

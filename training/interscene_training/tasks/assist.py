@@ -1,0 +1,97 @@
+"""Assisted rising: a training-only force that pulls the root towards the get-up target, weakened
+as the policy learns to stand without it (an assistance curriculum).
+
+Why: from a seat whose seated root is well under standing height (most chairs and sofas; the
+database's median seated root is 0.55-0.63 m against 0.89 m standing), a policy that has not yet
+found the stand-up transition falls or sits on, so the rising motion is seldom seen and never
+reinforced; the get-up policies succeeded almost only from high stools. The assist makes standing up
+reachable from every seat while the policy learns the motion, and the curriculum hands the work back
+to the policy step by step.
+
+The force (`spring_force`), world frame, newtons, applied at the pelvis's centre of mass:
+
+    F = scale * m * g * (target - root) / max(|target - root|, saturation)
+
+m the character's mass: at least `saturation` metres from the target it has the magnitude
+`scale * m * g` towards the target, nearer it falls linearly to zero at the target, so a character
+standing at the target holds itself. `AssistCurriculum` owns `scale`: every `episodes` ended
+training episodes it looks at the share that *held* the stand (`hold_steps` consecutive steps upright
+within the success radius) and multiplies `scale` by `decay` when that share reaches `success`; below
+`floor` the assist is off for good. Evaluation (eval mode) never assists.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+GRAVITY = 9.81  # m/s^2, the humanoid model's
+
+
+def spring_force(root_pos: np.ndarray, target: np.ndarray, scale: float, mass: float,
+                 saturation: float) -> np.ndarray:
+    """(n, 3) world-frame force (N) towards `target` (n, 3) from `root_pos` (n, 3), both in m:
+    magnitude scale * mass * g beyond `saturation` (m), linear to 0 at the target."""
+    offset = np.asarray(target, dtype=np.float64) - np.asarray(root_pos, dtype=np.float64)
+    distance = np.linalg.norm(offset, axis=-1, keepdims=True)
+    return scale * mass * GRAVITY * offset / np.maximum(distance, saturation)
+
+
+class AssistCurriculum:
+    """The assist's strength and its schedule (module docstring), for `num_envs` environments.
+
+    Call `track(inside_upright)` once per control step with the (n,) bool "upright within the
+    radius" of every env, `episode_ended(env_ids)` when episodes end (before the new
+    ones start), and `observe()` once per training iteration."""
+
+    def __init__(self, num_envs: int, scale: float, decay: float, success: float, episodes: int,
+                 hold_steps: int, floor: float):
+        if scale < 0 or not 0 < decay <= 1 or episodes < 1 or hold_steps < 1:
+            raise ValueError(f"assist: need scale >= 0, 0 < decay <= 1, episodes >= 1, hold_steps >= 1 "
+                             f"(got {scale}, {decay}, {episodes}, {hold_steps})")
+        self.scale = float(scale)
+        self.decay, self.success, self.episodes = float(decay), float(success), int(episodes)
+        self.hold_steps, self.floor = int(hold_steps), float(floor)
+        self._run = np.zeros(num_envs, dtype=np.int64)  # consecutive upright-inside steps
+        self._held = np.zeros(num_envs, dtype=bool)  # this episode held the stand
+        self._started = np.zeros(num_envs, dtype=bool)  # an episode is running (not the first reset)
+        self._ended = 0
+        self._held_ended = 0
+        self.last_held_share = float("nan")
+
+    @property
+    def active(self) -> bool:
+        return self.scale > 0.0
+
+    def track(self, inside_upright: np.ndarray) -> None:
+        self._run = np.where(inside_upright, self._run + 1, 0)
+        self._held |= self._run >= self.hold_steps
+
+    def episode_ended(self, env_ids: np.ndarray) -> None:
+        """Count the episodes of `env_ids` that were running; their envs start fresh ones."""
+        running = env_ids[self._started[env_ids]]
+        self._ended += len(running)
+        self._held_ended += int(self._held[running].sum())
+        self._run[env_ids] = 0
+        self._held[env_ids] = False
+        self._started[env_ids] = True
+
+    def observe(self) -> dict[str, float]:
+        """Decide on a decay once `episodes` episodes have ended; the logged curriculum scalars."""
+        if self._ended >= self.episodes:
+            self.last_held_share = self._held_ended / self._ended
+            if self.active and self.last_held_share >= self.success:
+                self.scale *= self.decay
+                if self.scale < self.floor:
+                    self.scale = 0.0
+            self._ended = self._held_ended = 0
+        out = {"curriculum/assist_scale": self.scale}
+        if np.isfinite(self.last_held_share):
+            out["curriculum/assist_held_share"] = self.last_held_share
+        return out
+
+    def state(self) -> dict:
+        return {"scale": self.scale, "ended": self._ended, "held_ended": self._held_ended}
+
+    def restore(self, state: dict) -> None:
+        self.scale = float(state["scale"])
+        self._ended, self._held_ended = int(state["ended"]), int(state["held_ended"])
