@@ -24,7 +24,9 @@ time to the first fall, the episode length for trials that never fall), and the
 plausibility of the motion (`plausibility.py`: deepest penetration into the furniture, foot
 sliding). ``--furniture`` evaluates on any furniture list (`furniture_sets.py`: library ids, mesh
 files, the library's test split); ``--database`` gives the get-up tasks another start database
-(default: the task's test database); ``--video`` renders the first trials to an MP4.
+(default: the task's test database); ``--video`` renders the first trials to an MP4. Get-ups from
+sitting also break success, upright, held and falls down by the seated root height at the start
+(`eval_breakdown.py`: high stools against chairs and sofas).
 """
 
 from __future__ import annotations
@@ -42,10 +44,11 @@ from interscene_core.checkpoint import load_policy
 from . import tasks
 from .config import TrainConfig
 from .dwell import SCHEDULER_ACTION, HeldSuccess
+from .eval_breakdown import breakdown_markdown, combine_breakdowns, seat_height_breakdown
 from .env import TaskEnv
 from .eval_video import TrialTrack, render_trials
 from .plausibility import PlausibilityMeter
-from .tasks.getup import HEAD
+from .tasks.getup import HEAD, GetupTask
 
 
 @dataclass
@@ -64,6 +67,7 @@ class EvalResult:
     upright_success_rate: float | None = None  # get-ups: a success step with the head upright too
     lying_success_rate: float | None = None  # lie: a success step with the head down at the target too
     held_success_rate: float | None = None  # the scheduler's step rule: dwell without a break, in time
+    by_start_height: list | None = None  # get-ups from sitting: the rates by seated root height (eval_breakdown)
 
 
 def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trials: int, seed: int,
@@ -76,6 +80,7 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
     tracks: list[TrialTrack] = []
     try:
         obs = env.reset()
+        start_height = env.batch.root_pos[:, 2].copy()
         meter = PlausibilityMeter(env.physics, env.dt)
         for i in range(min(video_trials, trials) if video_path else 0):
             data = env.physics.datas[i]
@@ -130,6 +135,9 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
     if tracks:
         render_trials(tracks, video_path, fps=1.0 / env.dt)
     depth = meter.penetration
+    breakdown = None
+    if isinstance(task, GetupTask) and task.posture == "sit":
+        breakdown = seat_height_breakdown(start_height, success, upright, None if held is None else held.held, fell)
     return EvalResult(trials, float(success.mean()), mean(first_time[success]),
                       mean(min_error[success]) * 1000.0, float(fell.mean()),
                       float(depth.mean() * 1000.0), float(depth.max() * 1000.0),
@@ -137,7 +145,7 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
                       float(closest.mean()), float(fall_time.mean()),
                       None if upright_head is None else float(upright.mean()),
                       None if lying_limit is None else float(lying.mean()),
-                      None if held is None else float(held.held.mean()))
+                      None if held is None else float(held.held.mean()), breakdown)
 
 
 METRICS = (("success_rate", "success", "{:.1%}"), ("upright_success_rate", "upright success", "{:.1%}"),
@@ -164,6 +172,8 @@ def combine(results: list[dict]) -> dict:
         out[key] = float(np.average(values[keep], weights=weights[keep])) if keep.any() else None
     out["max_penetration_mm"] = max((r["max_penetration_mm"] for r in results
                                      if r.get("max_penetration_mm") is not None), default=None)
+    if all(r.get("by_start_height") for r in results):
+        out["by_start_height"] = combine_breakdowns([r["by_start_height"] for r in results])
     return out
 
 
@@ -178,6 +188,9 @@ def markdown_table(results: list[dict], total: dict, title: str) -> str:
     for row in rows:
         lines.append(f"| {row['seed']} | {row['trials']} | "
                      + " | ".join(cell(row.get(k), f) for k, _, f in metrics) + " |")
+    if total.get("by_start_height"):
+        lines += ["", "By the seated root height at the start (all seeds):", "",
+                  breakdown_markdown(total["by_start_height"]).rstrip("\n")]
     return "\n".join(lines) + "\n"
 
 
