@@ -104,5 +104,20 @@ def test_getup_task_assists_in_training_only(tmp_path):
     evaluation.step(np.zeros((4, 28)))
     assert not evaluation.physics.root_force.any()
     evaluation.close()
+    config.getup.assist_seconds = 0.5  # helped for the first 0.5 s of an episode only
+    timed = TaskEnv(GetupTask(config.getup, 4, "train"), config.env, seed=0)
+    timed.reset()
+    assert np.abs(timed.task.root_forces(timed.batch)).sum(axis=1).min() > 0
+    for _ in range(20):  # 0.67 s at 30 Hz
+        timed.step(np.zeros((4, 28)))
+    late = timed.episode_step >= 16  # episodes that did not end and restart meanwhile
+    assert late.any()
+    np.testing.assert_array_equal(timed.task.root_forces(timed.batch)[late], 0.0)
+    timed.close()
+    config.getup.assist_seconds, config.getup.assist_probability = 0.0, 0.0  # no episode helped
+    unhelped = TaskEnv(GetupTask(config.getup, 4, "train"), config.env, seed=0)
+    unhelped.reset()
+    np.testing.assert_array_equal(unhelped.task.root_forces(unhelped.batch), 0.0)
+    unhelped.close()
     config.getup.assist = 0.0
     assert GetupTask(config.getup, 4, "train").root_forces(env.batch) is None

@@ -196,6 +196,10 @@ class GetupTaskConfig(BackplayConfig):
     assist_episodes: int = option(200, "assist: ended episodes per decision")
     assist_hold_steps: int = option(30, "assist: consecutive upright steps within the radius that count as held")
     assist_floor: float = option(0.02, "assist: strength under which it is switched off for good")
+    assist_probability: float = option(1.0, "assist: share of training episodes assisted (drawn per episode; "
+                                            "the policy is not told which)")
+    assist_seconds: float = option(0.0, "assist: seconds from the episode start during which an assisted "
+                                        "episode is helped (the rest it stands alone); 0 = the whole episode")
 
 
 @dataclass

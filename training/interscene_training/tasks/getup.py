@@ -38,7 +38,8 @@ first only the last moments of standing up, then earlier frames as the frontier 
 
 Assisted rising (training only, `assist` > 0; `assist.py`): a force on the pelvis pulls the root
 towards the target, weakened step by step as the share of episodes that held the stand grows, so
-that standing up from low seats is seen before the policy can do it alone.
+that standing up from low seats is seen before the policy can do it alone; `assist_probability` of
+the episodes are helped (drawn per episode, not observed), for their first `assist_seconds`.
 
 The getup_lying task (`GetupLyingTask`, paper Sec. "Learning to Lie Down") is the same from the
 lying states of a database sampled with ``--posture lie`` (sofas and beds). Its target is the
@@ -155,6 +156,8 @@ class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
             self.assist = AssistCurriculum(num_envs, config.assist, config.assist_decay, config.assist_success,
                                            config.assist_episodes, config.assist_hold_steps, config.assist_floor)
             self._character_mass = float(self._pool.models[0].body_subtreemass[1])
+            self._assisted = np.zeros(num_envs, dtype=bool)  # this episode is helped
+            self._episode_time = np.zeros(num_envs)  # s since the episode started
 
     @property
     def pool(self) -> ObjectPool:
@@ -162,7 +165,10 @@ class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
 
     def sample_starts(self, env_ids, rng) -> EpisodeStarts:
         if self.assist is not None:
-            self.assist.episode_ended(np.asarray(env_ids))
+            env_ids = np.asarray(env_ids)
+            self.assist.episode_ended(env_ids)
+            self._assisted[env_ids] = rng.random(len(env_ids)) < self.config.assist_probability
+            self._episode_time[env_ids] = 0.0
         return self._mixed_starts(np.asarray(env_ids), rng, self.config.rsi_probability, self._database_starts)
 
     def _set_object(self, env_ids, index, position, yaw, seat_points, qpos) -> None:
@@ -216,8 +222,16 @@ class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
     def root_forces(self, batch: CharacterBatch) -> np.ndarray | None:
         if self.assist is None or not self.assist.active or self.eval_mode:
             return None
-        return spring_force(batch.root_pos, self.target, self.assist.scale, self._character_mass,
-                            self.config.assist_saturation)
+        helped = self._assisted.copy()
+        if self.config.assist_seconds > 0:
+            helped &= self._episode_time < self.config.assist_seconds
+        force = spring_force(batch.root_pos, self.target, self.assist.scale, self._character_mass,
+                             self.config.assist_saturation)
+        return np.where(helped[:, None], force, 0.0)
+
+    def advance(self, dt: float) -> None:
+        if self.assist is not None:
+            self._episode_time += dt
 
     def reward(self, batch: CharacterBatch, prev_root_pos, dt: float) -> np.ndarray:
         """The task reward (`config.reward`); with an assist, also its per-step hold tracking."""
