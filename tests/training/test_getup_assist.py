@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from interscene_core.humanoid import SPAWN_HEIGHT
+from interscene_training import tasks
 from interscene_training.config import TrainConfig
 from interscene_training.env import TaskEnv
 from interscene_training.object_pool import build_pool, sample_primitive_objects
@@ -121,3 +122,19 @@ def test_getup_task_assists_in_training_only(tmp_path):
     unhelped.close()
     config.getup.assist = 0.0
     assert GetupTask(config.getup, 4, "train").root_forces(env.batch) is None
+
+
+def test_fall_recovery_is_lifted_towards_the_standing_height():
+    config = TrainConfig()
+    config.task, config.env.num_threads = "getup_floor", 1
+    config.getup_floor.fallen_states = 4
+    config.getup_floor.clip_start_probability = 0.0
+    config.getup_floor.assist = 0.5
+    task = tasks.make_task("getup_floor", config, 4, "train", None)
+    env = TaskEnv(task, config.env, seed=0)
+    env.reset()
+    forces = task.root_forces(env.batch)
+    assert (forces[:, 2] > 0.3 * 0.5 * task._character_mass * GRAVITY).all()  # mostly up from the floor
+    env.step(np.zeros((4, 28)))
+    assert "curriculum/assist_scale" in task.observe_episodes({})
+    env.close()

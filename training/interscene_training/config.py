@@ -56,6 +56,27 @@ class BackplayConfig:
 
 
 @dataclass
+class AssistConfig:
+    """Assisted rising for the get-up tasks (training only; `tasks/assist.py`)."""
+
+    assist: float = option(0.0, "assisted rising (training only, tasks/assist.py): start strength of a force "
+                                "pulling the root towards the target, as a share of the body weight; 0 = off")
+    assist_saturation: float = option(0.3, "assist: distance (m) beyond which the force has its full strength "
+                                           "(linear to 0 at the target)")
+    assist_decay: float = option(0.9, "assist: factor on the strength whenever the held share reaches "
+                                      "assist_success")
+    assist_success: float = option(0.6, "assist: share of ended episodes that held the stand (assist_hold_steps "
+                                        "upright within the radius without a break) that weakens the assist")
+    assist_episodes: int = option(200, "assist: ended episodes per decision")
+    assist_hold_steps: int = option(30, "assist: consecutive upright steps within the radius that count as held")
+    assist_floor: float = option(0.02, "assist: strength under which it is switched off for good")
+    assist_probability: float = option(1.0, "assist: share of training episodes assisted (drawn per episode; "
+                                            "the policy is not told which)")
+    assist_seconds: float = option(0.0, "assist: seconds from the episode start during which an assisted "
+                                        "episode is helped (the rest it stands alone); 0 = the whole episode")
+
+
+@dataclass
 class SitTaskConfig(BackplayConfig):
     """The sit task: move the root onto a target above the seat centre."""
 
@@ -152,7 +173,7 @@ class FollowTaskConfig:
 
 
 @dataclass
-class GetupTaskConfig(BackplayConfig):
+class GetupTaskConfig(BackplayConfig, AssistConfig):
     """The get-up task: from a seated state, stand at the point in front of the seat."""
 
     rsi_probability: float = option(0.0, "share of training resets from a get-up clip frame with its object "
@@ -185,21 +206,7 @@ class GetupTaskConfig(BackplayConfig):
                                  "carries); front: a fixed point 0.25 m in front of the front face "
                                  "(standing_targets.standing_points, the first get-up checkpoints)",
                          choices=("feet", "front"))
-    assist: float = option(0.0, "assisted rising (training only, tasks/assist.py): start strength of a force "
-                                "pulling the root towards the target, as a share of the body weight; 0 = off")
-    assist_saturation: float = option(0.3, "assist: distance (m) beyond which the force has its full strength "
-                                           "(linear to 0 at the target)")
-    assist_decay: float = option(0.9, "assist: factor on the strength whenever the held share reaches "
-                                      "assist_success")
-    assist_success: float = option(0.6, "assist: share of ended episodes that held the stand (assist_hold_steps "
-                                        "upright within the radius without a break) that weakens the assist")
-    assist_episodes: int = option(200, "assist: ended episodes per decision")
-    assist_hold_steps: int = option(30, "assist: consecutive upright steps within the radius that count as held")
-    assist_floor: float = option(0.02, "assist: strength under which it is switched off for good")
-    assist_probability: float = option(1.0, "assist: share of training episodes assisted (drawn per episode; "
-                                            "the policy is not told which)")
-    assist_seconds: float = option(0.0, "assist: seconds from the episode start during which an assisted "
-                                        "episode is helped (the rest it stands alone); 0 = the whole episode")
+
 
 
 @dataclass
@@ -216,7 +223,7 @@ class GetupLyingTaskConfig(GetupTaskConfig):
 
 
 @dataclass
-class GetupFloorTaskConfig(BackplayConfig):
+class GetupFloorTaskConfig(BackplayConfig, AssistConfig):
     """The getup_floor task (fall recovery): from a fallen state, stand up where the character lies."""
 
     clip_start_probability: float = option(0.3, "share of training resets from a getup_floor clip frame (the "

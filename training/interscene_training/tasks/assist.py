@@ -17,14 +17,20 @@ m the character's mass: at least `saturation` metres from the target it has the 
 standing at the target holds itself. `AssistCurriculum` owns `scale`: every `episodes` ended
 training episodes it looks at the share that *held* the stand (`hold_steps` consecutive steps upright
 within the success radius) and multiplies `scale` by `decay` when that share reaches `success`; below
-`floor` the assist is off for good. Evaluation (eval mode) never assists.
+`floor` the assist is off for good. `AssistedRising` gives a get-up task the assist from its config
+(`config.AssistConfig`): a drawn share of the episodes is helped, for their first seconds.
+Evaluation (eval mode) never assists.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from interscene_core.humanoid import BODY_NAMES
+from interscene_core.standing_targets import UPRIGHT_HEAD_HEIGHT
+
 GRAVITY = 9.81  # m/s^2, the humanoid model's
+_HEAD = BODY_NAMES.index("head")
 
 
 def spring_force(root_pos: np.ndarray, target: np.ndarray, scale: float, mass: float,
@@ -95,3 +101,59 @@ class AssistCurriculum:
     def restore(self, state: dict) -> None:
         self.scale = float(state["scale"])
         self._ended, self._held_ended = int(state["ended"]), int(state["held_ended"])
+
+
+class AssistedRising:
+    """Mixin of the get-up tasks: the assist from `self.config` (`config.AssistConfig` fields) and
+    `iet_radius`, with the task's `target` (n, 3), `pool`, `eval_mode` and `target_distance`.
+    The task calls `_init_assist(num_envs)` once its pool exists, `_start_assisted_episodes` from
+    `sample_starts` and `_track_hold(batch)` once per control step."""
+
+    def _init_assist(self, num_envs: int) -> None:
+        c = self.config
+        self.assist = None
+        if c.assist > 0:
+            self.assist = AssistCurriculum(num_envs, c.assist, c.assist_decay, c.assist_success,
+                                           c.assist_episodes, c.assist_hold_steps, c.assist_floor)
+            self._character_mass = float(self.pool.models[0].body_subtreemass[1])
+            self._assisted = np.zeros(num_envs, dtype=bool)  # this episode is helped
+            self._episode_time = np.zeros(num_envs)  # s since the episode started
+
+    def _start_assisted_episodes(self, env_ids: np.ndarray, rng: np.random.Generator) -> None:
+        if self.assist is not None:
+            self.assist.episode_ended(env_ids)
+            self._assisted[env_ids] = rng.random(len(env_ids)) < self.config.assist_probability
+            self._episode_time[env_ids] = 0.0
+
+    def _track_hold(self, batch) -> None:
+        if self.assist is not None:
+            self.assist.track((self.target_distance(batch) < self.config.iet_radius)
+                              & (batch.body_pos[:, _HEAD, 2] >= UPRIGHT_HEAD_HEIGHT))
+
+    def root_forces(self, batch) -> np.ndarray | None:
+        if self.assist is None or not self.assist.active or self.eval_mode:
+            return None
+        helped = self._assisted.copy()
+        if self.config.assist_seconds > 0:
+            helped &= self._episode_time < self.config.assist_seconds
+        force = spring_force(batch.root_pos, self.target, self.assist.scale, self._character_mass,
+                             self.config.assist_saturation)
+        return np.where(helped[:, None], force, 0.0)
+
+    def advance(self, dt: float) -> None:
+        super().advance(dt)
+        if self.assist is not None:
+            self._episode_time += dt
+
+    def observe_episodes(self, summary: dict[str, float]) -> dict[str, float]:
+        out = super().observe_episodes(summary)
+        return out if self.assist is None else out | self.assist.observe()
+
+    def curriculum_state(self) -> dict:
+        state = super().curriculum_state()
+        return state if self.assist is None else state | {"assist": self.assist.state()}
+
+    def restore_curriculum_state(self, state: dict) -> None:
+        super().restore_curriculum_state(state)
+        if self.assist is not None and "assist" in state:
+            self.assist.restore(state["assist"])

@@ -66,7 +66,7 @@ from ..config import GetupLyingTaskConfig, GetupTaskConfig
 from ..object_pool import ObjectPool, build_pool, object_to_world, yaw_to_quat
 from ..seated_poses import SeatedPoseDatabase, object_from_record
 from ..vec_env import CharacterBatch
-from .assist import AssistCurriculum, spring_force
+from .assist import AssistedRising
 from .backplay import ReferenceCurriculum
 from .base import EpisodeStarts, TargetWithIET, Task, draw_rows, register_task, turned_about_origin
 
@@ -127,7 +127,7 @@ def stand_up_reward(root_pos, head_height, foot_height, target, head_target: flo
     return 0.5 * root_gate * np.exp(-10.0 * root_error) + 0.3 * feet + 0.2 * head
 
 
-class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
+class GetupTask(AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
     name = "getup"
     posture = "sit"  # of the database states
     goal_layout = SIT_GOAL_LAYOUT
@@ -151,24 +151,14 @@ class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
         if np.isnan(self._pool.target(self.posture)).any():
             raise ValueError(f"{self.name} task: {path} has objects without a {self.posture} target")
         self._allocate_object_goals(num_envs)
-        self.assist = None
-        if config.assist > 0:
-            self.assist = AssistCurriculum(num_envs, config.assist, config.assist_decay, config.assist_success,
-                                           config.assist_episodes, config.assist_hold_steps, config.assist_floor)
-            self._character_mass = float(self._pool.models[0].body_subtreemass[1])
-            self._assisted = np.zeros(num_envs, dtype=bool)  # this episode is helped
-            self._episode_time = np.zeros(num_envs)  # s since the episode started
+        self._init_assist(num_envs)
 
     @property
     def pool(self) -> ObjectPool:
         return self._pool
 
     def sample_starts(self, env_ids, rng) -> EpisodeStarts:
-        if self.assist is not None:
-            env_ids = np.asarray(env_ids)
-            self.assist.episode_ended(env_ids)
-            self._assisted[env_ids] = rng.random(len(env_ids)) < self.config.assist_probability
-            self._episode_time[env_ids] = 0.0
+        self._start_assisted_episodes(np.asarray(env_ids), rng)
         return self._mixed_starts(np.asarray(env_ids), rng, self.config.rsi_probability, self._database_starts)
 
     def _set_object(self, env_ids, index, position, yaw, seat_points, qpos) -> None:
@@ -219,26 +209,10 @@ class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
                                      yaw_to_quat(self.object_yaw[env_ids]), self.bbox[env_ids],
                                      self.facing[env_ids])
 
-    def root_forces(self, batch: CharacterBatch) -> np.ndarray | None:
-        if self.assist is None or not self.assist.active or self.eval_mode:
-            return None
-        helped = self._assisted.copy()
-        if self.config.assist_seconds > 0:
-            helped &= self._episode_time < self.config.assist_seconds
-        force = spring_force(batch.root_pos, self.target, self.assist.scale, self._character_mass,
-                             self.config.assist_saturation)
-        return np.where(helped[:, None], force, 0.0)
-
-    def advance(self, dt: float) -> None:
-        if self.assist is not None:
-            self._episode_time += dt
-
     def reward(self, batch: CharacterBatch, prev_root_pos, dt: float) -> np.ndarray:
         """The task reward (`config.reward`); with an assist, also its per-step hold tracking."""
         head_height = batch.body_pos[:, HEAD, 2]
-        if self.assist is not None:
-            self.assist.track((self.target_distance(batch) < self.config.iet_radius)
-                              & (head_height >= UPRIGHT_HEAD_HEIGHT))
+        self._track_hold(batch)
         if self.config.reward == "near":
             return getup_task_reward(batch.root_pos, self.target)
         if self.config.reward == "near_upright":
@@ -253,19 +227,6 @@ class GetupTask(ReferenceCurriculum, TargetWithIET, Task):
         if self.config.iet_upright:
             inside &= batch.body_pos[:, HEAD, 2] >= UPRIGHT_HEAD_HEIGHT
         return inside
-
-    def observe_episodes(self, summary: dict[str, float]) -> dict[str, float]:
-        out = super().observe_episodes(summary)
-        return out if self.assist is None else out | self.assist.observe()
-
-    def curriculum_state(self) -> dict:
-        state = super().curriculum_state()
-        return state if self.assist is None else state | {"assist": self.assist.state()}
-
-    def restore_curriculum_state(self, state: dict) -> None:
-        super().restore_curriculum_state(state)
-        if self.assist is not None and "assist" in state:
-            self.assist.restore(state["assist"])
 
 
 class GetupLyingTask(GetupTask):

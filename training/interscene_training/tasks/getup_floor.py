@@ -45,6 +45,7 @@ from ..config import GetupFloorTaskConfig
 from ..demos import ClipStates, draw_entries, phase_weighted
 from ..object_pool import ObjectPool, empty_pool
 from ..vec_env import CharacterBatch, VecPhysics
+from .assist import AssistedRising
 from .backplay import ReferenceCurriculum
 from .base import EpisodeStarts, TargetWithIET, Task, register_task, standing_starts, turned_about_origin
 from .getup import FEET, HEAD, stand_up_reward, standing_heights
@@ -196,7 +197,7 @@ class FloorClipReference:
         return (*self._states.states_at(self.slots[k], row, rng), chosen)
 
 
-class GetupFloorTask(ReferenceCurriculum, TargetWithIET, Task):
+class GetupFloorTask(AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
     name = "getup_floor"
     goal_layout = TARGET_GOAL_LAYOUT
     checks_falls = False
@@ -210,6 +211,7 @@ class GetupFloorTask(ReferenceCurriculum, TargetWithIET, Task):
         self.fallen = cached_fallen_states(config, split, num_threads)
         self.target = np.zeros((num_envs, 3))
         self.iet_count = np.zeros(num_envs, dtype=np.int64)
+        self._init_assist(num_envs)
 
     @property
     def pool(self) -> ObjectPool:
@@ -217,6 +219,7 @@ class GetupFloorTask(ReferenceCurriculum, TargetWithIET, Task):
 
     def sample_starts(self, env_ids, rng) -> EpisodeStarts:
         env_ids = np.asarray(env_ids)
+        self._start_assisted_episodes(env_ids, rng)
         starts = self._mixed_starts(env_ids, rng, self.config.clip_start_probability, self._fallen_starts)
         n = len(env_ids)
         self.target[env_ids] = np.column_stack((starts.qpos[:, :2], np.full(n, STANDING_ROOT_HEIGHT)))
@@ -247,6 +250,8 @@ class GetupFloorTask(ReferenceCurriculum, TargetWithIET, Task):
         return target_goal_features(batch.root_pos, batch.root_quat, self.target[env_ids])
 
     def reward(self, batch: CharacterBatch, prev_root_pos, dt: float) -> np.ndarray:
+        """r^G (`stand_up_reward`); with an assist, also its per-step hold tracking."""
+        self._track_hold(batch)
         head, foot = standing_heights()
         return stand_up_reward(batch.root_pos, batch.body_pos[:, HEAD, 2], batch.body_pos[:, FEET, 2],
                                self.target, head, foot, self.config.root_height_only)
