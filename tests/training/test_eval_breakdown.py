@@ -1,47 +1,69 @@
-"""Get-up results by seated root height (eval_breakdown.py): hand-made trials, the merge of seeds,
-and the breakdown in a real get-up evaluation."""
+"""Get-up results by the seated start (eval_breakdown.py): hand-made trials, the merge of seeds,
+the breakdown in a real get-up evaluation, and the training filter on raised feet."""
 
 import numpy as np
+import pytest
 
 from interscene_training.config import TrainConfig
-from interscene_training.eval_breakdown import breakdown_markdown, combine_breakdowns, seat_height_breakdown
+from interscene_training.eval_breakdown import breakdown_markdown, combine_breakdowns, start_breakdown
 from interscene_training.evaluate import combine, evaluate, markdown_table
+from interscene_training.tasks.getup import GetupTask
 from test_getup_task import small_database
 
 
 def test_breakdown_by_hand():
-    height = np.array([0.45, 0.55, 0.65, 0.78, 0.80])
-    success = np.array([True, False, True, True, True])
-    upright = np.array([False, False, True, True, True])
-    held = np.array([False, False, False, True, False])
-    fell = np.array([True, True, False, False, False])
-    low, middle, high = seat_height_breakdown(height, success, upright, held, fell)
-    assert (low["band"], low["trials"], low["success_rate"], low["fall_rate"]) == ("root < 0.60 m", 2, 0.5, 1.0)
-    assert (middle["band"], middle["trials"], middle["upright_success_rate"]) == ("0.60-0.70 m", 1, 1.0)
-    assert (high["band"], high["trials"], high["held_success_rate"]) == ("root >= 0.70 m", 2, 0.5)
-    empty = seat_height_breakdown(np.array([0.5]), success[:1], upright[:1], None, fell[:1])
-    assert empty[2] == {"band": "root >= 0.70 m", "trials": 0, "success_rate": None,
+    height = np.array([0.45, 0.55, 0.65, 0.78, 0.80, 0.50])
+    feet = np.array([0.05, 0.06, 0.05, 0.06, 0.05, 0.44])  # the last: legs stretched out
+    success = np.array([True, False, True, True, True, False])
+    upright = np.array([False, False, True, True, True, False])
+    held = np.array([False, False, False, True, False, False])
+    fell = np.array([True, True, False, False, False, True])
+    raised, low, middle, high = start_breakdown(height, feet, success, upright, held, fell)
+    assert (raised["band"], raised["trials"], raised["fall_rate"]) == ("feet raised (> 0.20 m)", 1, 1.0)
+    assert (low["band"], low["trials"], low["success_rate"], low["fall_rate"]) == \
+        ("feet down, root < 0.60 m", 2, 0.5, 1.0)
+    assert (middle["band"], middle["trials"], middle["upright_success_rate"]) == ("feet down, root 0.60-0.70 m", 1, 1.0)
+    assert (high["band"], high["trials"], high["held_success_rate"]) == ("feet down, root >= 0.70 m", 2, 0.5)
+    empty = start_breakdown(np.array([0.5]), np.array([0.05]), success[:1], upright[:1], None, fell[:1])
+    assert empty[3] == {"band": "feet down, root >= 0.70 m", "trials": 0, "success_rate": None,
                         "upright_success_rate": None, "held_success_rate": None, "fall_rate": None}
-    assert empty[0]["held_success_rate"] is None and empty[0]["success_rate"] == 1.0
-    merged = combine_breakdowns([seat_height_breakdown(height, success, upright, held, fell), empty])
-    assert merged[0]["trials"] == 3 and merged[0]["success_rate"] == 2 / 3
-    assert merged[0]["held_success_rate"] == 0.0  # the seed without held figures is left out
-    assert merged[2]["trials"] == 2 and merged[2]["held_success_rate"] == 0.5
-    assert "| root < 0.60 m | 3 | 66.7% |" in breakdown_markdown(merged)
+    assert empty[1]["held_success_rate"] is None and empty[1]["success_rate"] == 1.0
+    merged = combine_breakdowns([start_breakdown(height, feet, success, upright, held, fell), empty])
+    assert merged[1]["trials"] == 3 and merged[1]["success_rate"] == 2 / 3
+    assert merged[1]["held_success_rate"] == 0.0  # the seed without held figures is left out
+    assert merged[3]["trials"] == 2 and merged[3]["held_success_rate"] == 0.5
+    assert "| feet down, root < 0.60 m | 3 | 66.7% |" in breakdown_markdown(merged)
 
 
 def test_getup_evaluation_reports_the_breakdown(tmp_path):
-    database, _ = small_database(4)  # standing states: all in the top band
+    database, _ = small_database(4)  # standing states: feet down, root at 0.89 m
     database.save(tmp_path / "db")
     config = TrainConfig()
     config.task = "getup"
     config.getup.database = config.getup.test_database = str(tmp_path / "db")
     config.env.num_threads = 1
     result = evaluate(lambda obs: np.zeros((len(obs), 28)), config, trials=4, seed=0, episode_seconds=0.3)
-    rows = result.by_start_height
-    assert [r["trials"] for r in rows] == [0, 0, 4]
-    assert rows[2]["success_rate"] == result.success_rate and rows[2]["fall_rate"] == result.fall_rate
+    rows = result.by_start
+    assert [r["trials"] for r in rows] == [0, 0, 0, 4]
+    assert rows[3]["success_rate"] == result.success_rate and rows[3]["fall_rate"] == result.fall_rate
     row = vars(result) | {"seed": 0}
     total = combine([row, row])
-    assert total["by_start_height"][2]["trials"] == 8
-    assert "By the seated root height" in markdown_table([row], total, "getup")
+    assert total["by_start"][3]["trials"] == 8
+    assert "By the seated start" in markdown_table([row], total, "getup")
+
+
+def test_training_can_leave_out_starts_with_raised_feet(tmp_path):
+    database, _ = small_database(6)
+    database.qpos[:2, 2] += 0.3  # the whole body 0.3 m up: feet ~0.36 m above the floor
+    database.save(tmp_path / "db")
+    config = TrainConfig()
+    config.getup.database = config.getup.test_database = str(tmp_path / "db")
+    config.getup.max_start_feet_height = 0.2
+    task = GetupTask(config.getup, 64, "train")
+    np.testing.assert_array_equal(task._rows, [2, 3, 4, 5])
+    starts = task.sample_starts(np.arange(64), np.random.default_rng(0))
+    assert (starts.qpos[:, 2] < 0.9).all()  # no raised state drawn
+    assert len(GetupTask(config.getup, 4, "test")._rows) == 6  # evaluation: the whole database
+    config.getup.max_start_feet_height = 0.01
+    with pytest.raises(ValueError, match="max-start-feet-height"):
+        GetupTask(config.getup, 4, "train")

@@ -206,7 +206,10 @@ class GetupTaskConfig(BackplayConfig, AssistConfig):
                                  "carries); front: a fixed point 0.25 m in front of the front face "
                                  "(standing_targets.standing_points, the first get-up checkpoints)",
                          choices=("feet", "front"))
-
+    max_start_feet_height: float = option(0.0, "training starts only from database states whose feet (mean "
+                                               "body-origin height, m) are at most this high, leaving out sitting "
+                                               "with the legs stretched out on a deep seat; 0 = every state "
+                                               "(evaluation always uses the whole test database)")
 
 
 @dataclass

@@ -1,13 +1,16 @@
-"""Get-up evaluation results broken down by how high the character sat when the trial started.
+"""Get-up evaluation results broken down by how the character sat when the trial started.
 
 Why: the seated root of a high stool (~0.75-0.8 m) is close to the standing root height (0.89 m),
-so standing up from it takes hardly more than straightening; from a chair or sofa (seated root
-~0.45-0.6 m) the character has to bring its weight over the feet and lift it. A single success
-rate over a database that mixes both hides which of the two a policy can do.
+so standing up from it takes hardly more than straightening; from a chair (seated root ~0.6-0.7 m)
+the character has to bring its weight over the feet and lift it; and on a deep seat the sit policy
+often sits with its legs stretched out, the feet raised off the floor, from where it has to bring
+the legs down first. A single success rate over a database that mixes these hides which of them a
+policy can do.
 
-Bands of the start root height (m, world frame, the floor at z = 0): `SEAT_HEIGHT_BANDS`. Each row:
-band label, trials, and the shares of those trials with success, upright success, held success
-and a fall (as `evaluate.EvalResult` defines them).
+Rows: first the starts with raised feet (mean foot body-origin height above `RAISED_FEET_HEIGHT`),
+then the others by the start root height (m, world frame, the floor at z = 0) in
+`SEAT_HEIGHT_BANDS`. Each row: label, trials, and the shares of those trials with success, upright
+success, held success and a fall (as `evaluate.EvalResult` defines them).
 """
 
 from __future__ import annotations
@@ -15,28 +18,37 @@ from __future__ import annotations
 import numpy as np
 
 SEAT_HEIGHT_BANDS = ((0.0, 0.6), (0.6, 0.7), (0.7, np.inf))
-"""[low, high) start root heights (m): chairs and sofas, high chairs, high stools."""
+"""[low, high) start root heights (m) of the feet-down starts: low seats, chairs, high stools."""
+
+RAISED_FEET_HEIGHT = 0.2
+"""m: feet above this (standing and seated on the floor: ~0.05-0.06 m) are off the floor."""
 
 RATES = ("success_rate", "upright_success_rate", "held_success_rate", "fall_rate")
 
 
 def band_label(low: float, high: float) -> str:
-    return f"root < {high:.2f} m" if low <= 0 else f"root >= {low:.2f} m" if not np.isfinite(high) else \
-        f"{low:.2f}-{high:.2f} m"
+    root = f"root < {high:.2f} m" if low <= 0 else f"root >= {low:.2f} m" if not np.isfinite(high) else \
+        f"root {low:.2f}-{high:.2f} m"
+    return "feet down, " + root
 
 
-def seat_height_breakdown(start_height: np.ndarray, success: np.ndarray, upright: np.ndarray,
-                          held: np.ndarray | None, fell: np.ndarray) -> list[dict]:
-    """Rows per band (module docstring) from per-trial arrays (n,); bands without trials are kept
-    with 0 trials and None rates."""
+RAISED_LABEL = f"feet raised (> {RAISED_FEET_HEIGHT:.2f} m)"
+
+
+def start_breakdown(start_height: np.ndarray, start_feet_height: np.ndarray, success: np.ndarray,
+                    upright: np.ndarray, held: np.ndarray | None, fell: np.ndarray) -> list[dict]:
+    """Rows (module docstring) from per-trial arrays (n,): start root and mean foot heights (m), and
+    the outcomes; rows without trials are kept with 0 trials and None rates."""
+    raised = start_feet_height > RAISED_FEET_HEIGHT
+    groups = [(RAISED_LABEL, raised)] + [(band_label(low, high), ~raised & (start_height >= low)
+                                          & (start_height < high)) for low, high in SEAT_HEIGHT_BANDS]
     rows = []
-    for low, high in SEAT_HEIGHT_BANDS:
-        mine = (start_height >= low) & (start_height < high)
+    for label, mine in groups:
         count = int(mine.sum())
         values = (success, upright, held, fell)
         rates = {name: (float(v[mine].mean()) if count and v is not None else None)
                  for name, v in zip(RATES, values)}
-        rows.append({"band": band_label(low, high), "trials": count} | rates)
+        rows.append({"band": label, "trials": count} | rates)
     return rows
 
 
@@ -57,7 +69,7 @@ def breakdown_markdown(rows: list[dict]) -> str:
     def cell(value):
         return "n/a" if value is None else f"{value:.1%}"
 
-    lines = ["| start root height | trials | success | upright | held | falls |",
+    lines = ["| start | trials | success | upright | held | falls |",
              "|---|---:|---:|---:|---:|---:|"]
     for row in rows:
         lines.append(f"| {row['band']} | {row['trials']} | " + " | ".join(cell(row[k]) for k in RATES) + " |")

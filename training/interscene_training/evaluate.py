@@ -25,8 +25,8 @@ plausibility of the motion (`plausibility.py`: deepest penetration into the furn
 sliding). ``--furniture`` evaluates on any furniture list (`furniture_sets.py`: library ids, mesh
 files, the library's test split); ``--database`` gives the get-up tasks another start database
 (default: the task's test database); ``--video`` renders the first trials to an MP4. Get-ups from
-sitting also break success, upright, held and falls down by the seated root height at the start
-(`eval_breakdown.py`: high stools against chairs and sofas).
+sitting also break success, upright, held and falls down by the seated start (`eval_breakdown.py`:
+legs stretched out with the feet raised; feet down on low seats, chairs, high stools).
 """
 
 from __future__ import annotations
@@ -44,11 +44,11 @@ from interscene_core.checkpoint import load_policy
 from . import tasks
 from .config import TrainConfig
 from .dwell import SCHEDULER_ACTION, HeldSuccess
-from .eval_breakdown import breakdown_markdown, combine_breakdowns, seat_height_breakdown
+from .eval_breakdown import breakdown_markdown, combine_breakdowns, start_breakdown
 from .env import TaskEnv
 from .eval_video import TrialTrack, render_trials
 from .plausibility import PlausibilityMeter
-from .tasks.getup import HEAD, GetupTask
+from .tasks.getup import FEET, HEAD, GetupTask
 
 
 @dataclass
@@ -67,7 +67,7 @@ class EvalResult:
     upright_success_rate: float | None = None  # get-ups: a success step with the head upright too
     lying_success_rate: float | None = None  # lie: a success step with the head down at the target too
     held_success_rate: float | None = None  # the scheduler's step rule: dwell without a break, in time
-    by_start_height: list | None = None  # get-ups from sitting: the rates by seated root height (eval_breakdown)
+    by_start: list | None = None  # get-ups from sitting: the rates by the seated start (eval_breakdown)
 
 
 def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trials: int, seed: int,
@@ -81,6 +81,7 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
     try:
         obs = env.reset()
         start_height = env.batch.root_pos[:, 2].copy()
+        start_feet_height = env.batch.body_pos[:, FEET, 2].mean(axis=1)
         meter = PlausibilityMeter(env.physics, env.dt)
         for i in range(min(video_trials, trials) if video_path else 0):
             data = env.physics.datas[i]
@@ -137,7 +138,8 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
     depth = meter.penetration
     breakdown = None
     if isinstance(task, GetupTask) and task.posture == "sit":
-        breakdown = seat_height_breakdown(start_height, success, upright, None if held is None else held.held, fell)
+        breakdown = start_breakdown(start_height, start_feet_height, success, upright,
+                                    None if held is None else held.held, fell)
     return EvalResult(trials, float(success.mean()), mean(first_time[success]),
                       mean(min_error[success]) * 1000.0, float(fell.mean()),
                       float(depth.mean() * 1000.0), float(depth.max() * 1000.0),
@@ -172,8 +174,8 @@ def combine(results: list[dict]) -> dict:
         out[key] = float(np.average(values[keep], weights=weights[keep])) if keep.any() else None
     out["max_penetration_mm"] = max((r["max_penetration_mm"] for r in results
                                      if r.get("max_penetration_mm") is not None), default=None)
-    if all(r.get("by_start_height") for r in results):
-        out["by_start_height"] = combine_breakdowns([r["by_start_height"] for r in results])
+    if all(r.get("by_start") for r in results):
+        out["by_start"] = combine_breakdowns([r["by_start"] for r in results])
     return out
 
 
@@ -188,9 +190,9 @@ def markdown_table(results: list[dict], total: dict, title: str) -> str:
     for row in rows:
         lines.append(f"| {row['seed']} | {row['trials']} | "
                      + " | ".join(cell(row.get(k), f) for k, _, f in metrics) + " |")
-    if total.get("by_start_height"):
-        lines += ["", "By the seated root height at the start (all seeds):", "",
-                  breakdown_markdown(total["by_start_height"]).rstrip("\n")]
+    if total.get("by_start"):
+        lines += ["", "By the seated start: feet raised, or by the root height (all seeds):", "",
+                  breakdown_markdown(total["by_start"]).rstrip("\n")]
     return "\n".join(lines) + "\n"
 
 

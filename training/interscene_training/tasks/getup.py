@@ -2,7 +2,8 @@
 
 World frame per environment: the object at the origin with a random yaw; the character starts in
 a state of a seated-pose database (`seated_poses.py`; the training database for the train split,
-the test one for evaluation) turned with the object.
+the test one for evaluation) turned with the object; `max_start_feet_height` leaves the training
+states with raised feet out (sitting with the legs stretched out on a deep seat).
 
 Target (`config.target`): "feet" (default), above the feet of the start state at the standing
 root height 0.89 m, at least 0.25 m ahead of the start root and 0.10-0.55 m in front of the
@@ -143,6 +144,13 @@ class GetupTask(AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
             raise ValueError(f"{self.name} task ({split} split): {error}; build it with `python -m "
                              f"interscene_training sample-seated --posture {self.posture} --out {path}`") from error
         objects = [object_from_record(r) for r in self.database.objects]
+        self._rows = np.arange(len(self.database))  # the database rows episodes start from
+        if split == "train" and config.max_start_feet_height > 0:
+            feet = forward_kinematics(self.database.qpos)[0][:, FEET, 2].mean(axis=1)
+            self._rows = np.flatnonzero(feet <= config.max_start_feet_height)
+            if not len(self._rows):
+                raise ValueError(f"{self.name} task: no state of {path} has its feet at most "
+                                 f"{config.max_start_feet_height} m high (--{self.name}.max-start-feet-height)")
         self._set_reference(reference if config.rsi_probability > 0 else None, config)
         self._reference_offset = len(objects)
         if self.reference is not None:
@@ -182,7 +190,7 @@ class GetupTask(AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
 
     def _database_starts(self, env_ids, rng) -> EpisodeStarts:
         n = len(env_ids)
-        pick = draw_rows(len(self.database), n, rng, self.eval_mode)
+        pick = self._rows[draw_rows(len(self._rows), n, rng, self.eval_mode)]
         index = self.database.object_index[pick]
         yaw = rng.uniform(-np.pi, np.pi, n)
         qpos, qvel, turn = turned_about_origin(self.database.qpos[pick], self.database.qvel[pick], yaw)
