@@ -45,8 +45,16 @@ def test_curriculum_counts_held_episodes_and_weakens_the_assist():
     assert curriculum.observe()["curriculum/assist_scale"] == 0.0  # 0.1 < floor: off
     assert not curriculum.active
     restored = AssistCurriculum(3, scale=0.4, decay=0.5, success=0.5, episodes=3, hold_steps=2, floor=0.06)
-    restored.restore(state)
+    assert restored.restore(state)
     assert restored.scale == pytest.approx(0.2)
+    other_start = AssistCurriculum(3, scale=0.3, decay=0.5, success=0.5, episodes=3, hold_steps=2, floor=0.06)
+    assert not other_start.restore(state) and other_start.scale == 0.3  # a run given another start begins there
+    assert not other_start.restore({"scale": 0.1, "ended": 0, "held_ended": 0})  # saved before the version
+    uncounted = AssistCurriculum(2, scale=0.4, decay=0.5, success=0.5, episodes=1, hold_steps=1, floor=0.0)
+    uncounted.episode_ended(np.arange(2), np.array([False, True]))  # env 0's episode does not count
+    uncounted.track(np.array([True, False]))
+    uncounted.episode_ended(np.arange(2))
+    assert uncounted.observe()["curriculum/assist_held_share"] == 0.0  # env 0 held, but did not count
     with pytest.raises(ValueError, match="decay"):
         AssistCurriculum(3, scale=0.4, decay=1.5, success=0.5, episodes=3, hold_steps=2, floor=0.0)
 
@@ -120,6 +128,11 @@ def test_getup_task_assists_in_training_only(tmp_path):
     unhelped.reset()
     np.testing.assert_array_equal(unhelped.task.root_forces(unhelped.batch), 0.0)
     unhelped.close()
+    config.getup.assist_probability, config.getup.assist_below_height = 1.0, 0.5  # the starts are at 0.89 m
+    high = TaskEnv(GetupTask(config.getup, 4, "train"), config.env, seed=0)
+    high.reset()
+    np.testing.assert_array_equal(high.task.root_forces(high.batch), 0.0)
+    high.close()
     config.getup.assist = 0.0
     assert GetupTask(config.getup, 4, "train").root_forces(env.batch) is None
 

@@ -65,8 +65,9 @@ class AssistConfig:
                                            "(linear to 0 at the target)")
     assist_decay: float = option(0.9, "assist: factor on the strength whenever the held share reaches "
                                       "assist_success")
-    assist_success: float = option(0.6, "assist: share of ended episodes that held the stand (assist_hold_steps "
-                                        "upright within the radius without a break) that weakens the assist")
+    assist_success: float = option(0.6, "assist: share of ended helped episodes that held the stand "
+                                        "(assist_hold_steps upright within the radius without a break) that "
+                                        "weakens the assist")
     assist_episodes: int = option(200, "assist: ended episodes per decision")
     assist_hold_steps: int = option(30, "assist: consecutive upright steps within the radius that count as held")
     assist_floor: float = option(0.02, "assist: strength under which it is switched off for good")
@@ -74,6 +75,8 @@ class AssistConfig:
                                             "the policy is not told which)")
     assist_seconds: float = option(0.0, "assist: seconds from the episode start during which an assisted "
                                         "episode is helped (the rest it stands alone); 0 = the whole episode")
+    assist_below_height: float = option(0.0, "assist: only episodes starting with the root lower than this (m) "
+                                             "are helped; 0 = all (the held share counts helped episodes)")
 
 
 @dataclass

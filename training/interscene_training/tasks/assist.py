@@ -16,13 +16,19 @@ m the character's mass: at least `saturation` metres from the target it has the 
 `scale * m * g` towards the target, nearer it falls linearly to zero at the target, so a character
 standing at the target holds itself. `AssistCurriculum` owns `scale`: every `episodes` ended
 training episodes it looks at the share that *held* the stand (`hold_steps` consecutive steps upright
-within the success radius) and multiplies `scale` by `decay` when that share reaches `success`; below
+within the success radius; helped episodes only) and multiplies `scale` by `decay` when that
+share reaches `success`; below
 `floor` the assist is off for good. `AssistedRising` gives a get-up task the assist from its config
-(`config.AssistConfig`): a drawn share of the episodes is helped, for their first seconds.
+(`config.AssistConfig`): a drawn share of the episodes is helped, for their first seconds; with
+`assist_below_height` only episodes from starts with the root lower than that are helped (from a
+high stool the policy stands alone, and its successes there would weaken the assist before it has
+learnt to rise from a chair).
 Evaluation (eval mode) never assists.
 """
 
 from __future__ import annotations
+
+import logging
 
 import numpy as np
 
@@ -31,6 +37,7 @@ from interscene_core.standing_targets import UPRIGHT_HEAD_HEIGHT
 
 GRAVITY = 9.81  # m/s^2, the humanoid model's
 _HEAD = BODY_NAMES.index("head")
+log = logging.getLogger(__name__)
 
 
 def spring_force(root_pos: np.ndarray, target: np.ndarray, scale: float, mass: float,
@@ -46,20 +53,25 @@ class AssistCurriculum:
     """The assist's strength and its schedule (module docstring), for `num_envs` environments.
 
     Call `track(inside_upright)` once per control step with the (n,) bool "upright within the
-    radius" of every env, `episode_ended(env_ids)` when episodes end (before the new
-    ones start), and `observe()` once per training iteration."""
+    radius" of every env, `episode_ended(env_ids, counted)` when episodes start in `env_ids`
+    (`counted`: whether each new episode counts towards the held share, e.g. only those from low
+    seats), and `observe()` once per training iteration. A saved `state` is restored only into a
+    curriculum of the same start strength and state version: a run started with another
+    `--<task>.assist` (or from a run saved before the counting rule) begins at its own."""
+
+    STATE_VERSION = 2
 
     def __init__(self, num_envs: int, scale: float, decay: float, success: float, episodes: int,
                  hold_steps: int, floor: float):
         if scale < 0 or not 0 < decay <= 1 or episodes < 1 or hold_steps < 1:
             raise ValueError(f"assist: need scale >= 0, 0 < decay <= 1, episodes >= 1, hold_steps >= 1 "
                              f"(got {scale}, {decay}, {episodes}, {hold_steps})")
-        self.scale = float(scale)
+        self.scale = self.start = float(scale)
         self.decay, self.success, self.episodes = float(decay), float(success), int(episodes)
         self.hold_steps, self.floor = int(hold_steps), float(floor)
         self._run = np.zeros(num_envs, dtype=np.int64)  # consecutive upright-inside steps
         self._held = np.zeros(num_envs, dtype=bool)  # this episode held the stand
-        self._started = np.zeros(num_envs, dtype=bool)  # an episode is running (not the first reset)
+        self._counted = np.zeros(num_envs, dtype=bool)  # the running episode counts (none before the first reset)
         self._ended = 0
         self._held_ended = 0
         self.last_held_share = float("nan")
@@ -72,14 +84,15 @@ class AssistCurriculum:
         self._run = np.where(inside_upright, self._run + 1, 0)
         self._held |= self._run >= self.hold_steps
 
-    def episode_ended(self, env_ids: np.ndarray) -> None:
-        """Count the episodes of `env_ids` that were running; their envs start fresh ones."""
-        running = env_ids[self._started[env_ids]]
-        self._ended += len(running)
-        self._held_ended += int(self._held[running].sum())
+    def episode_ended(self, env_ids: np.ndarray, counted: np.ndarray | bool = True) -> None:
+        """Count the episodes that were running in `env_ids` (those that counted); their envs start
+        fresh ones, which count where `counted` ((len(env_ids),) or one bool) says so."""
+        ended = env_ids[self._counted[env_ids]]
+        self._ended += len(ended)
+        self._held_ended += int(self._held[ended].sum())
         self._run[env_ids] = 0
         self._held[env_ids] = False
-        self._started[env_ids] = True
+        self._counted[env_ids] = counted
 
     def observe(self) -> dict[str, float]:
         """Decide on a decay once `episodes` episodes have ended; the logged curriculum scalars."""
@@ -96,11 +109,16 @@ class AssistCurriculum:
         return out
 
     def state(self) -> dict:
-        return {"scale": self.scale, "ended": self._ended, "held_ended": self._held_ended}
+        return {"version": self.STATE_VERSION, "start": self.start, "scale": self.scale,
+                "ended": self._ended, "held_ended": self._held_ended}
 
-    def restore(self, state: dict) -> None:
+    def restore(self, state: dict) -> bool:
+        """Take over a saved state (see the class docstring); False where it was not taken."""
+        if state.get("version") != self.STATE_VERSION or state.get("start") != self.start:
+            return False
         self.scale = float(state["scale"])
         self._ended, self._held_ended = int(state["ended"]), int(state["held_ended"])
+        return True
 
 
 class AssistedRising:
@@ -119,10 +137,17 @@ class AssistedRising:
             self._assisted = np.zeros(num_envs, dtype=bool)  # this episode is helped
             self._episode_time = np.zeros(num_envs)  # s since the episode started
 
-    def _start_assisted_episodes(self, env_ids: np.ndarray, rng: np.random.Generator) -> None:
+    def _start_assisted_episodes(self, env_ids: np.ndarray, rng: np.random.Generator,
+                                 start_root_height: np.ndarray) -> None:
+        """New episodes in `env_ids` from roots (len(env_ids),) this high (m): a drawn share of
+        them (with `assist_below_height`, of those from lower starts) is helped, and only helped
+        episodes count towards the held share."""
         if self.assist is not None:
-            self.assist.episode_ended(env_ids)
-            self._assisted[env_ids] = rng.random(len(env_ids)) < self.config.assist_probability
+            low = (start_root_height < self.config.assist_below_height if self.config.assist_below_height > 0
+                   else np.ones(len(env_ids), dtype=bool))
+            helped = low & (rng.random(len(env_ids)) < self.config.assist_probability)
+            self.assist.episode_ended(env_ids, helped)
+            self._assisted[env_ids] = helped
             self._episode_time[env_ids] = 0.0
 
     def _track_hold(self, batch) -> None:
@@ -155,5 +180,6 @@ class AssistedRising:
 
     def restore_curriculum_state(self, state: dict) -> None:
         super().restore_curriculum_state(state)
-        if self.assist is not None and "assist" in state:
-            self.assist.restore(state["assist"])
+        if self.assist is not None and "assist" in state and not self.assist.restore(state["assist"]):
+            log.info("%s task: the assist starts at %.3g (the saved curriculum had another start or "
+                     "version: %s)", self.name, self.assist.start, state["assist"])

@@ -166,8 +166,10 @@ class GetupTask(AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
         return self._pool
 
     def sample_starts(self, env_ids, rng) -> EpisodeStarts:
-        self._start_assisted_episodes(np.asarray(env_ids), rng)
-        return self._mixed_starts(np.asarray(env_ids), rng, self.config.rsi_probability, self._database_starts)
+        env_ids = np.asarray(env_ids)
+        starts = self._mixed_starts(env_ids, rng, self.config.rsi_probability, self._database_starts)
+        self._start_assisted_episodes(env_ids, rng, starts.qpos[:, 2])
+        return starts
 
     def _set_object(self, env_ids, index, position, yaw, seat_points, qpos) -> None:
         """Place the objects and set the targets: from the start states qpos (n, 35) (world) with

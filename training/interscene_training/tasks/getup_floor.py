@@ -219,8 +219,8 @@ class GetupFloorTask(AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
 
     def sample_starts(self, env_ids, rng) -> EpisodeStarts:
         env_ids = np.asarray(env_ids)
-        self._start_assisted_episodes(env_ids, rng)
         starts = self._mixed_starts(env_ids, rng, self.config.clip_start_probability, self._fallen_starts)
+        self._start_assisted_episodes(env_ids, rng, starts.qpos[:, 2])
         n = len(env_ids)
         self.target[env_ids] = np.column_stack((starts.qpos[:, :2], np.full(n, STANDING_ROOT_HEIGHT)))
         self.iet_count[env_ids] = 0
