@@ -4,11 +4,10 @@ the breakdown in a real get-up evaluation, and the training filter on raised fee
 import numpy as np
 import pytest
 
-from interscene_training.config import TrainConfig
 from interscene_training.eval_breakdown import breakdown_markdown, combine_breakdowns, start_breakdown
 from interscene_training.evaluate import combine, evaluate, markdown_table
 from interscene_training.tasks.getup import GetupTask
-from test_getup_task import small_database
+from test_getup_task import config_on_small_database
 
 
 def test_breakdown_by_hand():
@@ -36,11 +35,8 @@ def test_breakdown_by_hand():
 
 
 def test_getup_evaluation_reports_the_breakdown(tmp_path):
-    database, _ = small_database(4)  # standing states: feet down, root at 0.89 m
-    database.save(tmp_path / "db")
-    config = TrainConfig()
+    config, _ = config_on_small_database(tmp_path, 4)  # standing states: feet down, root at 0.89 m
     config.task = "getup"
-    config.getup.database = config.getup.test_database = str(tmp_path / "db")
     config.env.num_threads = 1
     result = evaluate(lambda obs: np.zeros((len(obs), 28)), config, trials=4, seed=0, episode_seconds=0.3)
     rows = result.by_start
@@ -53,11 +49,9 @@ def test_getup_evaluation_reports_the_breakdown(tmp_path):
 
 
 def test_training_can_leave_out_starts_with_raised_feet(tmp_path):
-    database, _ = small_database(6)
+    config, database = config_on_small_database(tmp_path)
     database.qpos[:2, 2] += 0.3  # the whole body 0.3 m up: feet ~0.36 m above the floor
     database.save(tmp_path / "db")
-    config = TrainConfig()
-    config.getup.database = config.getup.test_database = str(tmp_path / "db")
     config.getup.max_start_feet_height = 0.2
     task = GetupTask(config.getup, 64, "train")
     np.testing.assert_array_equal(task._rows, [2, 3, 4, 5])

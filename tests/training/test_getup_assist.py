@@ -12,7 +12,7 @@ from interscene_training.object_pool import build_pool, sample_primitive_objects
 from interscene_training.tasks.assist import GRAVITY, AssistCurriculum, spring_force
 from interscene_training.tasks.getup import GetupTask
 from interscene_training.vec_env import VecPhysics
-from test_getup_task import small_database
+from test_getup_task import config_on_small_database
 
 
 def test_spring_force_by_hand():
@@ -87,10 +87,7 @@ def test_root_force_moves_the_pelvis_and_resets_clear_it():
 
 
 def test_getup_task_assists_in_training_only(tmp_path):
-    database, _ = small_database()
-    database.save(tmp_path / "db")
-    config = TrainConfig()
-    config.getup.database = config.getup.test_database = str(tmp_path / "db")
+    config, _ = config_on_small_database(tmp_path)
     config.getup.assist = 0.5
     config.env.num_envs = 4
     task = GetupTask(config.getup, 4, "train")

@@ -107,6 +107,16 @@ def small_database(n=6):
                               [object_record(o) for o in objects], {"source": "test"}), objects
 
 
+def config_on_small_database(tmp_path, n=6):
+    """A default TrainConfig whose get-up task trains and evaluates on `small_database(n)` saved
+    under tmp_path; returns (config, database)."""
+    database, _ = small_database(n)
+    database.save(tmp_path / "db")
+    config = TrainConfig()
+    config.getup.database = config.getup.test_database = str(tmp_path / "db")
+    return config, database
+
+
 def test_database_round_trip_and_refusals(tmp_path):
     database, objects = small_database()
     database.save(tmp_path / "db")
@@ -155,10 +165,7 @@ def test_seat_contact_probe():
 
 
 def test_getup_task_starts_targets_rewards_and_iet(tmp_path):
-    database, _ = small_database()
-    database.save(tmp_path / "db")
-    config = TrainConfig()
-    config.getup.database = config.getup.test_database = str(tmp_path / "db")
+    config, database = config_on_small_database(tmp_path)
     config.getup.iet_steps = 2
     config.env.num_envs = 4
     task = GetupTask(config.getup, 4, "train")
@@ -233,10 +240,7 @@ def test_getup_rewards_and_iet_judge_the_posture(tmp_path):
     """At the target with the standing head and feet heights, r^G = 1; with the head at 0.95 m
     (arched against a backrest) 0.5 + 0.3 + 0.2 exp(-10 * 0.4^2) = 0.8404, while the paper's near
     reward cannot tell the two apart. IET counts only upright steps unless iet_upright is off."""
-    database, _ = small_database()
-    database.save(tmp_path / "db")
-    config = TrainConfig()
-    config.getup.database = str(tmp_path / "db")
+    config, _ = config_on_small_database(tmp_path)
     config.getup.iet_steps = 1
     config.env.num_envs = 2
     task = GetupTask(config.getup, 2, "train")
@@ -377,10 +381,7 @@ def test_clip_starts_follow_the_backplay_window_and_stand_at_the_seated_root(tmp
     built = build_clip("test_getup", spec)
     save_clip(built, tmp_path / "clips")
     demos = load_demos(tmp_path / "clips", ("getup",), 10, 1 / 30, object_conditioning=True)
-    database, _ = small_database()
-    database.save(tmp_path / "db")
-    config = TrainConfig()
-    config.getup.database = config.getup.test_database = str(tmp_path / "db")
+    config, _ = config_on_small_database(tmp_path)
     config.getup.rsi_probability, config.getup.backplay_window = 0.75, 0.5
     config.getup.rsi_phase_weights = "stand_up:1"  # this clip's seated frames overlap the seat by > 1 cm
     config.getup.target = "front"
