@@ -38,9 +38,10 @@ first only the last moments of standing up, then earlier frames as the frontier 
 (`backplay_metric` "finished"), until the seated frames are in.
 
 Assisted rising (training only, `assist` > 0; `assist.py`): a force on the pelvis pulls the root
-towards the target, weakened step by step as the share of episodes that held the stand grows, so
-that standing up from low seats is seen before the policy can do it alone; `assist_probability` of
-the episodes are helped (drawn per episode, not observed), for their first `assist_seconds`.
+towards the target, weakened step by step as the share of helped episodes that held the stand
+grows, so that standing up from low seats is seen before the policy can do it alone;
+`assist_probability` of the episodes (with `assist_below_height`, of those starting lower) are
+helped, drawn per episode and not observed, for their first `assist_seconds`.
 
 The getup_lying task (`GetupLyingTask`, paper Sec. "Learning to Lie Down") is the same from the
 lying states of a database sampled with ``--posture lie`` (sofas and beds). Its target is the
