@@ -9,7 +9,7 @@ from interscene_training import tasks
 from interscene_training.config import TrainConfig
 from interscene_training.env import TaskEnv
 from interscene_training.object_pool import build_pool, sample_primitive_objects
-from interscene_training.tasks.assist import GRAVITY, AssistCurriculum, spring_force
+from interscene_training.tasks.assist import AssistCurriculum, character_weight, spring_force
 from interscene_training.tasks.getup import GetupTask
 from interscene_training.vec_env import VecPhysics
 from test_getup_task import config_on_small_database
@@ -18,8 +18,8 @@ from test_getup_task import config_on_small_database
 def test_spring_force_by_hand():
     root = np.array([[0.0, 0.0, 0.5], [0.0, 0.0, 0.5], [1.0, 1.0, 0.89]])
     target = np.array([[0.0, 0.4, 0.8], [0.0, 0.12, 0.59], [1.0, 1.0, 0.89]])
-    force = spring_force(root, target, scale=0.5, mass=60.0, saturation=0.3)
-    full = 0.5 * 60.0 * GRAVITY  # 294.3 N
+    force = spring_force(root, target, scale=0.5, weight=600.0, saturation=0.3)
+    full = 0.5 * 600.0  # N
     np.testing.assert_allclose(force[0], full * np.array([0.0, 0.8, 0.6]))  # 0.5 m away: full, along (0.4, 0.3)/0.5
     np.testing.assert_allclose(force[1], full * np.array([0.0, 0.12, 0.09]) / 0.3)  # 0.15 m: half
     np.testing.assert_allclose(force[2], 0.0)  # at the target
@@ -72,8 +72,7 @@ def test_root_force_moves_the_pelvis_and_resets_clear_it():
                       np.tile([1.0, 0, 0, 0], (2, 1)))
 
     reset()
-    mass = float(pool.models[0].body_subtreemass[1])
-    physics.root_force[0] = (0.0, 0.0, 2.0 * mass * GRAVITY)  # twice the weight, upwards
+    physics.root_force[0] = (0.0, 0.0, 2.0 * character_weight(pool.models[0]))  # twice the weight, upwards
     for _ in range(5):
         physics.step(qpos[:, 7:])
     lifted, resting = physics.character_batch().root_pos[:, 2]
@@ -94,9 +93,9 @@ def test_getup_task_assists_in_training_only(tmp_path):
     env = TaskEnv(task, config.env, seed=0)
     env.reset()
     forces = task.root_forces(env.batch)
-    np.testing.assert_allclose(forces, spring_force(env.batch.root_pos, task.target, 0.5, task._character_mass,
+    np.testing.assert_allclose(forces, spring_force(env.batch.root_pos, task.target, 0.5, task._character_weight,
                                                     config.getup.assist_saturation))
-    assert 40.0 < task._character_mass < 100.0
+    assert 40.0 * 9.81 < task._character_weight < 100.0 * 9.81  # N: a human's weight
     offset = task.target - env.batch.root_pos
     assert (np.sum(forces * offset, axis=1) > 0).all()  # towards the target
     env.step(np.zeros((4, 28)))
@@ -144,7 +143,7 @@ def test_fall_recovery_is_lifted_towards_the_standing_height():
     env = TaskEnv(task, config.env, seed=0)
     env.reset()
     forces = task.root_forces(env.batch)
-    assert (forces[:, 2] > 0.3 * 0.5 * task._character_mass * GRAVITY).all()  # mostly up from the floor
+    assert (forces[:, 2] > 0.3 * 0.5 * task._character_weight).all()  # mostly up from the floor
     env.step(np.zeros((4, 28)))
     assert "curriculum/assist_scale" in task.observe_episodes({})
     env.close()

@@ -10,10 +10,10 @@ to the policy step by step.
 
 The force (`spring_force`), world frame, newtons, applied at the pelvis's centre of mass:
 
-    F = scale * m * g * (target - root) / max(|target - root|, saturation)
+    F = scale * W * (target - root) / max(|target - root|, saturation)
 
-m the character's mass: at least `saturation` metres from the target it has the magnitude
-`scale * m * g` towards the target, nearer it falls linearly to zero at the target, so a character
+W the character's weight (its mass times the model's gravity): at least `saturation` metres from
+the target it has the magnitude `scale * W` towards the target, nearer it falls linearly to zero at the target, so a character
 standing at the target holds itself. `AssistCurriculum` owns `scale`: every `episodes` ended
 training episodes it looks at the share that *held* the stand (`hold_steps` consecutive steps upright
 within the success radius; helped episodes only) and multiplies `scale` by `decay` when that
@@ -35,18 +35,24 @@ import numpy as np
 from interscene_core.humanoid import BODY_NAMES
 from interscene_core.standing_targets import UPRIGHT_HEAD_HEIGHT
 
-GRAVITY = 9.81  # m/s^2, the humanoid model's
+from ..dwell import DwellStreak
+
 _HEAD = BODY_NAMES.index("head")
 log = logging.getLogger(__name__)
 
 
-def spring_force(root_pos: np.ndarray, target: np.ndarray, scale: float, mass: float,
+def spring_force(root_pos: np.ndarray, target: np.ndarray, scale: float, weight: float,
                  saturation: float) -> np.ndarray:
     """(n, 3) world-frame force (N) towards `target` (n, 3) from `root_pos` (n, 3), both in m:
-    magnitude scale * mass * g beyond `saturation` (m), linear to 0 at the target."""
+    magnitude scale * weight (N) beyond `saturation` (m), linear to 0 at the target."""
     offset = np.asarray(target, dtype=np.float64) - np.asarray(root_pos, dtype=np.float64)
     distance = np.linalg.norm(offset, axis=-1, keepdims=True)
-    return scale * mass * GRAVITY * offset / np.maximum(distance, saturation)
+    return scale * weight * offset / np.maximum(distance, saturation)
+
+
+def character_weight(model) -> float:
+    """N: the character's mass (the subtree of the pelvis, body 1) times the model's gravity."""
+    return float(model.body_subtreemass[1] * -model.opt.gravity[2])
 
 
 class AssistCurriculum:
@@ -54,8 +60,7 @@ class AssistCurriculum:
 
     Call `track(inside_upright)` once per control step with the (n,) bool "upright within the
     radius" of every env, `episode_ended(env_ids, counted)` when episodes start in `env_ids`
-    (`counted`: whether each new episode counts towards the held share, e.g. only those from low
-    seats), and `observe()` once per training iteration. A saved `state` is restored only into a
+    (`counted`: whether each new episode counts towards the held share, e.g. only helped ones), and `observe()` once per training iteration. A saved `state` is restored only into a
     curriculum of the same start strength and state version: a run started with another
     `--<task>.assist` (or from a run saved before the counting rule) begins at its own."""
 
@@ -68,8 +73,8 @@ class AssistCurriculum:
                              f"(got {scale}, {decay}, {episodes}, {hold_steps})")
         self.scale = self.start = float(scale)
         self.decay, self.success, self.episodes = float(decay), float(success), int(episodes)
-        self.hold_steps, self.floor = int(hold_steps), float(floor)
-        self._run = np.zeros(num_envs, dtype=np.int64)  # consecutive upright-inside steps
+        self.floor = float(floor)
+        self._streak = DwellStreak(num_envs, hold_steps)  # consecutive upright-inside steps
         self._held = np.zeros(num_envs, dtype=bool)  # this episode held the stand
         self._counted = np.zeros(num_envs, dtype=bool)  # the running episode counts (none before the first reset)
         self._ended = 0
@@ -81,8 +86,7 @@ class AssistCurriculum:
         return self.scale > 0.0
 
     def track(self, inside_upright: np.ndarray) -> None:
-        self._run = np.where(inside_upright, self._run + 1, 0)
-        self._held |= self._run >= self.hold_steps
+        self._held |= self._streak.update(inside_upright)
 
     def episode_ended(self, env_ids: np.ndarray, counted: np.ndarray | bool = True) -> None:
         """Count the episodes that were running in `env_ids` (those that counted); their envs start
@@ -90,7 +94,7 @@ class AssistCurriculum:
         ended = env_ids[self._counted[env_ids]]
         self._ended += len(ended)
         self._held_ended += int(self._held[ended].sum())
-        self._run[env_ids] = 0
+        self._streak.reset(env_ids)
         self._held[env_ids] = False
         self._counted[env_ids] = counted
 
@@ -133,7 +137,7 @@ class AssistedRising:
         if c.assist > 0:
             self.assist = AssistCurriculum(num_envs, c.assist, c.assist_decay, c.assist_success,
                                            c.assist_episodes, c.assist_hold_steps, c.assist_floor)
-            self._character_mass = float(self.pool.models[0].body_subtreemass[1])
+            self._character_weight = character_weight(self.pool.models[0])
             self._assisted = np.zeros(num_envs, dtype=bool)  # this episode is helped
             self._episode_time = np.zeros(num_envs)  # s since the episode started
 
@@ -161,7 +165,7 @@ class AssistedRising:
         helped = self._assisted.copy()
         if self.config.assist_seconds > 0:
             helped &= self._episode_time < self.config.assist_seconds
-        force = spring_force(batch.root_pos, self.target, self.assist.scale, self._character_mass,
+        force = spring_force(batch.root_pos, self.target, self.assist.scale, self._character_weight,
                              self.config.assist_saturation)
         return np.where(helped[:, None], force, 0.0)
 
