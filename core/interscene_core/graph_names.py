@@ -22,6 +22,7 @@ CLOCK = "/clock"                                   # rosgraph_msgs/Clock, every 
 SIM_RESET = f"{NAMESPACE}/sim/reset"               # interscene_msgs/srv/ResetSim
 SIM_PAUSE = f"{NAMESPACE}/sim/pause"               # std_srvs/srv/SetBool (true = pause)
 SIM_STEP = f"{NAMESPACE}/sim/step"                 # interscene_msgs/srv/StepSim
+SIM_STEP_GRANT = f"{NAMESPACE}/sim/step_grant"     # interscene_msgs/StepGrant (gated lockstep), reliable, depth 1
 PLAN_PATH = f"{NAMESPACE}/plan_path"               # interscene_msgs/srv/PlanPath
 EXECUTE_INSTRUCTION = f"{NAMESPACE}/execute"       # interscene_msgs/action/ExecuteInstruction
 

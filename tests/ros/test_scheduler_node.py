@@ -261,14 +261,21 @@ def test_a_learned_policy_publishes_only_with_a_goal(tmp_path, living_room):
         assert not wait_until(lambda: probe.targets, 0.5), "no goal: no PD targets"
         chair = compiled.scene.object_infos["chair_1"]
         probe.goal_pub.publish(PolicyGoal(skill="lie", object_name="sofa_1"))   # another skill's goal
-        probe.goal_pub.publish(PolicyGoal(skill="sit", object_name="chair_1", has_target=True,
+        probe.goal_pub.publish(PolicyGoal(skill="sit", object_name="chair_1", has_target=True, goal_id=7,
                                           target=_point(*chair.sit_target)))
         assert wait_until(lambda: node.goal is not None and "bbox_corners" in node.goal.extra, 5.0)
         assert node.goal.object_name == "chair_1"
-        probe.state_pub.publish(state_to_msg(state, fingerprint))
+        # The goal arrived after the states: the newest state is answered at once, with its goal_id.
         assert wait_until(lambda: probe.targets, 5.0)
+        assert [(t.state_step, t.goal_id) for t in probe.targets] == [(state.step, 7)]
+        probe.state_pub.publish(state_to_msg(state, fingerprint))
+        assert wait_until(lambda: len(probe.targets) == 2, 5.0)
         assert probe.targets[-1].source == "sit" and len(probe.targets[-1].positions) == 28
-        assert np.all(np.isfinite(probe.targets[-1].positions))
+        assert np.all(np.isfinite(probe.targets[-1].positions)) and probe.targets[-1].goal_id == 7
+        probe.goal_pub.publish(PolicyGoal(skill="sit", object_name="chair_2", has_target=True, goal_id=8,
+                                          target=_point(*compiled.scene.object_infos["chair_2"].sit_target)))
+        assert wait_until(lambda: len(probe.targets) == 3, 5.0), "a new goal answers the same state again"
+        assert (probe.targets[-1].state_step, probe.targets[-1].goal_id) == (state.step, 8)
         assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
         assert not node.active and node.goal is None
     finally:

@@ -1,4 +1,5 @@
-"""The simulator node in-process: lockstep stepping, target validation, hold-on-timeout, services."""
+"""The simulator node in-process: lockstep stepping (plain and gated), target validation,
+hold-on-timeout, services."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import pytest
 
 from graph_harness import InProcessGraph, call_service, rclpy, wait_until  # noqa: F401 (skips without ROS)
 
-from interscene_msgs.msg import CharacterState, PDTargets, SimStatus, SceneDescription  # noqa: E402
+from interscene_msgs.msg import CharacterState, PDTargets, SimStatus, SceneDescription, StepGrant  # noqa: E402
 from interscene_msgs.srv import ResetSim, StepSim  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
@@ -33,9 +34,13 @@ class Probe(Node):
         self.reset = self.create_client(ResetSim, names.SIM_RESET)
         self.pause = self.create_client(SetBool, names.SIM_PAUSE)
         self.step = self.create_client(StepSim, names.SIM_STEP)
+        self.grants = self.create_publisher(StepGrant, names.SIM_STEP_GRANT, STATE_QOS)
 
-    def send(self, positions, step):
-        self.targets.publish(PDTargets(state_step=step, source="test", positions=list(positions)))
+    def send(self, positions, step, source="test"):
+        self.targets.publish(PDTargets(state_step=step, source=source, positions=list(positions)))
+
+    def grant(self, step, skill="test"):
+        self.grants.publish(StepGrant(step=step, skill=skill))
 
 
 @pytest.fixture
@@ -78,6 +83,65 @@ def test_lockstep_rejects_stale_nan_and_wrong_size_targets(graph):
     assert str(NUM_DOF) in sim.last_rejection
     assert sim.sim.step_count == 0 and sim.accepted == 0
     assert wait_until(lambda: any(s.last_rejection == sim.last_rejection for s in probe.statuses), 3.0)
+
+
+def test_gated_lockstep_steps_only_on_a_grant_with_the_granted_skills_targets(graph):
+    sim, probe = make_sim(graph, mode="lockstep", gated=True, lockstep_timeout=5.0)
+    assert wait_until(lambda: probe.grants.get_subscription_count() > 0, 5.0)
+    reset_pose = sim.sim.pd_targets
+    probe.send(np.full(NUM_DOF, 0.1), 0, source="sit")
+    assert wait_until(lambda: sim.accepted == 1, 3.0)
+    assert not wait_until(lambda: sim.sim.step_count > 0, 0.5), "targets alone must not step a gated simulator"
+    probe.grant(4, "sit")  # not the current step: ignored
+    assert not wait_until(lambda: sim.sim.step_count > 0, 0.3)
+    probe.grant(0, "sit")  # first grant after the start: one step holding the reset pose
+    assert wait_until(lambda: sim.sim.step_count == 1, 3.0)
+    np.testing.assert_allclose(sim.sim.pd_targets, reset_pose)
+    probe.grant(1, "sit")
+    probe.send(np.full(NUM_DOF, -0.1), 1, source="stand")  # not the granted skill
+    assert not wait_until(lambda: sim.sim.step_count > 1, 0.5)
+    probe.send(np.full(NUM_DOF, 0.1), 1, source="sit")
+    assert wait_until(lambda: sim.sim.step_count == 2, 3.0)
+    np.testing.assert_allclose(sim.sim.pd_targets, np.clip(0.1, None, DOF_RANGE_HIGH))
+    probe.send(np.full(NUM_DOF, 0.2), 2, source="sit")  # an answer before the grant is kept for it
+    assert wait_until(lambda: sim.accepted == 4, 3.0)
+    probe.grant(2, "sit")
+    assert wait_until(lambda: sim.sim.step_count == 3, 3.0)
+    probe.grant(3, "stand")  # another skill: one step holding sit's last targets
+    assert wait_until(lambda: sim.sim.step_count == 4, 3.0)
+    np.testing.assert_allclose(sim.sim.pd_targets, np.clip(0.2, None, DOF_RANGE_HIGH))
+    assert wait_until(lambda: any(s.gated and "grant" in s.message for s in probe.statuses), 3.0)
+
+
+def test_gated_lockstep_holds_after_the_time_out_and_starts_over_after_a_reset(graph):
+    sim, probe = make_sim(graph, mode="lockstep", gated=True, lockstep_timeout=0.3)
+    assert wait_until(lambda: probe.grants.get_subscription_count() > 0, 5.0)
+    probe.grant(0, "sit")
+    assert wait_until(lambda: sim.sim.step_count == 1, 3.0)
+    probe.grant(1, "sit")  # sit never answers: the watchdog steps once, holding
+    assert wait_until(lambda: sim.sim.step_count == 2, 3.0)
+    assert not wait_until(lambda: sim.sim.step_count > 2, 0.8), "one held step per grant"
+    probe.send(np.full(NUM_DOF, 0.1), 2, source="sit")
+    assert call_service(probe, probe.reset, ResetSim.Request(to_scene_start=True)).success
+    assert sim.sim.step_count == 0
+    probe.grant(0, "sit")  # the answer from before the reset is gone: a held step
+    assert wait_until(lambda: sim.sim.step_count == 1, 3.0)
+    np.testing.assert_allclose(sim.sim.pd_targets, sim.compiled.start_qpos[7:].clip(None, DOF_RANGE_HIGH),
+                               atol=1e-12)
+
+
+def test_a_paused_gated_simulator_takes_a_granted_step_when_it_resumes(graph):
+    sim, probe = make_sim(graph, mode="lockstep", gated=True, start_paused=True, lockstep_timeout=5.0)
+    assert wait_until(lambda: probe.grants.get_subscription_count() > 0, 5.0)
+    probe.grant(0, "sit")
+    assert not wait_until(lambda: sim.sim.step_count > 0, 0.5)
+    assert call_service(probe, probe.pause, SetBool.Request(data=False)).success
+    assert wait_until(lambda: sim.sim.step_count == 1, 3.0)
+
+
+def test_gated_needs_lockstep(graph):
+    with pytest.raises(ValueError, match="lockstep"):
+        SimNode(SimConfig(mode="realtime", gated=True), {"mode", "gated"}, context=graph.context)
 
 
 def test_targets_are_clamped_to_joint_ranges(graph):

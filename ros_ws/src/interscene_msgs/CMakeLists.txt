@@ -19,6 +19,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/SimStatus.msg"
   "msg/PlanStepResult.msg"
   "msg/PolicyGoal.msg"
+  "msg/StepGrant.msg"
   "srv/ResetSim.srv"
   "srv/StepSim.srv"
   "srv/PlanPath.srv"

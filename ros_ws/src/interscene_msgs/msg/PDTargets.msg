@@ -7,4 +7,5 @@
 std_msgs/Header header          # stamp = simulation time of the state this answers; frame_id unused
 uint64 state_step               # CharacterState.step these targets were computed from (lockstep pairing)
 string source                   # producer, e.g. the skill name "sit" or "stand"
+uint64 goal_id                  # PolicyGoal.goal_id of the goal these targets were computed with; 0: none
 float64[] positions             # 28 PD targets, rad

@@ -9,6 +9,8 @@
 # SceneDescription.
 
 std_msgs/Header header              # stamp = simulation time of publication; frame_id = "world"
+uint64 goal_id                      # grows with every goal the scheduler publishes; PDTargets computed with
+                                    # this goal carry it (gated lockstep steps on the granted goal's targets)
 string instruction_id               # the instruction this goal serves (SchedulerStatus.instruction_id)
 uint32 step_index                   # index of the step in the expanded step list
 string skill                        # the policy this goal is for: "sit", "follow", "getup", ...

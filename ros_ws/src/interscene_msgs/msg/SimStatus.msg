@@ -7,6 +7,7 @@ string STATE_PAUSED = "paused"
 std_msgs/Header header              # stamp = simulation time
 string state                        # one of the STATE_* constants
 string mode                         # "realtime" or "lockstep"
+bool gated                          # lockstep waits for the scheduler's StepGrant of each step
 float64 sim_time                    # s
 uint64 step                         # control steps since the last reset
 float64 seconds_since_target        # simulation seconds since the last valid PD target

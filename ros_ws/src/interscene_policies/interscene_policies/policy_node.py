@@ -89,6 +89,7 @@ class PolicyNode(LifecycleNode):
         self.active = False
         self.goal: Goal | None = None
         self.goal_msg: PolicyGoal | None = None
+        self.latest_state: CharacterStateMsg | None = None
         self.objects: dict[str, dict[str, np.ndarray]] = {}
         self.fingerprint = humanoid_fingerprint()
         self.refused_fingerprint = ""
@@ -145,6 +146,10 @@ class PolicyNode(LifecycleNode):
         self.goal = goal_from_msg(msg, self.objects)
         if self.controller is not None:
             self.controller.reset()
+        if self.active and self.latest_state is not None:
+            # Answer the newest state again with the new goal: whether the state or the goal was
+            # read first must not decide which goal drives that state's step (gated lockstep).
+            self.answer(self.latest_state)
 
     def on_scene(self, msg: SceneDescription) -> None:
         self.objects = scene_objects(msg)
@@ -152,7 +157,13 @@ class PolicyNode(LifecycleNode):
             self.goal = goal_from_msg(self.goal_msg, self.objects)
 
     def on_state(self, msg: CharacterStateMsg) -> None:
-        if not self.active or self.controller is None:
+        self.latest_state = msg
+        if self.active:
+            self.answer(msg)
+
+    def answer(self, msg: CharacterStateMsg) -> None:
+        """Publish PD targets for the state `msg` with the current goal (tagged with its goal_id)."""
+        if self.controller is None:
             return
         if msg.humanoid_fingerprint != self.fingerprint:
             if msg.humanoid_fingerprint != self.refused_fingerprint:
@@ -172,6 +183,7 @@ class PolicyNode(LifecycleNode):
                                     throttle_duration_sec=LOG_THROTTLE_S)
             return
         out = PDTargets(state_step=msg.step, source=self.skill,
+                        goal_id=self.goal_msg.goal_id if self.goal_msg is not None else 0,
                         positions=np.asarray(targets, dtype=np.float64).tolist())
         out.header.stamp = msg.header.stamp
         self.publisher.publish(out)

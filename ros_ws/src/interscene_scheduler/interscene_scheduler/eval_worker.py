@@ -1,4 +1,4 @@
-"""A scene-evaluation worker: one graph per scene (lockstep), its trials one after another.
+"""A scene-evaluation worker: one graph per scene (gated lockstep), its trials one after another.
 
 Started by scene_eval as ``python -m interscene_scheduler.eval_worker`` with its own
 ROS_DOMAIN_ID. Commands arrive as JSON lines on stdin (``{"cmd": "trial", ...}`` from
@@ -12,9 +12,11 @@ Everything else (the scheduler's feedback, rclpy) goes to stderr, which the pare
 A trial: pause the simulator, reset it to the scene's start pose moved by the trial's
 perturbation (or, for a graph that starts the character on furniture, to the trial's varied
 seated or lying posture there: eval_trials.furniture_start), send the plan as an ExecuteInstruction goal, wait until the scheduler executes the
-first step (its policy is switched on while the simulator is paused), resume the simulator and
-reset it again to the same pose (the first state the active policy answers is the start state),
-wait for the result (cancelled after the trial's wall time-out), pause. A graph that failed a
+first step (its policy is switched on while the simulator is paused), resume the simulator, wait
+for the result (cancelled after the trial's wall time-out), pause. The simulator is gated
+(`interscene_core.step_gate`): it takes each step only when the scheduler grants it, so the
+wall-clock time of switches and plans does not change a trial, and a trial seed repeats its
+trial step for step. A graph that failed a
 trial's protocol (a service did not answer, a goal was not cancelled in time) is restarted.
 """
 
@@ -81,7 +83,7 @@ class Worker:
         logs = (Path(self.args.out) / "logs" / f"worker{self.args.worker_id}"
                 / f"domain{domain}_{self.graphs:02d}_{scene}")
         bag = logs / "bag" if self.args.record else None
-        self.spec = GraphSpec(scene_file, self.skills, mode="lockstep", seed=self.args.seed,
+        self.spec = GraphSpec(scene_file, self.skills, mode="lockstep", gated=True, seed=self.args.seed,
                               policies_dir=self.args.policies_dir, bag=bag,
                               scheduler_args=("--discovery-timeout", str(self.args.discovery_timeout)),
                               start_on=start_on)
@@ -157,13 +159,15 @@ class Worker:
         if not problem and not self.client.done():
             self.active_skills.add(printer.latest.active_skill)
             # The policy of the first step was just configured: its publisher must be matched first.
+            # The gated simulator has not moved since the reset: the scheduler grants step 0 only now.
             self.monitor.spin_until(lambda: self.monitor.graph_matched(0, len(self.active_skills), 0), 5.0)
-            problem = self.monitor.set_paused(False) or self.reset(qpos)
+            problem = self.monitor.set_paused(False)
         outcome = None
         if not problem:
             outcome = self.client.wait_result(max(1.0, timeout - (time.monotonic() - started)))
-        end = self.monitor.state  # the newest state when the result came (the simulator runs on until paused)
+        self.monitor.sim_status = None  # the pause publishes a fresh status naming the step it stopped at
         paused = self.monitor.set_paused(True)
+        end = self.monitor.paused_state()  # the gated simulator stood still since the result
         record["wall_s"] = round(time.monotonic() - started, 3)
         record["end_root"] = [round(float(v), 4) for v in end.root_pos] if end is not None else None
         if problem or outcome is None:

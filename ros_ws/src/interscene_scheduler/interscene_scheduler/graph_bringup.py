@@ -34,6 +34,7 @@ class GraphSpec:
     bag: Path | None = None
     scheduler_args: tuple[str, ...] = ()
     start_on: str = ""  # OBJECT[:sit|lie]: the simulator (and scheduler) start the character there
+    gated: bool = False  # lockstep only: the scheduler grants every step (a trial repeats exactly)
 
     @property
     def state_subscribers(self) -> int:
@@ -63,8 +64,9 @@ def start_graph(spec: GraphSpec, logs: Path) -> ProcessGroup:
     start_on = ("--start-on", spec.start_on) if spec.start_on else ()
     start("scheduler", "interscene_scheduler", "scheduler", "--scene", spec.scene_file, *start_on,
           *spec.scheduler_args)
+    gated = ("--gated",) if spec.gated else ()
     start("sim", "interscene_sim", "sim", "--scene", spec.scene_file, "--mode", spec.mode, "--start-paused",
-          *start_on)
+          *gated, *start_on)
     return group
 
 

@@ -22,6 +22,11 @@ message arrives).
 Single-threaded: callbacks and the instruction coroutine interleave on one executor; a 20 Hz timer
 keeps it waking so that time-outs fire without traffic. The action server has its own reentrant
 callback group so that goal and cancel requests are never held up.
+
+With a gated lockstep simulator (its SimStatus says ``gated``) the scheduler grants every control
+step of a running instruction (StepGrant on SIM_STEP_GRANT) once it has evaluated the state before
+it, naming the step's skill; between instructions, and while it plans or switches policies, the
+simulation stands still (`interscene_core.step_gate`).
 """
 
 from __future__ import annotations
@@ -34,7 +39,8 @@ import time
 import numpy as np
 from interscene_msgs.action import ExecuteInstruction
 from interscene_msgs.msg import CharacterState as CharacterStateMsg
-from interscene_msgs.msg import Instruction, PDTargets, PolicyGoal, SceneDescription, SchedulerStatus, SimStatus
+from interscene_msgs.msg import (Instruction, PDTargets, PolicyGoal, SceneDescription, SchedulerStatus, SimStatus,
+                                 StepGrant)
 from interscene_msgs.srv import PlanPath
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
@@ -100,6 +106,8 @@ class SchedulerNode(Node):
         self._sim_status: SimStatus | None = None
         self._sim_status_wall = 0.0
         self._target_times: dict[str, float] = {}
+        self._goal_count = 0
+        self._goal_ids: dict[str, int] = {}  # skill -> goal_id of the newest goal published for it
         self.current: InstructionRun | None = None
         self.last_run: InstructionRun | None = None
         self.queue: collections.deque[Instruction] = collections.deque()
@@ -115,6 +123,7 @@ class SchedulerNode(Node):
         self.create_subscription(Instruction, names.INSTRUCTION, self._on_instruction, STATE_QOS)
         self.pub_status = self.create_publisher(SchedulerStatus, names.SCHEDULER_STATUS, STATE_QOS)
         self.pub_goal = self.create_publisher(PolicyGoal, names.POLICY_GOAL, POLICY_GOAL_QOS)
+        self.pub_grant = self.create_publisher(StepGrant, names.SIM_STEP_GRANT, STATE_QOS)
         self.plan_client = self.create_client(PlanPath, names.PLAN_PATH)
         self.action_server = ActionServer(
             self, ExecuteInstruction, names.EXECUTE_INSTRUCTION, execute_callback=self._execute_goal,
@@ -241,9 +250,20 @@ class SchedulerNode(Node):
         return (status is not None and status.state == SimStatus.STATE_PAUSED
                 and time.monotonic() - self._sim_status_wall < PAUSED_STATUS_MAX_AGE_S)
 
-    async def _wait_for_state(self, have, stop) -> tuple[CharacterState | None, str]:
+    def _sim_gated(self) -> bool:
+        return self._sim_status is not None and bool(self._sim_status.gated)
+
+    def _grant(self, skill: str) -> None:
+        """Gated lockstep: let the simulator take the step from the latest state, driven by `skill`
+        with the newest goal published for it."""
+        if skill and self._state is not None and self._sim_gated():
+            self.pub_grant.publish(StepGrant(step=int(self._state.step), skill=skill,
+                                             goal_id=self._goal_ids.get(skill, 0)))
+
+    async def _wait_for_state(self, have, stop, grant_skill: str = "") -> tuple[CharacterState | None, str]:
         waited_since = time.monotonic()
         while True:
+            self._grant(grant_skill)  # repeated while waiting: harmless, and it survives a late match
             if await wait_until(have, 0.25, stop):
                 return self._state, ""
             if stop():
@@ -258,10 +278,11 @@ class SchedulerNode(Node):
         """The latest character state (waiting for the first one)."""
         return await self._wait_for_state(lambda: self._state is not None, stop)
 
-    async def next_state(self, stop) -> tuple[CharacterState | None, str]:
-        """The next character state after the latest one seen (no time-out while the sim is paused)."""
+    async def next_state(self, stop, skill: str = "") -> tuple[CharacterState | None, str]:
+        """The next character state after the latest one seen (no time-out while the sim is paused);
+        a gated simulator is granted that step for `skill`."""
         seen = self._state_count
-        return await self._wait_for_state(lambda: self._state_count > seen, stop)
+        return await self._wait_for_state(lambda: self._state_count > seen, stop, grant_skill=skill)
 
     async def wait_scene(self, stop) -> tuple[Scene | None, str]:
         await wait_until(lambda: self.scene is not None or bool(self.scene_problem), self.config.sim_timeout, stop)
@@ -274,6 +295,9 @@ class SchedulerNode(Node):
         return self._target_times.get(skill)
 
     def publish_goal(self, msg: PolicyGoal) -> None:
+        self._goal_count += 1
+        msg.goal_id = self._goal_count
+        self._goal_ids[msg.skill] = msg.goal_id
         self.pub_goal.publish(msg)
 
     def timing(self, name: str) -> float:

@@ -7,6 +7,9 @@ description and scene markers; SimStatus at 2 Hz and on every change.
 Modes: `realtime` (a wall-clock timer steps the physics at 30 Hz) and `lockstep` (one control step per
 PD target that answers the latest published state, as fast as the graph goes; if none arrives within
 `lockstep_timeout` of wall time, the simulator steps anyway holding the last valid targets).
+`gated` lockstep also waits for the scheduler's StepGrant of each step and takes the granted skill's
+targets only (`interscene_core.step_gate`): the world stands still while the scheduler plans or
+switches policies, so a trial repeats exactly.
 Safety: targets are clamped to joint ranges; NaN / wrong-size / stale targets are rejected with a reason;
 with no valid target for `target_timeout` s of simulation time it holds the last valid pose under damped
 PD and reports `holding` on the status topic.
@@ -20,7 +23,7 @@ import time
 
 import numpy as np
 from interscene_msgs.msg import CharacterState as CharacterStateMsg
-from interscene_msgs.msg import PDTargets, SceneDescription, SimStatus
+from interscene_msgs.msg import PDTargets, SceneDescription, SimStatus, StepGrant
 from interscene_msgs.srv import ResetSim, StepSim
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -30,10 +33,12 @@ from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from interscene_core import graph_names as names
+from interscene_core.actions import validate_pd_targets
 from interscene_core.config import option
 from interscene_core.humanoid import BODY_NAMES, humanoid_fingerprint
 from interscene_core.scene import compile_scene, load_scene, resolve_scene_file, with_start_on
 from interscene_core.simulator import Simulator
+from interscene_core.step_gate import StepGate
 
 from .conversions import body_tf_msg, joint_state_msg, sim_time_msg, state_to_msg
 from .ros_common import CHARACTER_STATE_QOS, LATCHED_QOS, STATE_QOS, apply_ros_parameters, run_scene_node
@@ -54,6 +59,8 @@ class SimConfig:
     target_timeout: float = option(0.05, "simulation s without a valid PD target before the sim reports holding "
                                          "the last valid pose")
     lockstep_timeout: float = option(0.5, "lockstep: wall s without an answering target before stepping anyway")
+    gated: bool = option(False, "lockstep only: also wait for the scheduler's grant of each step "
+                                "(interscene_msgs/StepGrant), so that a trial repeats exactly")
     start_paused: bool = option(False, "start paused (advance with the step service)")
     status_rate: float = option(2.0, "Hz of the periodic SimStatus")
 
@@ -70,6 +77,10 @@ class SimNode(Node):
         self.parent_index = _body_parent_index(self.compiled.model)
         self.control_dt = 1.0 / self.sim.physics.control_hz
         self.lockstep = self.config.mode == "lockstep"
+        if self.config.gated and not self.lockstep:
+            raise ValueError("--gated needs --mode lockstep (a realtime simulator follows the wall clock)")
+        self.gate = StepGate() if self.config.gated else None
+        self.grant_wall = 0.0
         self.paused = self.config.start_paused
         self.last_target_sim_time = 0.0
         self.last_target_wall = time.monotonic()
@@ -87,6 +98,7 @@ class SimNode(Node):
         self.pub_scene = self.create_publisher(SceneDescription, names.SCENE, LATCHED_QOS)
         self.pub_markers = self.create_publisher(MarkerArray, names.SCENE_MARKERS, LATCHED_QOS)
         self.sub_targets = self.create_subscription(PDTargets, names.PD_TARGETS, self.on_targets, STATE_QOS)
+        self.create_subscription(StepGrant, names.SIM_STEP_GRANT, self.on_grant, STATE_QOS)
         self.create_service(ResetSim, names.SIM_RESET, self.on_reset)
         self.create_service(SetBool, names.SIM_PAUSE, self.on_pause)
         self.create_service(StepSim, names.SIM_STEP, self.on_step)
@@ -104,7 +116,8 @@ class SimNode(Node):
             self.create_timer(self.control_dt, self.on_realtime_tick)
         self.publish_state()
         self.get_logger().info(
-            f"scene '{self.compiled.scene.name}' ({scene_file}), mode {self.config.mode}, "
+            f"scene '{self.compiled.scene.name}' ({scene_file}), mode {self.config.mode}"
+            f"{' (gated)' if self.gate else ''}, "
             f"{'starting ' + str(scene.start_on) + ', ' if scene.start_on else ''}"
             f"{'paused' if self.paused else 'running'}")
 
@@ -128,14 +141,44 @@ class SimNode(Node):
         self.advance(steps)
 
     def on_lockstep_watchdog(self) -> None:
+        if self.gate is not None:
+            if (not self.paused and self.gate.granted_step == self.sim.step_count
+                    and time.monotonic() - self.grant_wall > self.config.lockstep_timeout):
+                self.get_logger().warning(f"'{self.gate.granted_skill}' did not answer step {self.sim.step_count} "
+                                          f"within {self.config.lockstep_timeout:g} s: holding its targets",
+                                          throttle_duration_sec=1.0)
+                self.take_gated_step(timed_out=True)
+            return
         if not self.paused and time.monotonic() - self.last_target_wall > self.config.lockstep_timeout:
             self.last_target_wall = time.monotonic()
             self.advance(1)
 
+    def take_gated_step(self, timed_out: bool = False) -> None:
+        """Gated lockstep: take the step if the grant and its skill's answer allow it."""
+        if self.paused:
+            return
+        go, targets = self.gate.next_step(self.sim.step_count, timed_out)
+        if not go:
+            return
+        if targets is not None:
+            self.sim.set_pd_targets(targets)
+        self.gate.stepped()
+        self.advance(1)
+
     # --- inputs ---------------------------------------------------------------------------------
+    def on_grant(self, msg: StepGrant) -> None:
+        if self.gate is not None and self.gate.grant(int(msg.step), msg.skill, self.sim.step_count, int(msg.goal_id)):
+            self.grant_wall = time.monotonic()
+            self.take_gated_step()
+
     def on_targets(self, msg: PDTargets) -> None:
+        if self.lockstep and msg.state_step + 1 == self.sim.step_count and msg.goal_id:
+            return  # a policy's second answer to the previous state, after a new goal: not needed any more
         if self.lockstep and msg.state_step != self.sim.step_count:
             self.reject(f"stale targets for step {msg.state_step} (current step {self.sim.step_count})")
+            return
+        if self.gate is not None:
+            self.offer_gated(msg)
             return
         ok, reason = self.sim.set_pd_targets(np.asarray(msg.positions, dtype=np.float64))
         if not ok:
@@ -149,6 +192,18 @@ class SimNode(Node):
             self.advance(1)
         else:
             self.update_status()
+
+    def offer_gated(self, msg: PDTargets) -> None:
+        ok, clamped, reason = validate_pd_targets(np.asarray(msg.positions, dtype=np.float64))
+        if not ok:
+            self.reject(f"from '{msg.source}': {reason}")
+            return
+        self.accepted += 1
+        self.received_any = True
+        self.last_target_sim_time = self.sim.time
+        self.last_target_wall = time.monotonic()
+        self.gate.offer(int(msg.state_step), msg.source, clamped, int(msg.goal_id))
+        self.take_gated_step()
 
     def reject(self, reason: str) -> None:
         self.rejected += 1
@@ -169,6 +224,8 @@ class SimNode(Node):
             return response
         if not self.lockstep:
             self.wall_start, self.sim_time_at_start = time.monotonic(), self.sim.time
+        if self.gate is not None:
+            self.gate.reset()
         self.last_target_sim_time = self.sim.time
         self.publish_state()
         self.update_status(force=True)
@@ -181,6 +238,9 @@ class SimNode(Node):
             self.wall_start, self.sim_time_at_start = time.monotonic(), self.sim.time
         self.update_status(force=True)
         response.success, response.message = True, "paused" if self.paused else "running"
+        if not self.paused and self.gate is not None:
+            self.grant_wall = time.monotonic()
+            self.take_gated_step()  # a grant that came while paused
         return response
 
     def on_step(self, request: StepSim.Request, response: StepSim.Response) -> StepSim.Response:
@@ -211,7 +271,8 @@ class SimNode(Node):
             return SimStatus.STATE_HOLDING, "holding the start pose: no PD target received yet"
         if since > self.config.target_timeout:
             return SimStatus.STATE_HOLDING, f"holding the last valid pose: no valid PD target for {since:.2f} s"
-        return SimStatus.STATE_RUNNING, "running"
+        waiting = self.gate.waiting_for(self.sim.step_count) if self.gate is not None else ""
+        return SimStatus.STATE_RUNNING, f"running (gated lockstep: {waiting})" if waiting else "running"
 
     def update_status(self, force: bool = False) -> None:
         state, _ = self.current_state_and_message()
@@ -223,7 +284,7 @@ class SimNode(Node):
         if state == SimStatus.STATE_HOLDING and self.status_state == SimStatus.STATE_RUNNING:
             self.get_logger().warning(message)
         self.status_state = state
-        msg = SimStatus(state=state, mode=self.config.mode, sim_time=self.sim.time,
+        msg = SimStatus(state=state, mode=self.config.mode, gated=self.gate is not None, sim_time=self.sim.time,
                         step=self.sim.step_count, message=message,
                         seconds_since_target=self.sim.time - self.last_target_sim_time,
                         targets_accepted=self.accepted, targets_rejected=self.rejected,
