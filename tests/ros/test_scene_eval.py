@@ -156,6 +156,12 @@ def test_scheduler_takes_the_character_to_stand_after_a_reset_while_idle():
         assert node.seat is not None and node._target_times
         node._on_state(start)  # time went back while idle: standing, old target stamps dropped
         assert node.seat is None and not node._target_times
+        assert node.status_msg(None).sim_resets == 0
+        node.seat = Seat("chair_1", "sit")
+        again = state_to_msg(sim.state(), humanoid_fingerprint())
+        again.header.stamp, again.step, again.resets = start.header.stamp, start.step, 1
+        node._on_state(again)  # a reset from step 0 to step 0: only the simulator's reset count shows it
+        assert node.seat is None and node.status_msg(None).sim_resets == 1
         node._on_state(later)
         node.seat, node.current = Seat("chair_1", "sit"), object()  # an instruction runs: it handles the reset
         node._on_state(start)

@@ -122,8 +122,10 @@ def test_gated_lockstep_holds_after_the_time_out_and_starts_over_after_a_reset(g
     assert wait_until(lambda: sim.sim.step_count == 2, 3.0)
     assert not wait_until(lambda: sim.sim.step_count > 2, 0.8), "one held step per grant"
     probe.send(np.full(NUM_DOF, 0.1), 2, source="sit")
+    assert probe.states[-1].resets == 0
     assert call_service(probe, probe.reset, ResetSim.Request(to_scene_start=True)).success
     assert sim.sim.step_count == 0
+    assert wait_until(lambda: probe.states[-1].step == 0 and probe.states[-1].resets == 1, 3.0)
     probe.grant(0, "sit")  # the answer from before the reset is gone: a held step
     assert wait_until(lambda: sim.sim.step_count == 1, 3.0)
     np.testing.assert_allclose(sim.sim.pd_targets, sim.compiled.start_qpos[7:].clip(None, DOF_RANGE_HIGH),

@@ -12,6 +12,7 @@
 
 std_msgs/Header header          # stamp = simulation time; frame_id = "world"
 uint64 step                     # control steps since the last reset
+uint32 resets                   # simulator resets before this state (service or divergence); a change = a new timeline
 string humanoid_fingerprint     # sha256 of the humanoid definition; consumers refuse a mismatch
 
 float64[3] root_pos             # pelvis origin, m

@@ -17,3 +17,4 @@ InstructionStep current_step
 string active_skill                 # skill whose policy publishes PD targets now; empty if none
 uint16 error_code                   # 0 = none; see ExecuteInstruction.action for the codes
 string reason                       # human-readable explanation of the state (always set on failure)
+uint32 sim_resets                   # CharacterState.resets of the newest state the scheduler has taken in

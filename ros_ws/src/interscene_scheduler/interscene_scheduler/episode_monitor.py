@@ -8,7 +8,7 @@ from __future__ import annotations
 import time
 
 from interscene_msgs.msg import CharacterState as CharacterStateMsg
-from interscene_msgs.msg import SimStatus
+from interscene_msgs.msg import SchedulerStatus, SimStatus
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import SetBool
@@ -24,19 +24,36 @@ class EpisodeMonitor(Node):
         super().__init__("interscene_episode_monitor", context=context)
         self.state: CharacterState | None = None
         self.states_received = 0
+        self.state_resets = -1
         self.sim_status: SimStatus | None = None
+        self.scheduler_status: SchedulerStatus | None = None
         self.create_subscription(CharacterStateMsg, names.CHARACTER_STATE, self._on_state, STATE_QOS)
         self.create_subscription(SimStatus, names.SIM_STATUS, self._on_status, STATE_QOS)
+        self.create_subscription(SchedulerStatus, names.SCHEDULER_STATUS, self._on_scheduler_status, STATE_QOS)
         self.pause_client = self.create_client(SetBool, names.SIM_PAUSE)
         self.executor_ = SingleThreadedExecutor(context=context)
         self.executor_.add_node(self)
 
     def _on_state(self, msg: CharacterStateMsg) -> None:
         self.state = msg_to_state(msg)
+        self.state_resets = int(msg.resets)
         self.states_received += 1
 
     def _on_status(self, msg: SimStatus) -> None:
         self.sim_status = msg
+
+    def _on_scheduler_status(self, msg: SchedulerStatus) -> None:
+        self.scheduler_status = msg
+
+    def scheduler_saw_reset(self, resets_before: int, timeout_s: float = 2.0) -> bool:
+        """After a simulator reset: wait until this monitor has the reset state (its ``resets``
+        above ``resets_before``) and a scheduler status says the scheduler has taken in that
+        state too (its ``sim_resets``); False after ``timeout_s``."""
+        def seen() -> bool:
+            status = self.scheduler_status
+            return (self.state_resets > resets_before and status is not None
+                    and status.sim_resets >= self.state_resets)
+        return self.spin_until(seen, timeout_s)
 
     def spin_until(self, predicate, timeout_s: float) -> bool:
         """Process callbacks until `predicate()` is true or `timeout_s` of wall time passed."""

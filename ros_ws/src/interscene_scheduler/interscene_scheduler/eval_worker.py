@@ -149,7 +149,16 @@ class Worker:
         print(f"== trial {instruction_id} (seed {cmd['trial_seed']})", file=sys.stderr, flush=True)
         started = time.monotonic()
         timeout = float(cmd["timeout_s"])
-        problem = self.monitor.set_paused(True) or self.reset(qpos) or self.client.send(instruction)
+        problem = self.monitor.set_paused(True)
+        resets_before = self.monitor.state_resets
+        problem = problem or self.reset(qpos)
+        if not problem:
+            # The plan must be expanded and planned from the reset state: the scheduler takes the
+            # reset in (its seat, its latest root position) before the goal arrives.
+            if not self.monitor.scheduler_saw_reset(resets_before):
+                print("the scheduler did not report the reset within 2 s; sending the plan anyway",
+                      file=sys.stderr, flush=True)
+            problem = self.client.send(instruction)
         if not problem:
             def engaged() -> bool:
                 latest = printer.latest

@@ -2,8 +2,9 @@
 
 For each scene (bundled names or scene files, default the three bundled scenes) and each plan
 (default: every plan of the scene; ``--plan`` runs one inline plan in every scene instead), trials
-``first_trial .. first_trial + trials - 1`` run in lockstep mode in ``--workers`` worker processes
-(eval_worker; one ROS domain and one graph per scene each; eval_pool dispatches). A trial starts
+``first_trial .. first_trial + trials - 1`` run in gated lockstep (the scheduler grants every
+step) in ``--workers`` worker processes (eval_worker; one ROS domain and one graph per scene each;
+eval_pool dispatches). A trial starts
 from the scene's start pose moved by a perturbation drawn from its trial seed (eval_trials: root
 xy +-0.15 m, yaw +-15 deg; the seed is a function of the evaluation seed, the scene and the trial
 index), so any trial is reproduced by the same scene, plan, --seed and --first-trial. A scene
@@ -50,7 +51,7 @@ DEFAULT_SCENES = "living_room,office,bedroom_suite"
 
 @dataclasses.dataclass(frozen=True)
 class EvalConfig:
-    """Evaluate plans in scenes: N lockstep trials per plan from perturbed start poses, a success table."""
+    """Evaluate plans in scenes: N gated lockstep trials per plan from perturbed start poses, a success table."""
 
     scenes: str = option(DEFAULT_SCENES, "comma-separated bundled scene names or scene YAML files")
     plans: str = option("", "comma-separated plan names, each in every scene (empty: every plan of each scene)")
@@ -166,7 +167,7 @@ def header(config: EvalConfig, commit: dict, used: dict, trials: int, wall_s: fl
     return ["# Scene evaluation", "",
             f"{when:%Y-%m-%d %H:%M}, commit {version}; {trials} trials, {config.trials} per plan "
             f"(indices {config.first_trial}..{config.first_trial + config.trials - 1}), seed {config.seed}, "
-            f"lockstep, {config.workers} workers, {wall_s:.0f} s wall.",
+            f"gated lockstep, {config.workers} workers, {wall_s:.0f} s wall.",
             f"{start_text(scenes)} Policies: {policies}."]
 
 
@@ -213,7 +214,7 @@ def run(config: EvalConfig, argv: list[str]) -> int:
     results = {"command": ["ros2", "run", "interscene_scheduler", "evaluate", *argv],
                "config": dataclasses.asdict(config), "git": commit,
                "started": started_at.isoformat(timespec="seconds"),
-               "wall_s": round(wall_s, 2), "mode": "lockstep", "skills": used, "scenes": scenes,
+               "wall_s": round(wall_s, 2), "mode": "lockstep", "gated": True, "skills": used, "scenes": scenes,
                "perturbation": {"xy_range_m": XY_RANGE_M, "yaw_range_deg": YAW_RANGE_DEG,
                                 "furniture": {"xy_range_m": FURNITURE_XY_RANGE_M,
                                               "yaw_range_deg": FURNITURE_YAW_RANGE_DEG,

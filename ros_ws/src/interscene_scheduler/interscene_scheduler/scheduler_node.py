@@ -107,6 +107,7 @@ class SchedulerNode(Node):
         self._sim_status_wall = 0.0
         self._target_times: dict[str, float] = {}
         self._goal_count = 0
+        self._sim_resets = 0
         self._goal_ids: dict[str, int] = {}  # skill -> goal_id of the newest goal published for it
         self.current: InstructionRun | None = None
         self.last_run: InstructionRun | None = None
@@ -136,10 +137,14 @@ class SchedulerNode(Node):
     # --- inputs ---------------------------------------------------------------------------------
     def _on_state(self, msg: CharacterStateMsg) -> None:
         state = msg_to_state(msg)
-        if self._state is not None and (state.step < self._state.step or state.time < self._state.time):
-            self._on_sim_reset()
-        self._state = state
+        reset = self._state is not None and (state.step < self._state.step or state.time < self._state.time
+                                             or msg.resets != self._sim_resets)
+        self._state, self._sim_resets = state, int(msg.resets)
         self._state_count += 1
+        if reset:
+            self._on_sim_reset()
+            if self.current is None:
+                self.publish_status()  # its sim_resets tells an evaluation the reset was taken in
 
     def _on_sim_reset(self) -> None:
         """The simulation was reset (time went back): PD-target stamps of the old timeline no longer
@@ -330,7 +335,7 @@ class SchedulerNode(Node):
         msg.header.frame_id = names.WORLD_FRAME
 
     def status_msg(self, run: InstructionRun | None) -> SchedulerStatus:
-        msg = SchedulerStatus(active_skill=self.switcher.active_skill)
+        msg = SchedulerStatus(active_skill=self.switcher.active_skill, sim_resets=self._sim_resets)
         self._stamp(msg)
         if run is None:
             msg.state, msg.reason = SchedulerStatus.STATE_IDLE, "waiting for an instruction"

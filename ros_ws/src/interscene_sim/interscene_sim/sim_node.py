@@ -81,6 +81,7 @@ class SimNode(Node):
             raise ValueError("--gated needs --mode lockstep (a realtime simulator follows the wall clock)")
         self.gate = StepGate() if self.config.gated else None
         self.grant_wall = 0.0
+        self.resets = 0
         self.paused = self.config.start_paused
         self.last_target_sim_time = 0.0
         self.last_target_wall = time.monotonic()
@@ -127,6 +128,7 @@ class SimNode(Node):
             self.sim.step_control()
             reason = self.sim.reset_if_diverged()
             if reason:
+                self.resets += 1
                 self.get_logger().error(f"simulation diverged ({reason}); reset to the scene start")
             self.publish_state()
         self.update_status()
@@ -226,6 +228,7 @@ class SimNode(Node):
             self.wall_start, self.sim_time_at_start = time.monotonic(), self.sim.time
         if self.gate is not None:
             self.gate.reset()
+        self.resets += 1
         self.last_target_sim_time = self.sim.time
         self.publish_state()
         self.update_status(force=True)
@@ -258,7 +261,9 @@ class SimNode(Node):
     def publish_state(self) -> None:
         state = self.sim.state()
         self.pub_clock.publish(Clock(clock=sim_time_msg(state.time)))
-        self.pub_state.publish(state_to_msg(state, self.fingerprint))
+        state_msg = state_to_msg(state, self.fingerprint)
+        state_msg.resets = self.resets
+        self.pub_state.publish(state_msg)
         efforts = self.sim.data.actuator_force[self.sim.index.actuator_ids]
         self.pub_joints.publish(joint_state_msg(state, efforts))
         self.pub_tf.publish(body_tf_msg(state, self.parent_index))
