@@ -57,6 +57,7 @@ class PlanConfig:
     plan: str = option("stand_still", "plan name from the scene file, or inline text / ';'-separated steps")
     out_root: str = option("runs", "folder for episode folders (<out-root>/<timestamp>, <out-root>/latest)")
     mode: str = option("realtime", "simulator mode", choices=("realtime", "lockstep"))
+    gated: bool = option(True, "lockstep: the scheduler grants every simulator step, so a run repeats exactly")
     video: bool = option(True, "render the bag to MP4 and a top-down PNG after the run")
     video_size: str = option("854x480", "video size WxH in pixels")
     attach: bool = option(False, "use a running graph: send the goal and wait; start nothing")
@@ -128,7 +129,8 @@ def make_episode_dir(out_root: str) -> Path:
 
 
 def graph_spec(config: PlanConfig, scene_file: str, episode: Path, skills: tuple[str, ...]) -> GraphSpec:
-    return GraphSpec(scene_file, tuple(skills), mode=config.mode, seed=config.seed,
+    gated = config.gated and config.mode == "lockstep"
+    return GraphSpec(scene_file, tuple(skills), mode=config.mode, gated=gated, seed=config.seed,
                      policies_dir=config.policies_dir, bag=episode / "bag", start_on=config.start_on)
 
 
@@ -205,6 +207,7 @@ def run(config: PlanConfig) -> int:
         print(f"failed [{error_name(outcome.error_code)}]: {outcome.error_msg}")
     outputs = render(episode, scene_file, config.video_size) if config.video and not config.attach else []
     summary = {"scene": scene.name, "scene_file": scene_file, "plan": plan_name, "mode": config.mode,
+               "gated": config.gated and config.mode == "lockstep",
                "start_on": None if scene.start_on is None else str(scene.start_on),
                "attach": config.attach, "seed": config.seed, "skills": list(skills),
                "succeeded": outcome.success, "error_code": outcome.error_code,
