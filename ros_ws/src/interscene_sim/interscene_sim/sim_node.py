@@ -179,23 +179,6 @@ class SimNode(Node):
         if self.lockstep and msg.state_step != self.sim.step_count:
             self.reject(f"stale targets for step {msg.state_step} (current step {self.sim.step_count})")
             return
-        if self.gate is not None:
-            self.offer_gated(msg)
-            return
-        ok, reason = self.sim.set_pd_targets(np.asarray(msg.positions, dtype=np.float64))
-        if not ok:
-            self.reject(f"from '{msg.source}': {reason}")
-            return
-        self.accepted += 1
-        self.received_any = True
-        self.last_target_sim_time = self.sim.time
-        self.last_target_wall = time.monotonic()
-        if self.lockstep and not self.paused:
-            self.advance(1)
-        else:
-            self.update_status()
-
-    def offer_gated(self, msg: PDTargets) -> None:
         ok, clamped, reason = validate_pd_targets(np.asarray(msg.positions, dtype=np.float64))
         if not ok:
             self.reject(f"from '{msg.source}': {reason}")
@@ -204,8 +187,15 @@ class SimNode(Node):
         self.received_any = True
         self.last_target_sim_time = self.sim.time
         self.last_target_wall = time.monotonic()
-        self.gate.offer(int(msg.state_step), msg.source, clamped, int(msg.goal_id))
-        self.take_gated_step()
+        if self.gate is not None:
+            self.gate.offer(int(msg.state_step), msg.source, clamped, int(msg.goal_id))
+            self.take_gated_step()
+            return
+        self.sim.set_pd_targets(clamped)
+        if self.lockstep and not self.paused:
+            self.advance(1)
+        else:
+            self.update_status()
 
     def reject(self, reason: str) -> None:
         self.rejected += 1
