@@ -202,7 +202,7 @@ def state_cdr(typestore, i: int) -> bytes:
     """CharacterState i (standing at the living room's start, root x + 0.01 i) as CDR bytes."""
     zeros = np.zeros
     msg = typestore.types[STATE_TYPE](
-        header=header(typestore, i / RATE_HZ), step=i, humanoid_fingerprint="f",
+        header=header(typestore, i / RATE_HZ), step=i, resets=0, humanoid_fingerprint="f",
         root_pos=np.array([0.01 * i, -1.0, 0.9]), root_quat=np.array([1.0, 0.0, 0.0, 0.0]),
         root_lin_vel=zeros(3), root_ang_vel=zeros(3), dof_pos=zeros(28), dof_vel=zeros(28), body_pos=zeros(45),
         body_quat=np.tile([1.0, 0.0, 0.0, 0.0], 15), body_lin_vel=zeros(45), body_ang_vel=zeros(45))
