@@ -11,12 +11,13 @@ Everything else (the scheduler's feedback, rclpy) goes to stderr, which the pare
 
 A trial: pause the simulator, reset it to the scene's start pose moved by the trial's
 perturbation (or, for a graph that starts the character on furniture, to the trial's varied
-seated or lying posture there: eval_trials.furniture_start), send the plan as an ExecuteInstruction goal, wait until the scheduler executes the
-first step (its policy is switched on while the simulator is paused), resume the simulator, wait
-for the result (cancelled after the trial's wall time-out), pause. The simulator is gated
-(`interscene_core.step_gate`): it takes each step only when the scheduler grants it, so the
-wall-clock time of switches and plans does not change a trial, and a trial seed repeats its
-trial step for step. A graph that failed a
+seated or lying posture there: eval_trials.furniture_start), wait until the scheduler reports it
+has taken the reset in (SchedulerStatus.sim_resets), send the plan as an ExecuteInstruction goal,
+wait until the scheduler executes the first step (its policy is switched on while the simulator is
+paused), resume the simulator, wait for the result (cancelled after the trial's wall time-out),
+pause. The simulator is gated (`interscene_core.step_gate`): it takes each step only when the
+scheduler grants it, so the wall-clock time of switches and plans does not change a trial, and the
+same seed repeats a trial step for step. A graph that failed a
 trial's protocol (a service did not answer, a goal was not cancelled in time) is restarted.
 """
 
