@@ -132,6 +132,24 @@ def test_gated_lockstep_holds_after_the_time_out_and_starts_over_after_a_reset(g
                                atol=1e-12)
 
 
+def test_a_divergence_reset_starts_the_gate_over(graph):
+    sim, probe = make_sim(graph, mode="lockstep", gated=True, lockstep_timeout=5.0)
+    assert wait_until(lambda: probe.grants.get_subscription_count() > 0, 5.0)
+    probe.grant(0, "sit")
+    assert wait_until(lambda: sim.sim.step_count == 1, 3.0)
+    sim.sim.data.qvel[4] = np.nan  # the gated simulator stands still until the next grant
+    probe.send(np.full(NUM_DOF, 0.1), 1, source="sit")
+    probe.grant(1, "sit")  # this step diverges: reset to the scene start, a new timeline
+    assert wait_until(lambda: probe.states and probe.states[-1].resets == 1, 3.0)
+    assert sim.sim.step_count == 0 and sim.gate.hold_next
+    probe.send(np.full(NUM_DOF, 0.2), 0, source="sit")
+    assert wait_until(lambda: sim.accepted == 2, 3.0)
+    probe.grant(0, "sit")  # the first step of the new timeline holds the reset pose
+    assert wait_until(lambda: sim.sim.step_count == 1, 3.0)
+    np.testing.assert_allclose(sim.sim.pd_targets, sim.compiled.start_qpos[7:].clip(None, DOF_RANGE_HIGH),
+                               atol=1e-12)
+
+
 def test_a_paused_gated_simulator_takes_a_granted_step_when_it_resumes(graph):
     sim, probe = make_sim(graph, mode="lockstep", gated=True, start_paused=True, lockstep_timeout=5.0)
     assert wait_until(lambda: probe.grants.get_subscription_count() > 0, 5.0)

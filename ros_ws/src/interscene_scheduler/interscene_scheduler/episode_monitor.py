@@ -73,15 +73,20 @@ class EpisodeMonitor(Node):
                 and status.stream_subscribers >= stream_subscribers
                 and status.target_publishers >= target_publishers)
 
-    def paused_state(self, timeout_s: float = 2.0) -> CharacterState | None:
-        """After a pause: the state of the step the simulator stopped at (its paused status names the
-        step), once it arrived; the newest state seen if that takes longer than ``timeout_s``."""
+    def pause_and_read(self, timeout_s: float = 2.0) -> tuple[str, CharacterState | None]:
+        """Pause the simulator; (problem or "", the state of the step it stopped at). The pause
+        publishes a fresh status naming that step; the newest state seen is returned if it has not
+        arrived within ``timeout_s``."""
+        self.sim_status = None
+        problem = self.set_paused(True)
+
         def caught_up() -> bool:
             status = self.sim_status
             return (status is not None and status.state == SimStatus.STATE_PAUSED and self.state is not None
                     and self.state.step == status.step)
-        self.spin_until(caught_up, timeout_s)
-        return self.state
+        if not problem:
+            self.spin_until(caught_up, timeout_s)
+        return problem, self.state
 
     def set_paused(self, paused: bool, timeout_s: float = 10.0) -> str:
         """Pause or resume the simulator; "" on success, else the reason."""

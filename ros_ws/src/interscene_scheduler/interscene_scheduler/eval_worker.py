@@ -175,9 +175,7 @@ class Worker:
         outcome = None
         if not problem:
             outcome = self.client.wait_result(max(1.0, timeout - (time.monotonic() - started)))
-        self.monitor.sim_status = None  # the pause publishes a fresh status naming the step it stopped at
-        paused = self.monitor.set_paused(True)
-        end = self.monitor.paused_state()  # the gated simulator stood still since the result
+        paused, end = self.monitor.pause_and_read()  # the gated simulator stood still since the result
         record["wall_s"] = round(time.monotonic() - started, 3)
         record["end_root"] = [round(float(v), 4) for v in end.root_pos] if end is not None else None
         if problem or outcome is None:

@@ -128,7 +128,7 @@ class SimNode(Node):
             self.sim.step_control()
             reason = self.sim.reset_if_diverged()
             if reason:
-                self.resets += 1
+                self.new_timeline()
                 self.get_logger().error(f"simulation diverged ({reason}); reset to the scene start")
             self.publish_state()
         self.update_status()
@@ -154,6 +154,13 @@ class SimNode(Node):
         if not self.paused and time.monotonic() - self.last_target_wall > self.config.lockstep_timeout:
             self.last_target_wall = time.monotonic()
             self.advance(1)
+
+    def new_timeline(self) -> None:
+        """After any reset (service or divergence): count it (CharacterState.resets) and start the
+        gate over, so the first step holds."""
+        self.resets += 1
+        if self.gate is not None:
+            self.gate.reset()
 
     def take_gated_step(self, timed_out: bool = False) -> None:
         """Gated lockstep: take the step if the grant and its skill's answer allow it."""
@@ -216,9 +223,7 @@ class SimNode(Node):
             return response
         if not self.lockstep:
             self.wall_start, self.sim_time_at_start = time.monotonic(), self.sim.time
-        if self.gate is not None:
-            self.gate.reset()
-        self.resets += 1
+        self.new_timeline()
         self.last_target_sim_time = self.sim.time
         self.publish_state()
         self.update_status(force=True)
