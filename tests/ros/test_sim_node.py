@@ -4,6 +4,7 @@ hold-on-timeout, services."""
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -119,7 +120,11 @@ def test_gated_lockstep_holds_after_the_time_out_and_starts_over_after_a_reset(g
     probe.grant(0, "sit")
     assert wait_until(lambda: sim.sim.step_count == 1, 3.0)
     probe.grant(1, "sit")  # sit never answers: the watchdog steps once, holding
-    assert wait_until(lambda: sim.sim.step_count == 2, 3.0)
+    deadline = time.monotonic() + 1.5
+    while sim.sim.step_count < 2 and time.monotonic() < deadline:
+        time.sleep(0.1)  # the scheduler repeats its grant while it waits: that must not delay the watchdog
+        probe.grant(1, "sit")
+    assert sim.sim.step_count == 2
     assert not wait_until(lambda: sim.sim.step_count > 2, 0.8), "one held step per grant"
     probe.send(np.full(NUM_DOF, 0.1), 2, source="sit")
     assert probe.states[-1].resets == 0

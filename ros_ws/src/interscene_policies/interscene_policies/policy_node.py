@@ -155,6 +155,8 @@ class PolicyNode(LifecycleNode):
         self.objects = scene_objects(msg)
         if self.goal_msg is not None:
             self.goal = goal_from_msg(self.goal_msg, self.objects)
+            if self.active and self.latest_state is not None:
+                self.answer(self.latest_state)  # a goal that named an object only now complete
 
     def on_state(self, msg: CharacterStateMsg) -> None:
         self.latest_state = msg

@@ -176,8 +176,12 @@ class SimNode(Node):
 
     # --- inputs ---------------------------------------------------------------------------------
     def on_grant(self, msg: StepGrant) -> None:
-        if self.gate is not None and self.gate.grant(int(msg.step), msg.skill, self.sim.step_count, int(msg.goal_id)):
-            self.grant_wall = time.monotonic()
+        if self.gate is None:
+            return
+        repeated = self.gate.granted_step == int(msg.step)
+        if self.gate.grant(int(msg.step), msg.skill, self.sim.step_count, int(msg.goal_id)):
+            if not repeated:  # the watchdog counts from the first grant of a step, not its repeats
+                self.grant_wall = time.monotonic()
             self.take_gated_step()
 
     def on_targets(self, msg: PDTargets) -> None:
