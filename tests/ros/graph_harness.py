@@ -50,6 +50,18 @@ def wait_until(predicate, timeout_s: float = 5.0, poll_s: float = 0.01) -> bool:
     return bool(predicate())
 
 
+def in_spin_thread(node, function, *args, timeout_s: float = 5.0, **kwargs):
+    """``function(*args, **kwargs)`` called on the thread that spins ``node``, its return value.
+
+    rclpy's ActionClient registers a request's future only after the request went out, and without
+    a lock: a response that the spin thread takes in between is dropped ("Ignoring unexpected goal
+    response"), and the future never completes. Sending goals and result requests from the spin
+    thread closes that window."""
+    task = node.executor.create_task(function, *args, **kwargs)
+    assert wait_until(task.done, timeout_s), f"{getattr(function, '__name__', function)} did not run in the spin thread"
+    return task.result()
+
+
 def call_service(node, client, request, timeout_s: float = 5.0):
     assert client.wait_for_service(timeout_sec=timeout_s), f"service {client.srv_name} not available"
     future = client.call_async(request)

@@ -16,7 +16,7 @@ import time
 
 import pytest
 
-from graph_harness import InProcessGraph, wait_until  # noqa: F401 (skips without ROS)
+from graph_harness import InProcessGraph, in_spin_thread, wait_until  # noqa: F401 (skips without ROS)
 
 from geometry_msgs.msg import Point  # noqa: E402
 from interscene_msgs.action import ExecuteInstruction  # noqa: E402
@@ -67,13 +67,13 @@ class FaultProbe(Node):
 
     def send(self, text="", steps=(), instruction_id=""):
         goal = ExecuteInstruction.Goal(instruction=Instruction(id=instruction_id, text=text, steps=list(steps)))
-        future = self.action.send_goal_async(goal)
+        future = in_spin_thread(self, self.action.send_goal_async, goal)
         assert wait_until(future.done, 10.0), "goal not answered"
         assert future.result().accepted
         return future.result()
 
     def result(self, handle, timeout_s=60.0):
-        future = handle.get_result_async()
+        future = in_spin_thread(self, handle.get_result_async)
         assert wait_until(future.done, timeout_s), "no result in time"
         return future.result().result
 

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from graph_harness import InProcessGraph, call_service, rclpy, wait_until  # noqa: F401 (skips without ROS)
+from graph_harness import InProcessGraph, call_service, in_spin_thread, rclpy, wait_until  # noqa: F401 (skips without ROS)
 
 from interscene_msgs.action import ExecuteInstruction  # noqa: E402
 from geometry_msgs.msg import Point  # noqa: E402
@@ -66,15 +66,15 @@ class Probe(Node):
 
     def send(self, text: str = "", steps=(), instruction_id: str = ""):
         goal = ExecuteInstruction.Goal(instruction=Instruction(id=instruction_id, text=text, steps=list(steps)))
-        future = self.action.send_goal_async(
-            goal, feedback_callback=lambda m: self.feedback.append(m.feedback.status))
+        future = in_spin_thread(self, self.action.send_goal_async, goal,
+                                feedback_callback=lambda m: self.feedback.append(m.feedback.status))
         assert wait_until(future.done, 10.0), "goal not answered"
         handle = future.result()
         assert handle.accepted
         return handle
 
     def result(self, handle, timeout_s: float = 60.0):
-        future = handle.get_result_async()
+        future = in_spin_thread(self, handle.get_result_async)
         assert wait_until(future.done, timeout_s), "no result in time"
         return future.result()
 
@@ -164,7 +164,7 @@ def test_a_fall_inserts_a_recovery_that_fails_without_its_policy(graph, probe):
 def test_cancel_ends_the_instruction(graph, probe):
     handle = probe.send("wait 30", instruction_id="cancel_me")
     assert wait_until(lambda: any(s.state == "executing" for s in probe.feedback), 10.0)
-    cancel = handle.cancel_goal_async()
+    cancel = in_spin_thread(probe, handle.cancel_goal_async)
     assert wait_until(cancel.done, 5.0)
     answer = probe.result(handle)
     assert answer.status == 5  # GoalStatus.STATUS_CANCELED
