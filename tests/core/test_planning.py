@@ -190,6 +190,24 @@ def test_straight_path_timing_and_future_targets():
     np.testing.assert_allclose(tail[6:], [[3.0, 0.0]] * 4)          # holds the final point
 
 
+def test_start_ramp_accelerates_from_the_start_speed():
+    path = [[0.0, 0.0], [3.0, 0.0]]
+    # From rest at 1.5 m/s^2: 1 m/s after 2/3 s and 1/3 m, then 8/3 m at 1 m/s.
+    ramp = time_path(path, speed=1.0, dt=0.1, start_speed=0.0, start_acceleration=1.5)
+    assert math.isclose(ramp.duration, 2 / 3 + 8 / 3, rel_tol=1e-4)
+    for t in (0.2, 0.4, 0.6):
+        assert math.isclose(ramp.position_at(t)[0], 0.75 * t * t, abs_tol=2e-3)
+    np.testing.assert_allclose(ramp.position_at(1.0), [2 / 3, 0.0], atol=1e-3)
+    # From 0.4 m/s: 0.4 s and 0.28 m of ramp.
+    assert math.isclose(time_path(path, 1.0, start_speed=0.4).duration, 0.4 + 2.72, rel_tol=1e-4)
+    # At or above the path speed there is nothing to ramp; None keeps full speed from the start.
+    assert time_path(path, 1.0, start_speed=1.2).duration == time_path(path, 1.0).duration == 3.0
+    with pytest.raises(ValueError, match="start_speed"):
+        time_path(path, 1.0, start_speed=-0.1)
+    with pytest.raises(ValueError, match="start_acceleration"):
+        time_path(path, 1.0, start_speed=0.0, start_acceleration=0.0)
+
+
 def test_corner_slowdown_halves_speed_at_a_right_angle():
     path = [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]]
     plain = time_path(path, speed=1.0, slow_corners=False)

@@ -76,6 +76,9 @@ def test_good_request_gets_a_timed_collision_free_path(graph, planner):
     direct = math.dist(OFFICE_CHAIR_1, OFFICE_CHAIR_2)
     assert direct < answer.length < 1.2 * direct          # stool_1 stands in between
     assert t[-1] >= answer.length / 1.0 - 1e-6            # never faster than the requested 1 m/s
+    # start_speed 0 (from rest): the path ramps up at 1.5 m/s^2, so after 0.6 s it is at most
+    # 1.5 * 0.6^2 / 2 = 0.27 m along.
+    assert np.linalg.norm(xy[6] - xy[0]) <= 0.27 + 2e-3 and np.linalg.norm(xy[6] - xy[0]) > 0.2
     free = planning.FreeSpace.from_scene(load_scene(scene_path("office")))
     assert free.is_free(xy).all()
     q = answer.path.poses[len(xy) // 2].pose.orientation
@@ -97,6 +100,8 @@ def test_bad_requests_get_coded_errors_and_the_node_keeps_serving(planner):
         (request(OFFICE_CHAIR_1, OFFICE_CHAIR_2, planner_id="prm"), CODE.INVALID_PLANNER),
         (request(OFFICE_CHAIR_1, OFFICE_CHAIR_2, speed=-1.0), CODE.INVALID_PLANNER),
         (request(OFFICE_CHAIR_1, OFFICE_CHAIR_2, time_budget=math.inf), CODE.INVALID_PLANNER),
+        (request(OFFICE_CHAIR_1, OFFICE_CHAIR_2, start_speed=-0.5), CODE.INVALID_PLANNER),
+        (request(OFFICE_CHAIR_1, OFFICE_CHAIR_2, start_speed=math.nan), CODE.INVALID_PLANNER),
         (request(OFFICE_CHAIR_1, OFFICE_CHAIR_2, scene="kitchen"), CODE.UNKNOWN_SCENE),
     ]
     for req, code in cases:

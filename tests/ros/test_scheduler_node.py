@@ -138,6 +138,9 @@ def test_follow_steps_are_planned_replanned_and_time_out(graph, probe):
         np.testing.assert_allclose([goal.target.x, goal.target.y], [1.0, -0.5], atol=1e-6)
         assert stamps[0] == 0.0 and np.all(np.diff(stamps) > 0)
         assert math.dist(xy[0], (0.0, -1.02)) < 0.15, "paths start at the character's root"
+        # The character stands (swaying by a few cm/s), so every path ramps up from about rest:
+        # 1.5 m/s^2 * (0.6 s)^2 / 2 = 0.27 m along after 0.6 s, where an unramped path is 0.6 m along.
+        assert stamps[6] == pytest.approx(0.6) and 0.2 < np.linalg.norm(xy[6] - xy[0]) < 0.3
     starts = [g.path_start_time for g in goals]
     assert np.all(np.diff(starts) >= 1.0 - 1e-6), "re-plans at least min_replan_interval apart"
     assert any("re-planned" in s.reason for s in probe.feedback)

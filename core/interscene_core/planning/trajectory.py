@@ -12,6 +12,12 @@ heading changes of the path's vertices weighted by a triangle of half-width
 corner and a U-turn drops it to ``min_speed_fraction``; rounded corners spread the same turn
 over their arc. A straight path is walked at exactly ``speed``.
 
+Start ramp (``start_speed`` given): the speed is also capped at
+``sqrt(start_speed^2 + 2 * start_acceleration * s)``, so a character that starts from rest
+(``start_speed = 0``) is not behind its path from the first step: at 1.5 m/s^2 (the default, the
+ramp of the follow policy's training paths) a 1 m/s path is 0.33 m long after its first 0.67 s
+instead of 0.67 m. Without ``start_speed`` (None) the path is at full speed from its first sample.
+
 :func:`future_targets` gives the navigation controller's goal: 10 root xy points 0.1 s apart
 starting at the query time (the paper's {p_t, ..., p_t+9}), interpolated in time and holding
 the final point beyond the end.
@@ -26,6 +32,9 @@ import numpy as np
 
 ARC_STEP = 0.01
 """m: arc-length step of the numerical time integration."""
+
+START_ACCELERATION = 1.5
+"""m/s^2: default start ramp (the follow task's `acceleration` between speeds)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,10 +82,16 @@ def _point_at(points: np.ndarray, arc: np.ndarray, s: np.ndarray) -> tuple[np.nd
 
 
 def time_path(path, speed: float = 1.0, dt: float = 0.1, slow_corners: bool = True,
-              corner_window: float = 0.6, min_speed_fraction: float = 0.3) -> TimedTrajectory:
-    """Time a polyline (K, 2) at ``speed`` m/s with samples every ``dt`` s (see module doc)."""
+              corner_window: float = 0.6, min_speed_fraction: float = 0.3, start_speed: float | None = None,
+              start_acceleration: float = START_ACCELERATION) -> TimedTrajectory:
+    """Time a polyline (K, 2) at ``speed`` m/s with samples every ``dt`` s; ``start_speed`` (m/s,
+    None = no ramp) starts it with a ramp at ``start_acceleration`` m/s^2 (see module doc)."""
     if not (speed > 0 and dt > 0 and math.isfinite(speed) and math.isfinite(dt)):
         raise ValueError(f"speed and dt must be positive and finite, got {speed}, {dt}")
+    if start_speed is not None and not (start_speed >= 0 and start_acceleration > 0
+                                        and math.isfinite(start_speed) and math.isfinite(start_acceleration)):
+        raise ValueError(f"start_speed must be >= 0 and start_acceleration > 0, both finite, "
+                         f"got {start_speed}, {start_acceleration}")
     points = np.asarray(path, dtype=float).reshape(-1, 2)
     if len(points) == 0:
         raise ValueError("empty path")
@@ -93,6 +108,8 @@ def time_path(path, speed: float = 1.0, dt: float = 0.1, slow_corners: bool = Tr
         weight = np.clip(1.0 - np.abs(s[:, None] - arc[None, 1:-1]) / half, 0.0, None)
         turn = weight @ _vertex_turns(points)
         v = speed * np.clip(1.0 - turn / math.pi, min_speed_fraction, 1.0)
+    if start_speed is not None:
+        v = np.minimum(v, np.sqrt(start_speed ** 2 + 2.0 * start_acceleration * s))
     t_of_s = np.concatenate([[0.0], np.cumsum(np.diff(s) / (0.5 * (v[1:] + v[:-1])))])
     duration = float(t_of_s[-1])
     times = np.arange(0.0, duration, dt)

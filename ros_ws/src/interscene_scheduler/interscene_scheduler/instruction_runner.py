@@ -41,6 +41,7 @@ from interscene_core.state import CharacterState
 
 from .async_tools import call, wait_until
 from .instruction_messages import policy_goal_msg, step_result_msg, steps_from_instruction, trajectory_from_path
+from .planner_node import SPEED_RANGE
 from .skill_switcher import SkillSwitcher
 
 
@@ -195,15 +196,18 @@ class InstructionRun:
     async def _plan(self, step: ExecStep) -> tuple[ExecStep, StepOutcome | None]:
         """The step with a timed path from the current root position."""
         self.set_status(SchedulerStatus.STATE_PLANNING, reason=f"planning: {step.describe()}")
-        start = np.asarray(self.graph.latest_state().root_pos[:2], dtype=float)
+        state = self.graph.latest_state()
+        start = np.asarray(state.root_pos[:2], dtype=float)
+        start_speed = float(np.linalg.norm(np.asarray(state.root_lin_vel[:2], dtype=float)))
         planner, speed = self.graph.plan_settings()
         if step.waypoints is not None:
-            return step.with_path(time_path(np.vstack([start, step.waypoints]), speed or 1.0)), None
+            path = time_path(np.vstack([start, step.waypoints]), speed or 1.0, start_speed=start_speed)
+            return step.with_path(path), None
         client = self.graph.plan_client
         if not await wait_until(client.service_is_ready, self.graph.timing("plan_discovery"), self.stop):
             return step, self._stopped_or(codes.PLANNING_FAILED, f"planning {step.describe()}: the planner "
                                           f"service {client.srv_name} is not available")
-        request = PlanPath.Request(planner_id=planner, speed=float(speed))
+        request = PlanPath.Request(planner_id=planner, speed=float(speed), start_speed=min(start_speed, SPEED_RANGE[1]))
         request.start.x, request.start.y = float(start[0]), float(start[1])
         request.goal.x, request.goal.y = (float(v) for v in step.goal_xy)
         answer = await call(client, request, self.graph.timing("plan"), self.stop,

@@ -51,6 +51,8 @@ class PlannerConfig:
     speed: float = option(1.0, "m/s walking speed when a request's speed is 0")
     dt: float = option(0.1, "s between the poses of the timed path")
     slow_corners: bool = option(True, "slow down at sharp corners of the timed path")
+    start_acceleration: float = option(1.5, "m/s^2: the timed path ramps up from the request's start_speed "
+                                       "at this rate (0 = no ramp: full speed from the first pose)")
     escape_radius: float = option(0.5, "m a start inside an inflated footprint may move to free space")
 
 
@@ -65,6 +67,8 @@ def check_config(config: PlannerConfig) -> None:
         (0 < config.dt <= 1.0, f"dt must be in (0, 1] s, got {config.dt}"),
         (config.max_iterations >= 0, f"max_iterations must be >= 0, got {config.max_iterations}"),
         (config.escape_radius >= 0, f"escape_radius must be >= 0 m, got {config.escape_radius}"),
+        (math.isfinite(config.start_acceleration) and config.start_acceleration >= 0,
+         f"start_acceleration must be >= 0 m/s^2, got {config.start_acceleration}"),
     ]
     for ok, message in problems:
         if not ok:
@@ -144,8 +148,8 @@ class PlannerNode(Node):
             response.error_code = UNKNOWN_SCENE
             response.error_msg = f"unknown scene {request.scene!r} (known: {known})"
             return
-        budget, speed = float(request.time_budget), float(request.speed)
-        problem = self.check_parameters(budget, speed)
+        budget, speed, start_speed = float(request.time_budget), float(request.speed), float(request.start_speed)
+        problem = self.check_parameters(budget, speed, start_speed)
         if problem:
             response.error_code, response.error_msg = INVALID_PLANNER, problem
             return
@@ -158,19 +162,23 @@ class PlannerNode(Node):
         response.error_code, response.error_msg = result.error_code, result.error_msg
         if not result.ok:
             return
-        traj = time_path(result.path, speed or self.config.speed, self.config.dt, self.config.slow_corners)
+        traj = time_path(result.path, speed or self.config.speed, self.config.dt, self.config.slow_corners,
+                         start_speed=start_speed if self.config.start_acceleration > 0 else None,
+                         start_acceleration=self.config.start_acceleration)
         response.path = path_msg(traj.times, traj.positions, traj.headings)
         response.length = result.length
         self.pub_path.publish(response.path)
 
-    def check_parameters(self, budget: float, speed: float) -> str:
-        """Why a request's time budget or speed is unusable ("" when both are fine)."""
+    def check_parameters(self, budget: float, speed: float, start_speed: float) -> str:
+        """Why a request's time budget, speed or start speed is unusable ("" when all are fine)."""
         if not (math.isfinite(budget) and 0 <= budget <= self.config.max_time_budget):
             limit = self.config.max_time_budget
             return f"time_budget must be in [0, {limit:g}] s (0 = default), got {budget}"
         low, high = SPEED_RANGE
         if not (math.isfinite(speed) and (speed == 0 or low <= speed <= high)):
             return f"speed must be 0 (default) or in [{low:g}, {high:g}] m/s, got {speed}"
+        if not (math.isfinite(start_speed) and 0 <= start_speed <= high):
+            return f"start_speed must be in [0, {high:g}] m/s (0 = from rest), got {start_speed}"
         return ""
 
 
