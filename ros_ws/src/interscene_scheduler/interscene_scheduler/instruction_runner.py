@@ -199,6 +199,7 @@ class InstructionRun:
         state = self.graph.latest_state()
         start = np.asarray(state.root_pos[:2], dtype=float)
         start_speed = float(np.linalg.norm(np.asarray(state.root_lin_vel[:2], dtype=float)))
+        start_speed = min(start_speed, SPEED_RANGE[1]) if math.isfinite(start_speed) else 0.0
         planner, speed = self.graph.plan_settings()
         if step.waypoints is not None:
             path = time_path(np.vstack([start, step.waypoints]), speed or 1.0, start_speed=start_speed)
@@ -207,7 +208,7 @@ class InstructionRun:
         if not await wait_until(client.service_is_ready, self.graph.timing("plan_discovery"), self.stop):
             return step, self._stopped_or(codes.PLANNING_FAILED, f"planning {step.describe()}: the planner "
                                           f"service {client.srv_name} is not available")
-        request = PlanPath.Request(planner_id=planner, speed=float(speed), start_speed=min(start_speed, SPEED_RANGE[1]))
+        request = PlanPath.Request(planner_id=planner, speed=float(speed), start_speed=start_speed)
         request.start.x, request.start.y = float(start[0]), float(start[1])
         request.goal.x, request.goal.y = (float(v) for v in step.goal_xy)
         answer = await call(client, request, self.graph.timing("plan"), self.stop,
