@@ -31,6 +31,7 @@ from interscene_core import graph_names as names
 from interscene_core.config import option
 from interscene_core.planning import (INVALID_PLANNER, PLANNERS, UNKNOWN, UNKNOWN_SCENE, FreeSpace,
                                       PlannerSettings, PlanResult, plan_path, time_path)
+from interscene_core.planning.trajectory import START_ACCELERATION
 from interscene_core.scene import SceneError, bundled_scene_names, load_scene, resolve_scene_file, scene_path
 from interscene_sim.ros_common import LATCHED_QOS, apply_ros_parameters, run_scene_node
 
@@ -51,8 +52,8 @@ class PlannerConfig:
     speed: float = option(1.0, "m/s walking speed when a request's speed is 0")
     dt: float = option(0.1, "s between the poses of the timed path")
     slow_corners: bool = option(True, "slow down at sharp corners of the timed path")
-    start_acceleration: float = option(1.5, "m/s^2: the timed path ramps up from the request's start_speed "
-                                       "at this rate (0 = no ramp: full speed from the first pose)")
+    start_acceleration: float = option(START_ACCELERATION, "m/s^2: the timed path ramps up from the request's "
+                                       "start_speed at this rate (0 = no ramp: full speed from the first pose)")
     escape_radius: float = option(0.5, "m a start inside an inflated footprint may move to free space")
 
 
