@@ -10,12 +10,14 @@ from interscene_core.humanoid import BODY_NAMES
 from interscene_core.motion.clip import clip_from_qpos, forward_kinematics
 from interscene_core.motion.clip_io import load_clip
 from interscene_core.motion.interaction import object_world_pose
-from interscene_core.motion.kinematic_checks import check_clip
+from interscene_core.motion.balance import (capture_ahead_of_feet, com_ahead_of_feet, com_and_feet, lift_off_frame,
+                                            seat_off_balance)
+from interscene_core.motion.kinematic_checks import check_clip, check_rise_balance
 from interscene_core.motion.synthesis import generate
 from interscene_core.motion.synthesis.ik import TOE_POINT, FootPlacement, foot_targets, solve_legs
 from interscene_core.motion.synthesis.interaction_clips import InteractionSpec, build_clip
 from interscene_core.motion.synthesis.keyposes import seat_feet, seated, stand_up_poses, standing
-from interscene_core.motion.synthesis.seat_fit import SeatSpot, fit_seated_pose
+from interscene_core.motion.synthesis.seat_fit import RISE_MAX_KNEE, SeatSpot, fit_rise, fit_seated_pose
 from interscene_core.motion.synthesis.track import transition
 from interscene_core.rotations import quat_rotate
 from interscene_core.scene.furniture import build_chair
@@ -82,15 +84,66 @@ def test_seated_pose_on_a_045_seat(chair_fit):
 
 
 def test_planted_feet_stay_within_5mm_through_a_stand_up(chair_fit):
-    sit = seated(chair_fit)
-    feet = {side: FootPlacement(p.toe, p.yaw, 0.0) for side, p in seat_feet(chair_fit).items()}
-    stand = standing(feet, 0.0)
-    lean, seat_off = stand_up_poses(chair_fit, stand)
-    qpos = transition([sit, lean, seat_off, stand], [0.6, 0.45, 0.75], 30.0).qpos()
+    chair = build_chair(**CHAIR_045)
+    rise = fit_rise(chair, chair_fit)
+    lifting, tucked, lean, seat_off, stand = stand_up_poses(chair_fit, rise)
+    qpos = transition([tucked, lean, seat_off, stand], [0.5, 0.35, 0.75], 30.0).qpos()
     toes = _toe_points(qpos)
-    planted = np.array([feet["right"].toe, feet["left"].toe])
+    planted = np.array([tucked.feet["right"].toe, tucked.feet["left"].toe])
     assert np.max(np.linalg.norm(toes - planted, axis=-1)) < 0.005
     assert qpos[-1, 2] - qpos[0, 2] > 0.3  # it did stand up
+    # Lifted halfway: both feet off the floor, between the seated and the drawn-back toe points.
+    seated_toes = np.array([p.toe for p in seat_feet(chair_fit).values()])
+    lifted = np.array([lifting.feet[s].toe for s in ("right", "left")])
+    assert np.all(lifted[:, 2] > 0.03)
+    assert np.allclose(lifted[:, 0], 0.5 * (seated_toes[:, 0] + planted[:, 0]))
+
+
+def test_rise_draws_the_feet_towards_the_hips(chair_fit):
+    rise = fit_rise(build_chair(**CHAIR_045), chair_fit)
+    assert rise.toe_x - rise.root_x < chair_fit.toe_x - chair_fit.root_x - 0.05
+    assert rise.root_x >= chair_fit.root_x and rise.knee <= RISE_MAX_KNEE
+    assert rise.overlap <= 0.015
+
+
+def _rise_clip(keys, durations):
+    qpos = transition(keys, durations, 30.0).qpos()
+    return clip_from_qpos("rise", qpos, 30.0, kind="getup", annotations={"stand_up": (0, len(qpos))})
+
+
+def test_a_rise_without_leaning_tips_back_and_the_synthesised_one_does_not(chair_fit):
+    sit = seated(chair_fit)
+    feet = {side: FootPlacement(p.toe, p.yaw, 0.0) for side, p in seat_feet(chair_fit).items()}
+    upright = _rise_clip([sit, standing(feet, 0.0)], [1.2])
+    [result] = check_rise_balance(upright)
+    assert not result.passed and result.value > 0.05  # the CoM stays ~0.2 m behind the feet as it rises
+    lifting, tucked, lean, seat_off, stand = stand_up_poses(chair_fit, fit_rise(build_chair(**CHAIR_045), chair_fit))
+    clip = _rise_clip([tucked, lean, seat_off, stand], [0.5, 0.35, 0.75])
+    [result] = check_rise_balance(clip)
+    assert result.passed and result.value == 0.0
+    balance = seat_off_balance(clip.qpos, clip.fps, (0, clip.num_frames))
+    assert balance["heel_margin"] > 0 and -0.0885 < balance["com_ahead"] < 0.0885  # over the feet
+
+
+def test_balance_measures_by_hand():
+    standing_row = np.zeros(35)
+    standing_row[2], standing_row[3] = 0.89, 1.0
+    com, feet = com_and_feet(standing_row)
+    ahead = com[0, 0] - feet[0, 0]
+    # Turned and moved in the world, the CoM keeps its place ahead of the feet.
+    turned = standing_row.copy()
+    turned[:3] = (1.0, -2.0, 0.89)
+    turned[3:7] = (np.cos(0.35), 0.0, 0.0, np.sin(0.35))  # yaw 0.7 rad
+    np.testing.assert_allclose(com_ahead_of_feet(np.stack((standing_row, turned))), [ahead, ahead], atol=1e-9)
+    # Held still, the capture point is the CoM; moving at v along the heading it leads by v / omega.
+    still = np.tile(standing_row, (3, 1))
+    np.testing.assert_allclose(capture_ahead_of_feet(still, 30.0), ahead, atol=1e-9)
+    moving = still.copy()
+    moving[:, 0] += 0.5 * np.arange(3) / 30.0  # 0.5 m/s
+    omega = np.sqrt(9.81 / com[0, 2])
+    np.testing.assert_allclose(capture_ahead_of_feet(moving, 30.0), ahead + 0.5 / omega, atol=1e-9)
+    assert lift_off_frame(np.array([0.5, 0.51, 0.525, 0.531, 0.6]), 0, 5) == 3
+    assert lift_off_frame(np.array([0.5, 0.51, 0.52]), 0, 3) is None
 
 
 def test_clip_velocities_match_positions_and_are_continuous(sit_clip):

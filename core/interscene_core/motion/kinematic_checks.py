@@ -9,6 +9,9 @@ Everything is measured on the clip's own forward kinematics (world frame, floor 
   heel or toe edge without slipping has ~0 slip, unlike its body origin.
 * Planted: sole height ≤ PLANTED_MAX_HEIGHT and the foot body origin's horizontal speed
   ≤ PLANTED_MAX_SPEED ("low and slow"). Sliding = mean contact slip over planted frames.
+* Rising tips back (clips with a "stand_up" range): how far the capture point lies behind the
+  heels at worst from the moment the pelvis leaves the seat to the end of the range
+  (`balance.seat_off_balance`); 0 when it stays over or ahead of them.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ SUPPORT_MAX_SPEED = 1.0  # m/s, lowest body point, horizontal (grounding)
 MAX_FOOT_PENETRATION = 0.01  # m below the floor
 MAX_PLANTED_SLIDING = 0.02  # m/s
 JOINT_LIMIT_TOLERANCE = 1e-6  # rad
+MAX_RISE_TIP_BACK = 0.0  # m the capture point may lie behind the heels while rising
 
 
 def _foot_box_corners() -> np.ndarray:
@@ -194,6 +198,20 @@ def check_feet_and_limits(clip: MotionClip) -> list[CheckResult]:
     ]
 
 
+def check_rise_balance(clip: MotionClip) -> list[CheckResult]:
+    """The rise of the clip's "stand_up" range does not tip back: the capture point stays at most
+    MAX_RISE_TIP_BACK behind the heels after lift-off (no result when the root never rises)."""
+    from .balance import seat_off_balance  # imported here: balance builds a MuJoCo model
+
+    balance = seat_off_balance(clip.qpos, clip.fps, clip.annotations["stand_up"])
+    if balance is None:
+        return []
+    behind = max(0.0, -balance["heel_margin"])
+    return [CheckResult("rise_tip_back", behind, MAX_RISE_TIP_BACK, "m", behind <= MAX_RISE_TIP_BACK,
+                        f"(lift-off frame {balance['lift_off_frame']}, CoM {balance['com_ahead']:+.3f} m "
+                        f"ahead of the feet's centre)")]
+
+
 def check_clip(clip: MotionClip, furniture_model=None) -> ClipReport:
     """All checks for `clip`: feet and joint limits, plus the furniture checks of
     `interaction.check_interaction` when the clip has an interaction object or `furniture_model`
@@ -205,6 +223,8 @@ def check_clip(clip: MotionClip, furniture_model=None) -> ClipReport:
     clip's `import_info["furniture"]` when recorded (`interaction.clip_geometry`).
     """
     report = ClipReport(clip.name, check_feet_and_limits(clip))
+    if "stand_up" in clip.annotations:
+        report.results.extend(check_rise_balance(clip))
     if furniture_model is not None or clip.interaction is not None:
         from .interaction import check_interaction  # imported here: interaction imports CheckResult
 

@@ -25,7 +25,7 @@ from .ik import FOOT_BOX_HALF
 from .keyposes import feet_side_by_side, seat_feet, seated, sit_transition_poses, stand_up_poses, standing
 from .locomotion import GaitParams, PlanarPath, turn_in_place, walk
 from .lying import lie_down_poses, lying_spot
-from .seat_fit import SeatFit, SeatSpot, boxes_in_spot, fit_seated_pose
+from .seat_fit import SeatFit, SeatSpot, boxes_in_spot, fit_rise, fit_seated_pose
 from .track import FrameTrack, concatenate, hold, transition
 
 KINDS = ("sit", "getup", "lie", "getup_lying")
@@ -106,9 +106,11 @@ def _sit_down(spec, fit: SeatFit, stand_track: FrameTrack) -> tuple[FrameTrack, 
     return transition([stand, lowering, touchdown, sit], [0.8, 0.45, 0.55], spec.fps), sit
 
 
-def _stand_up(spec, fit: SeatFit, start, stand) -> FrameTrack:
-    lean, seat_off = stand_up_poses(fit, stand)
-    return transition([start, lean, seat_off, stand], [0.6, 0.45, 0.75], spec.fps)
+def _stand_up(spec, fit: SeatFit, start) -> FrameTrack:
+    """Draw the feet back and slide forward (`fit_rise`), lean, rise: `keyposes.stand_up_poses`."""
+    lifting, tucked, lean, seat_off, stand = stand_up_poses(fit, fit_rise(spec.geometry(), fit))
+    return concatenate([transition([start, lifting, tucked], [0.3, 0.3], spec.fps),
+                        transition([tucked, lean, seat_off, stand], [0.5, 0.35, 0.75], spec.fps)])
 
 
 def _stand_for(fit: SeatFit):
@@ -146,7 +148,7 @@ def build_object_frame_track(spec: InteractionSpec) -> tuple[FrameTrack, dict[st
             segments.append(("sit_up", transition([lie, recline, sit], [1.0, 1.0], spec.fps)))
         else:
             segments.append(("seated", hold(sit, spec.seated_time, spec.fps)))
-        rising = _stand_up(spec, fit, sit, stand)
+        rising = _stand_up(spec, fit, sit)
         segments += [("stand_up", rising), ("walk", _walk_away(spec, rising))]
     track = concatenate([s for _, s in segments])
     annotations, end = {}, 0

@@ -19,7 +19,8 @@ import numpy as np
 from ...humanoid import BODIES, DOF_NAMES, NUM_DOF
 from .ik import (SHIN_LENGTH, SIDES, THIGH_LENGTH, FootPlacement, foot_targets, max_root_height, rot_y, rot_z,
                  solve_legs)
-from .seat_fit import SeatFit
+from ..balance import com_ahead_of_feet
+from .seat_fit import RiseFit, SeatFit
 from .track import KeyPose
 from ...rotations import quat_from_matrix
 
@@ -111,18 +112,69 @@ def sit_transition_poses(fit: SeatFit, stand: KeyPose) -> tuple[KeyPose, KeyPose
     return lowering, touchdown
 
 
-def stand_up_poses(fit: SeatFit, stand: KeyPose) -> tuple[KeyPose, KeyPose]:
-    """(lean forward on the seat, seat-off) poses between seated on `fit` and `stand`."""
-    feet = seat_feet(fit)
-    seat_root = fit.spot.to_object(np.array([fit.root_x, 0.0, fit.root_z]))
-    forward = np.array([np.cos(fit.spot.yaw), np.sin(fit.spot.yaw), 0.0])
-    lean = posed(seat_root + 0.02 * forward + np.array([0.0, 0.0, 0.004]), yaw_pitch_quat(fit.spot.yaw, 0.3),
-                 upper_body("reach_forward", 0.45, -0.35), feet)
+LEAN_COM_AHEAD = -0.10
+"""m: the forward lean before rising is the smallest that brings the CoM this far behind the feet's
+centre (0.01 m behind the heel edge; the rise's momentum carries the capture point over the feet)."""
+SEAT_OFF_COM_AHEAD = -0.04
+"""m: where the CoM is when the pelvis has left the seat (about over the ankles)."""
+TRUNK_LEANS = ((0.10, 0.20), (0.15, 0.25), (0.20, 0.30), (0.25, 0.35), (0.30, 0.40), (0.30, 0.45),
+               (0.35, 0.50), (0.40, 0.55), (0.45, 0.60), (0.50, 0.60), (0.55, 0.60), (0.60, 0.60))
+"""(pelvis pitch, abdomen pitch) rad of the forward leans tried, least first (0.3-1.2 rad in all)."""
+
+
+def rise_feet(fit: SeatFit, rise: RiseFit) -> dict[str, FootPlacement]:
+    """Foot placements (object frame) drawn back for rising (`seat_fit.fit_rise`)."""
+    out = {}
+    for side, sign in (("right", -1.0), ("left", 1.0)):
+        toe = fit.spot.to_object(np.array([rise.toe_x, sign * fit.foot_y, 0.0]))
+        out[side] = FootPlacement(tuple(float(v) for v in toe), fit.spot.yaw, rise.heel_pitch)
+    return out
+
+
+def _pose_qpos(pose: KeyPose) -> np.ndarray:
+    return np.concatenate((pose.root_pos, pose.root_quat, pose.dof))
+
+
+def stand_up_poses(fit: SeatFit, rise: RiseFit, arms: str = "relaxed") -> tuple[KeyPose, KeyPose, KeyPose, KeyPose,
+                                                                                  KeyPose]:
+    """(feet lifted halfway back, tucked, leaning forward, seat-off, standing) poses of rising from
+    `fit` with the pelvis and feet of `rise` (see docs/interaction-clips.md, "Standing up").
+
+    Tucked: the pelvis slid forward on the seat, the feet drawn back, the trunk leaning 0.35 rad.
+    Leaning: the least trunk lean of TRUNK_LEANS with the CoM at least LEAN_COM_AHEAD ahead of the
+    feet's centre (the last one otherwise). Seat-off: the root 30 % of the way up (at least 6 cm
+    above the seat), moved forward and the trunk lean (at most the leaning pose's) chosen to put
+    the CoM nearest SEAT_OFF_COM_AHEAD ahead of the feet.
+    Standing: upright over the drawn-back feet with flat soles.
+    """
+    yaw = fit.spot.yaw
+    feet = rise_feet(fit, rise)
+    seated_feet = seat_feet(fit)
+    lifted = {side: FootPlacement(tuple(0.5 * (np.asarray(p.toe) + np.asarray(feet[side].toe)) + (0.0, 0.0, 0.04)),
+                                  yaw, 0.5 * (p.pitch + feet[side].pitch))
+              for side, p in seated_feet.items()}
+    mid_root = fit.spot.to_object(np.array([0.5 * (fit.root_x + rise.root_x), 0.0, max(fit.root_z, rise.root_z)]))
+    lifting = posed(mid_root, yaw_pitch_quat(yaw, 0.1), upper_body("hands_on_thighs", 0.15), lifted)
+    tuck_root = fit.spot.to_object(np.array([rise.root_x, 0.0, rise.root_z]))
+    tucked = posed(tuck_root, yaw_pitch_quat(yaw, 0.15), upper_body("hands_on_thighs", 0.2), feet)
+    lean_root = fit.spot.to_object(np.array([rise.root_x + 0.02, 0.0, rise.root_z + 0.004]))
+    for pitch, abdomen in TRUNK_LEANS:
+        lean = posed(lean_root, yaw_pitch_quat(yaw, pitch), upper_body("reach_forward", abdomen, -0.35), feet)
+        if com_ahead_of_feet(_pose_qpos(lean))[0] >= LEAN_COM_AHEAD:
+            break
+    stand = standing({side: FootPlacement(p.toe, p.yaw, 0.0) for side, p in feet.items()}, yaw, arms)
     stand_root = np.asarray(stand.root_pos)
-    off_root = seat_root + np.array([0.4, 0.4, 0.0]) * (stand_root - seat_root)
-    off_root[2] = max(fit.root_z + 0.06, seat_root[2] + 0.3 * (stand_root[2] - seat_root[2]))
-    seat_off = posed(off_root, yaw_pitch_quat(fit.spot.yaw, 0.35), upper_body("reach_forward", 0.4, -0.3), feet)
-    return lean, seat_off
+    off_z = max(rise.root_z + 0.06, lean_root[2] + 0.3 * (stand_root[2] - lean_root[2]))
+    forward = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+    candidates = []
+    for k, (off_pitch, off_abdomen) in enumerate(TRUNK_LEANS[:TRUNK_LEANS.index((pitch, abdomen)) + 1]):
+        for shift in np.arange(0.0, 0.301, 0.02):
+            root = np.array([lean_root[0], lean_root[1], off_z]) + shift * forward
+            pose = posed(root, yaw_pitch_quat(yaw, off_pitch), upper_body("reach_forward", off_abdomen, -0.3), feet)
+            error = abs(com_ahead_of_feet(_pose_qpos(pose))[0] - SEAT_OFF_COM_AHEAD)
+            candidates.append((round(error, 2), -k, shift, pose))  # within 1 cm: the deeper lean, less shift
+    seat_off = min(candidates, key=lambda c: c[:3])[3]
+    return lifting, tucked, lean, seat_off, stand
 
 
 def feet_side_by_side(center_xy, yaw: float, half_width: float = 0.095) -> dict[str, FootPlacement]:
@@ -134,6 +186,6 @@ def feet_side_by_side(center_xy, yaw: float, half_width: float = 0.095) -> dict[
             for side, sign in (("right", -1.0), ("left", 1.0))}
 
 
-__all__ = ["ARM_PRESETS", "SIDES", "feet_side_by_side", "posed", "seat_feet", "seated",
+__all__ = ["ARM_PRESETS", "SIDES", "feet_side_by_side", "posed", "rise_feet", "seat_feet", "seated",
            "sit_transition_poses", "stand_up_poses", "standing", "standing_height", "upper_body",
            "yaw_pitch_quat"]

@@ -112,6 +112,24 @@ def fit_seated_pose(geometry: FurnitureGeometry, spot: SeatSpot, target_x: float
     Two passes: a coarse grid over root x, gap, heel pitch and toe distance, then a finer grid
     around the coarse optimum.
     """
+    context, front = _context(geometry, spot, foot_y, trunk_lean, target_x, max_overlap)
+    coarse = _search(context, np.arange(front - 0.34, front - 0.015, 0.02), GAPS,
+                     np.deg2rad(np.arange(0.0, 49.0, 12.0)), np.arange(0.22, 0.83, 0.04))
+    x0, p0, t0 = coarse["x_h"], coarse["pitch"], coarse["toe_dx"]
+    fine = _search(context, np.clip(np.arange(x0 - 0.02, x0 + 0.021, 0.01), None, front - 0.015), GAPS,
+                   np.clip(np.deg2rad(np.arange(-8.0, 8.1, 4.0)) + p0, 0.0, np.deg2rad(48.0)),
+                   np.arange(t0 - 0.04, t0 + 0.041, 0.01))
+    best = fine if (fine["feasible"], -fine["cost"]) >= (coarse["feasible"], -coarse["cost"]) else coarse
+    return SeatFit(spot, float(context[0]), best["x_h"], best["root_z"], best["gap"], best["x_h"] + best["toe_dx"],
+                   foot_y, best["pitch"], best["knee"], best["overlap"], best["feasible"])
+
+
+GAPS = np.array([0.004, 0.01, 0.016])  # m, pelvis bottom above the seat
+
+
+def _context(geometry: FurnitureGeometry, spot: SeatSpot, foot_y: float, trunk_lean: float, target_x: float,
+             max_overlap: float) -> tuple[tuple, float]:
+    """(the search context: seat height, trunk and leg rectangles, ...; the seat's front edge x)."""
     h = geometry.seat_height
     if h is None:
         raise ValueError("this furniture has no seat surface (seat_height is None)")
@@ -123,22 +141,26 @@ def fit_seated_pose(geometry: FurnitureGeometry, spot: SeatSpot, target_x: float
     if len(support) == 0:
         raise ValueError(f"no seat surface at {h} m crosses the seat frame's centre line")
     front = float(np.max(support[:, 0] + support[:, 2]))
-    context = (h, trunk, legs, trunk_lean, target_x, max_overlap)
-    coarse = _search(context, np.arange(front - 0.34, front - 0.015, 0.02), GAPS,
-                     np.deg2rad(np.arange(0.0, 49.0, 12.0)), np.arange(0.22, 0.83, 0.04))
-    x0, p0, t0 = coarse["x_h"], coarse["pitch"], coarse["toe_dx"]
-    fine = _search(context, np.clip(np.arange(x0 - 0.02, x0 + 0.021, 0.01), None, front - 0.015), GAPS,
-                   np.clip(np.deg2rad(np.arange(-8.0, 8.1, 4.0)) + p0, 0.0, np.deg2rad(48.0)),
-                   np.arange(t0 - 0.04, t0 + 0.041, 0.01))
-    best = fine if (fine["feasible"], -fine["cost"]) >= (coarse["feasible"], -coarse["cost"]) else coarse
-    return SeatFit(spot, float(h), best["x_h"], best["root_z"], best["gap"], best["x_h"] + best["toe_dx"],
-                   foot_y, best["pitch"], best["knee"], best["overlap"], best["feasible"])
-
-
-GAPS = np.array([0.004, 0.01, 0.016])  # m, pelvis bottom above the seat
+    return (h, trunk, legs, trunk_lean, target_x, max_overlap), front
 
 
 def _search(context, xs, gaps, pitches, toe_dxs) -> dict:
+    """The lowest-cost candidate of the grid (`_candidates`), or the least overlapping one when
+    none is feasible."""
+    c = _candidates(context, xs, gaps, pitches, toe_dxs)
+    if c["feasible"].any():
+        best = int(np.argmin(np.where(c["feasible"], c["cost"], np.inf)))
+    else:
+        best = int(np.argmin(np.where(c["valid"], c["overlap"], np.inf)))
+    return {"x_h": float(c["x_h"][best]), "root_z": float(c["root_z"][best]), "gap": float(c["gap"][best]),
+            "pitch": float(c["pitch"][best]), "toe_dx": float(c["toe_dx"][best]), "knee": float(c["knee"][best]),
+            "overlap": float(c["overlap"][best]), "feasible": bool(c["feasible"][best]),
+            "cost": float(c["cost"][best]) if c["feasible"][best] else float("inf")}
+
+
+def _candidates(context, xs, gaps, pitches, toe_dxs) -> dict[str, np.ndarray]:
+    """Every grid candidate (hip x, gap, heel pitch, toe distance ahead of the hip) with its leg
+    solution, estimated overlap, validity (reach, joint limits), feasibility and cost."""
     h, trunk, legs, trunk_lean, target_x, max_overlap = context
     x_h, gap, pitch, toe_dx = (a.ravel() for a in np.meshgrid(xs, gaps, np.unique(pitches), toe_dxs,
                                                              indexing="ij"))
@@ -188,11 +210,48 @@ def _search(context, xs, gaps, pitches, toe_dxs) -> dict:
             + 0.3 * np.abs(knee - 1.6) + 20.0 * np.maximum(overlap, 0.0))
     valid = reachable & limits_ok
     feasible = valid & (overlap <= max_overlap)
-    if feasible.any():
-        best = int(np.argmin(np.where(feasible, cost, np.inf)))
-    else:
-        best = int(np.argmin(np.where(valid, overlap, np.inf)))
-    return {"x_h": float(x_h[best]), "root_z": float(hip[best, 1]), "gap": float(gap[best]),
-            "pitch": float(pitch[best]), "toe_dx": float(toe_dx[best]), "knee": float(knee[best]),
-            "overlap": float(overlap[best]), "feasible": bool(feasible[best]),
-            "cost": float(cost[best]) if feasible[best] else float("inf")}
+    return {"x_h": x_h, "root_z": hip[:, 1], "gap": gap, "pitch": pitch, "toe_dx": toe_dx, "knee": knee,
+            "shin_pitch": shin_pitch, "overlap": overlap, "valid": valid, "feasible": feasible, "cost": cost}
+
+
+@dataclass(frozen=True)
+class RiseFit:
+    """Where a seated person puts the pelvis and feet before standing up, in the seat frame: root
+    (x, z), toe point x and heel lift (rad) of both feet, knee angle (rad), estimated overlap (m)."""
+
+    root_x: float
+    root_z: float
+    toe_x: float
+    heel_pitch: float
+    knee: float
+    overlap: float
+
+
+RISE_MAX_KNEE = np.deg2rad(125.0)
+"""rad: the most the knees bend when the feet are drawn back under the seat before rising."""
+RISE_FRONT_MARGIN = 0.07
+"""m: the root stays this far behind the seat's front edge when the pelvis slides forward, so the
+pelvis sphere still rests on the seat."""
+
+
+def fit_rise(geometry: FurnitureGeometry, fit: SeatFit, max_overlap: float = 0.015) -> RiseFit:
+    """Pelvis slid forward on the seat and feet drawn back, as people do before rising from a seat.
+
+    Standing up is balanced only if the centre of mass comes over the feet when the pelvis leaves
+    the seat; from the seated pose the feet are ~0.4 m ahead of it. Among the clear candidates
+    (the seat fit's overlap test, the standing pose on the same toe points included; the pelvis
+    up to 3 cm above the seat, as the weight moves onto the feet) with the knees at most
+    RISE_MAX_KNEE and the heels lifted at most 12°, the one with the toes nearest the hips is
+    taken (ties: less sliding, flatter feet, a lower pelvis). Falls back to the seated fit itself.
+    """
+    context, front = _context(geometry, fit.spot, fit.foot_y, 0.3, fit.root_x, max_overlap)
+    xs = np.arange(fit.root_x, max(fit.root_x, front - RISE_FRONT_MARGIN) + 1e-9, 0.01)
+    c = _candidates(context, xs, np.array([fit.gap, 0.02, 0.03]), np.deg2rad(np.array([0.0, 6.0, 12.0])),
+                    np.arange(0.10, fit.toe_x - fit.root_x + 1e-9, 0.01))
+    ok = c["feasible"] & (c["knee"] <= RISE_MAX_KNEE) & (c["toe_dx"] <= fit.toe_x - fit.root_x + 1e-9)
+    if not ok.any():
+        return RiseFit(fit.root_x, fit.root_z, fit.toe_x, fit.heel_pitch, fit.knee, fit.overlap)
+    score = c["toe_dx"] + 0.1 * (c["x_h"] - fit.root_x) + 0.02 * c["pitch"] + 0.5 * c["gap"]
+    best = int(np.argmin(np.where(ok, score, np.inf)))
+    return RiseFit(float(c["x_h"][best]), float(c["root_z"][best]), float(c["x_h"][best] + c["toe_dx"][best]),
+                   float(c["pitch"][best]), float(c["knee"][best]), float(c["overlap"][best]))

@@ -1,0 +1,93 @@
+"""Balance of a pose or clip: the centre of mass and the capture point against the feet.
+
+Frames and units: world (or object) frame, +z up, metres, seconds; qpos rows as the model's
+(root position, root quaternion (w, x, y, z), 28 DoFs). *Ahead* is measured along the root's
+heading, from the mean of the two foot-box centres: the box is 0.177 m long, its heel edge
+0.0885 m behind the centre and the ankle 0.045 m behind it.
+
+A person standing up from a seat is balanced when the pelvis leaves the seat only if the centre
+of mass (CoM) is over the feet then, or moving forward fast enough to get there: the capture point
+x + v / omega, omega = sqrt(g / z_com) (the linear inverted pendulum), must not lie behind the
+heels. A kinematic clip that rises with the CoM far behind them is one that a simulated character
+cannot follow without falling back onto the seat.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import mujoco
+import numpy as np
+
+from ..humanoid import build_humanoid_model
+from ..rotations import heading_angle
+
+GRAVITY = 9.81
+HEEL_BEHIND_FOOT_CENTRE = 0.0885  # m, half the foot box's length
+LIFT_OFF_RISE = 0.03
+"""m the root has risen above its height at the start of standing up when the pelvis counts as
+off the seat."""
+
+
+@lru_cache(maxsize=1)
+def _model():
+    model = build_humanoid_model()
+    feet = [model.body_geomadr[model.body(n).id] for n in ("right_foot", "left_foot")]
+    return model, mujoco.MjData(model), np.array(feet)
+
+
+def com_and_feet(qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """((T, 3) whole-body CoM, (T, 2) mean foot-box centre xy) of qpos rows (T, 35)."""
+    model, data, feet = _model()
+    qpos = np.atleast_2d(np.asarray(qpos, dtype=np.float64))
+    com, foot = np.empty((len(qpos), 3)), np.empty((len(qpos), 2))
+    for i, q in enumerate(qpos):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        com[i] = data.subtree_com[0]
+        foot[i] = data.geom_xpos[feet, :2].mean(axis=0)
+    return com, foot
+
+
+def com_ahead_of_feet(qpos: np.ndarray) -> np.ndarray:
+    """(T,) m the CoM lies ahead of the feet's centre along the root heading (negative: behind)."""
+    qpos = np.atleast_2d(np.asarray(qpos, dtype=np.float64))
+    com, foot = com_and_feet(qpos)
+    yaw = heading_angle(qpos[:, 3:7])
+    return np.sum((com[:, :2] - foot) * np.stack((np.cos(yaw), np.sin(yaw)), axis=-1), axis=-1)
+
+
+def capture_ahead_of_feet(qpos: np.ndarray, fps: float) -> np.ndarray:
+    """(T,) m the capture point lies ahead of the feet's centre (CoM velocity by central
+    differences of the rows, which are frames `1 / fps` s apart)."""
+    qpos = np.atleast_2d(np.asarray(qpos, dtype=np.float64))
+    com, foot = com_and_feet(qpos)
+    yaw = heading_angle(qpos[:, 3:7])
+    forward = np.stack((np.cos(yaw), np.sin(yaw)), axis=-1)
+    velocity = np.gradient(com[:, :2], 1.0 / fps, axis=0) if len(qpos) > 1 else np.zeros((1, 2))
+    omega = np.sqrt(GRAVITY / np.maximum(com[:, 2], 0.05))
+    return np.sum((com[:, :2] + velocity / omega[:, None] - foot) * forward, axis=-1)
+
+
+def lift_off_frame(root_height: np.ndarray, start: int, stop: int) -> int | None:
+    """First frame in [start, stop) whose root is LIFT_OFF_RISE above frame `start`'s, or None."""
+    rows = np.flatnonzero(np.asarray(root_height[start:stop]) > root_height[start] + LIFT_OFF_RISE)
+    return int(start + rows[0]) if len(rows) else None
+
+
+def seat_off_balance(qpos: np.ndarray, fps: float, stand_up: tuple[int, int]) -> dict[str, float] | None:
+    """Balance of the rise in the `stand_up` frame range [start, stop): CoM and capture point
+    ahead of the feet (m) at the lift-off frame, and the heel margin, the least capture point
+    minus heel edge from lift-off to the end of the range (< 0: the rise tips back onto the seat);
+    None when the root never rises LIFT_OFF_RISE."""
+    start, stop = stand_up
+    lift = lift_off_frame(qpos[:, 2], start, stop)
+    if lift is None:
+        return None
+    rows = qpos[max(lift - 1, 0):stop + 1]
+    capture = capture_ahead_of_feet(rows, fps)[min(lift, 1):]
+    capture = capture[:stop - lift]
+    com = float(com_ahead_of_feet(qpos[lift])[0])
+    return {"lift_off_frame": lift, "com_ahead": com, "capture_ahead": float(capture[0]),
+            "heel_margin": float(capture.min() + HEEL_BEHIND_FOOT_CENTRE)}
