@@ -367,6 +367,30 @@ def test_getup_lying_starts_target_reward_and_the_schedulers_standing_point(lyin
         env.close()
 
 
+def test_getup_lying_rsi_comes_from_getup_lying_clips_with_the_schedulers_standing_point(clips, lying_database):
+    stem, _, lie_demos = lying_database
+    demos = load_demos(clips, ("getup_lying",), 10, 1 / 30, object_conditioning=True)
+    assert demos.reference("getup_lying").kind == "getup_lying" and demos.getup_reference is None
+    config = tiny_config("getup_lying", 6)
+    config.getup_lying.database = str(stem)
+    config.getup_lying.rsi_probability = 1.0
+    task = tasks.make_task("getup_lying", config, 6, "train", demos)
+    env = TaskEnv(task, config.env, seed=0)
+    try:
+        env.reset()
+        assert (task.object_index >= task._reference_offset).all()  # the clip's fitted sofa
+        assert set(task.start_kind) <= {"rsi_lying", "rsi_sit_up", "rsi_stand_up"}  # no walk away
+        for i in range(6):
+            obj = task.pool.objects[task.object_index[i]]
+            info = place_furniture("sofa", obj.category, "primitive", obj.geometry, *task.object_pos[i, :2],
+                                   task.object_yaw[i])
+            np.testing.assert_allclose(task.target[i], standing_point(info, info.lie_target), atol=1e-9)
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="needs getup_lying clips"):  # lie clips only: asked-for RSI is refused
+        tasks.make_task("getup_lying", config, 6, "train", lie_demos)
+
+
 # -- getup_floor ----------------------------------------------------------------------------------
 
 def test_fallen_states_lie_low_still_and_are_seeded():

@@ -223,6 +223,10 @@ class GetupLyingTaskConfig(GetupTaskConfig):
                                                 "training episodes start from")
     test_database: str = option("data/lying/test", "lying-pose database (stem) for evaluation (test furniture)")
     demo_kinds: str = option("getup_lying", "clip kinds used as demonstrations (replaces --amp.demo-kinds)")
+    rsi_probability: float = option(0.0, "share of training resets from a getup_lying clip frame with its "
+                                         "object (the rest from the database); needs getup_lying clips")
+    rsi_phase_weights: str = option("lying:1,sit_up:1,stand_up:1", "getup_lying clip frames by phase for RSI "
+                                                                   "(the walk away is left out)")
     target: str = option("front", "front: 0.25 m in front of the front face, level with the lie target "
                                   "(the scheduler's getup step from lying); feet: above the start state's "
                                   "feet, as from sitting", choices=("feet", "front"))

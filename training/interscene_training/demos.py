@@ -154,7 +154,7 @@ class ReferenceStates:
 
 class InteractionReference:
     """RSI states from the clips `slots` of a bank that has objects (one PoolObject per clip), all
-    of one `kind` ("sit", "lie" or "getup")."""
+    of one `kind` ("sit", "lie", "getup" or "getup_lying")."""
 
     def __init__(self, bank: DemoBank, slots: list[int], kind: str = "sit"):
         self.bank, self.kind = bank, kind
@@ -279,7 +279,7 @@ def _penetration_depths(clip, obj: PoolObject, lib, clip_id, times) -> np.ndarra
 
 SitReference = InteractionReference  # the name the sit task and older code use
 
-REFERENCE_KINDS = ("sit", "lie", "getup")
+REFERENCE_KINDS = ("sit", "lie", "getup", "getup_lying")
 """Clip kinds that serve reference states with their fitted object."""
 
 
@@ -321,13 +321,14 @@ class Demos:
     sit_reference: InteractionReference | None
     lie_reference: InteractionReference | None = None
     getup_reference: InteractionReference | None = None
+    getup_lying_reference: InteractionReference | None = None
 
     @property
     def with_object(self) -> bool:
         return self.bank.with_object
 
     def reference(self, kind: str) -> InteractionReference | None:
-        """The reference states of the clips of `kind` ("sit", "lie" or "getup"), or None."""
+        """The reference states of the clips of `kind` (REFERENCE_KINDS), or None."""
         if kind not in REFERENCE_KINDS:
             raise ValueError(f"no reference states for clip kind {kind!r} (known: {', '.join(REFERENCE_KINDS)})")
         return getattr(self, f"{kind}_reference")
@@ -370,7 +371,7 @@ def load_demos(directory: str | Path, kinds: tuple[str, ...], frames: int, dt: f
         slots = [s for s, c in enumerate(ids) if library.clips[c].kind == kind
                  and clip_object(library.clips[c]) is not None]
         references[kind] = InteractionReference(bank, slots, kind) if slots else None
-    return Demos(bank, references["sit"], references["lie"], references["getup"])
+    return Demos(bank, references["sit"], references["lie"], references["getup"], references["getup_lying"])
 
 
 

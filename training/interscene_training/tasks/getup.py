@@ -49,7 +49,8 @@ standing point of the object with the object's *lie target* as the seat point: w
 scheduler's getup step from lying carries (`scheduling.expansion.standing_point(info,
 info.lie_target)`), so the policy trains on the target it is given. Reward: r^G of the paper
 (`stand_up_reward`, the default `reward`): root distance, feet height and head height against the
-standing pose.
+standing pose. Clip starts (`rsi_probability`, backplay) come from the getup_lying clips (lying,
+sitting up, standing up), whose standing point takes the clip object's lie target as the seat point.
 """
 
 from __future__ import annotations
@@ -185,8 +186,8 @@ class GetupTask(AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
     def _reference_starts(self, env_ids, rng) -> EpisodeStarts:
         ref = self.reference.sample(len(env_ids), rng)
         index = ref.object_index + self._reference_offset
-        seat = object_to_world(self.reference.first_roots[ref.object_index], ref.object_pos, ref.object_yaw)
-        self._set_object(env_ids, index, ref.object_pos, ref.object_yaw, seat, ref.qpos)
+        self._set_object(env_ids, index, ref.object_pos, ref.object_yaw, self._reference_seat_points(ref, index),
+                         ref.qpos)
         self.start_kind[env_ids] = self._start_kinds(ref.entry)
         return EpisodeStarts(index, ref.qpos, ref.qvel, ref.object_pos, yaw_to_quat(ref.object_yaw),
                              ref.disc_history)
@@ -202,6 +203,11 @@ class GetupTask(AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
         if self.reference is not None:
             self.start_kind[env_ids] = "database"
         return EpisodeStarts(index, qpos, qvel, position, turn)
+
+    def _reference_seat_points(self, ref, index) -> np.ndarray:
+        """(n, 3) world points whose sideways offset the standing points of clip starts keep: the
+        clip's seated root (its first frame)."""
+        return object_to_world(self.reference.first_roots[ref.object_index], ref.object_pos, ref.object_yaw)
 
     @property
     def upright_head_height(self) -> float:
@@ -247,14 +253,30 @@ class GetupLyingTask(GetupTask):
     name = "getup_lying"
     posture = "lie"
 
-    def __init__(self, config: GetupLyingTaskConfig, num_envs: int, split: str = "train"):
-        super().__init__(config, num_envs, split)
+    def __init__(self, config: GetupLyingTaskConfig, num_envs: int, split: str = "train", reference=None):
+        super().__init__(config, num_envs, split, reference)
 
     def _seat_points(self, index, position, yaw, qpos) -> np.ndarray:
         return object_to_world(self._pool.lie_target[index], position, yaw)
 
+    def _reference_seat_points(self, ref, index) -> np.ndarray:
+        """Clip starts stand up in front of their clip object's lie target, as database starts do."""
+        return object_to_world(self._pool.lie_target[index], ref.object_pos, ref.object_yaw)
+
+
+def _clip_reference(name: str, config, demos):
+    """The task's clip reference for RSI (None without demos or with RSI off); ValueError when RSI
+    is asked for but the demos have no clip of the task's kind with a fitted object."""
+    if demos is None or config.rsi_probability <= 0:
+        return None
+    reference = demos.reference(name)
+    if reference is None:
+        raise ValueError(f"{name} task: --{name}.rsi-probability {config.rsi_probability} needs {name} clips "
+                         f"with an interaction object among the motion clips (--motions)")
+    return reference
+
 
 register_task("getup", lambda config, num_envs, split, demos: GetupTask(
-    config.getup, num_envs, split, None if demos is None else demos.getup_reference))
-register_task("getup_lying", lambda config, num_envs, split, demos: GetupLyingTask(config.getup_lying, num_envs,
-                                                                                   split))
+    config.getup, num_envs, split, _clip_reference("getup", config.getup, demos)))
+register_task("getup_lying", lambda config, num_envs, split, demos: GetupLyingTask(
+    config.getup_lying, num_envs, split, _clip_reference("getup_lying", config.getup_lying, demos)))
