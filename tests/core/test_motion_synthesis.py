@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from interscene_core.humanoid import BODY_NAMES
-from interscene_core.motion.clip import clip_from_qpos, forward_kinematics
+from interscene_core.motion.clip import InteractionObject, clip_from_qpos, forward_kinematics
+from interscene_core.motion.rise_tracking import track_rise
 from interscene_core.motion.clip_io import load_clip
 from interscene_core.motion.interaction import object_world_pose
 from interscene_core.motion.balance import (capture_ahead_of_feet, com_ahead_of_feet, com_and_feet, lift_off_frame,
@@ -16,8 +17,8 @@ from interscene_core.motion.kinematic_checks import check_clip, check_rise_balan
 from interscene_core.motion.synthesis import generate
 from interscene_core.motion.synthesis.ik import TOE_POINT, FootPlacement, foot_targets, solve_legs
 from interscene_core.motion.synthesis.interaction_clips import InteractionSpec, build_clip
-from interscene_core.motion.synthesis.keyposes import seat_feet, seated, stand_up_poses, standing
-from interscene_core.motion.synthesis.seat_fit import RISE_MAX_KNEE, SeatSpot, fit_rise, fit_seated_pose
+from interscene_core.motion.synthesis.keyposes import fit_rise, seat_feet, seated, stand_up_poses, standing
+from interscene_core.motion.synthesis.seat_fit import RISE_MAX_KNEE, SeatSpot, fit_seated_pose, rise_candidates
 from interscene_core.motion.synthesis.track import transition
 from interscene_core.rotations import quat_rotate
 from interscene_core.scene.furniture import build_chair
@@ -123,6 +124,21 @@ def test_a_rise_without_leaning_tips_back_and_the_synthesised_one_does_not(chair
     assert result.passed and result.value == 0.0
     balance = seat_off_balance(clip.qpos, clip.fps, (0, clip.num_frames))
     assert balance["heel_margin"] > 0 and -0.0885 < balance["com_ahead"] < 0.0885  # over the feet
+
+
+def test_open_loop_tracking_of_a_rise_that_tips_back_does_not_stand(chair_fit):
+    chair = CHAIR_045
+    sit = seated(chair_fit)
+    feet = {side: FootPlacement(p.toe, p.yaw, 0.0) for side, p in seat_feet(chair_fit).items()}
+    qpos = transition([sit, sit, standing(feet, 0.0)], [0.3, 1.2], 30.0).qpos()
+    interaction = InteractionObject("chair", dict(chair), -qpos[0, 0], -qpos[0, 1], 0.0)  # in the start frame
+    clip = clip_from_qpos("upright_rise", qpos, 30.0, kind="getup", interaction=interaction,
+                          annotations={"stand_up": (9, len(qpos))},
+                          import_info={"furniture": {"asset": "primitive", "dimensions": dict(chair)}})
+    result = track_rise(clip)
+    assert result["stood"] == 0.0 and result["head_height"] < 1.2  # it never gets over its feet
+    with pytest.raises(ValueError, match="no stand_up range"):
+        track_rise(clip_from_qpos("no_rise", qpos, 30.0, kind="getup"))
 
 
 def test_balance_measures_by_hand():

@@ -43,6 +43,14 @@ def test_the_window_widens_only_after_enough_frontier_successes():
     assert backplay.probabilities()[5] > 0
 
 
+def test_the_held_metric_needs_a_task_that_reports_it():
+    backplay = Backplay(np.ones(6), LEADS, window=0.5, step=0.25, episodes=10, metric="held")
+    backplay.observe({"episode/by_start/rsi_frontier/count": 10.0, "episode/by_start/rsi_frontier/held": 0.6})
+    assert backplay.window == 0.75
+    with pytest.raises(ValueError, match="no such episode measure"):
+        backplay.observe(frontier_summary(10, 1.0))  # success and finished only
+
+
 def test_empty_bands_are_skipped_and_state_round_trips():
     backplay = Backplay(np.ones(2), np.array([0.0, 1.0]), window=0.25, step=0.25)
     assert backplay.window == 1.0  # bands (0, 0.25], ..., (0.5, 0.75] hold no frame

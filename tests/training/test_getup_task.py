@@ -190,6 +190,12 @@ def test_getup_task_starts_targets_rewards_and_iet(tmp_path):
     batch = env.batch
     batch.root_pos[:] = task.target
     assert not task.finished(batch).any() and task.finished(batch).all()  # 2 steps within the radius
+    # holding = upright within the radius: at the target with the head lowered below 1.2 m, not
+    batch.body_pos[:, HEAD, 2] = [1.3, 1.1, 1.3, 1.3]
+    batch.root_pos[3] += [0.25, 0.0, 0.0]
+    np.testing.assert_array_equal(task.holding(batch), [True, False, True, False])
+    result = env.step(np.zeros((4, 28)))
+    assert result.held is not None and result.held.shape == (4,) and not result.held.any()  # 1 step < 30
     env.close()
     with pytest.raises(ValueError, match="sample-seated"):
         config.getup.test_database = str(tmp_path / "missing")

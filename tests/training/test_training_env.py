@@ -139,7 +139,8 @@ def test_episode_statistics_break_down_by_start_kind():
 
     def step(distance, done, fell):
         stats.record(SimpleNamespace(reward=np.ones(3), target_distance=np.array(distance),
-                                     done=np.array(done), fell=np.array(fell), finished=np.zeros(3, bool)))
+                                     done=np.array(done), fell=np.array(fell), finished=np.zeros(3, bool),
+                                     held=None))
 
     kinds[2] = "ring"  # env 2 falls and the environment resets it to a ring start, then records
     step([1.0, 0.1, 1.0], [False, False, True], [False, False, True])
@@ -153,6 +154,27 @@ def test_episode_statistics_break_down_by_start_kind():
     assert out["episode/by_start/ring/success"] == 0.5  # env 2's second episode reached it
     assert out["episode/by_start/ring/fall"] == 0.0
     assert EpisodeStats(1, 0.2).summary() == {}
+    assert "episode/held" not in out and "episode/by_start/ring/held" not in out  # no measure: not logged
+
+
+def test_held_episodes_need_the_streak_without_a_break():
+    from types import SimpleNamespace
+
+    from interscene_training.dwell import DwellStreak
+    from interscene_training.rollout import EpisodeStats
+
+    stats = EpisodeStats(2, success_radius=0.2, start_kind=np.array(["a", "b"], dtype=object))
+    streak = DwellStreak(2, 3)
+    # env 0 holds 3 steps in a row (held at step 3); env 1 holds 2, breaks, holds 2 again (never held)
+    for holding_now in ([True, True], [True, True], [True, False], [False, True], [False, True]):
+        held = streak.update(np.array(holding_now))
+        stats.record(SimpleNamespace(reward=np.zeros(2), target_distance=np.ones(2), done=np.zeros(2, bool),
+                                     fell=np.zeros(2, bool), finished=np.zeros(2, bool), held=held))
+    stats.record(SimpleNamespace(reward=np.zeros(2), target_distance=np.ones(2), done=np.ones(2, bool),
+                                 fell=np.zeros(2, bool), finished=np.zeros(2, bool), held=np.zeros(2, bool)))
+    out = stats.summary()
+    assert out["episode/held"] == 0.5
+    assert out["episode/by_start/a/held"] == 1.0 and out["episode/by_start/b/held"] == 0.0
 
 
 def test_sit_starts_are_labelled_by_kind():

@@ -35,6 +35,10 @@ class EnvConfig:
     disc_frames: int = option(10, "discriminator frames stacked per sample (released sit code: 10)")
 
 
+METRIC_CHOICES = ("success", "finished", "held")
+"""Backplay frontier metrics (`tasks/backplay.METRICS`)."""
+
+
 @dataclass
 class BackplayConfig:
     """Reference-state starts from clip frames and the backplay curriculum over them (the sit, lie
@@ -49,8 +53,9 @@ class BackplayConfig:
     backplay_step: float = option(0.25, "backplay: seconds the window widens by; also the frontier band's width")
     backplay_success: float = option(0.5, "backplay: frontier success rate that widens the window")
     backplay_metric: str = option("success", "backplay: what a frontier success is: 'success' (the root came "
-                                             "within the success radius) or 'finished' (ended early by IET)",
-                                  choices=("success", "finished"))
+                                             "within the success radius), 'finished' (ended early by IET) or "
+                                             "'held' (get-up tasks: 1 s upright at the target without a break)",
+                                  choices=METRIC_CHOICES)
     backplay_episodes: int = option(200, "backplay: frontier episodes per widening decision")
     backplay_frontier_share: float = option(0.5, "backplay: share of RSI starts drawn from the frontier band")
 
@@ -123,7 +128,7 @@ class LieTaskConfig(SitTaskConfig):
     backplay_phase: str = option("lying", "backplay: the clip phase whose first frame has lead time 0")
     backplay_metric: str = option("finished", "backplay: what a frontier success is ('finished': IET, lying "
                                               "at the target with --lie.iet-lying)",
-                                  choices=("success", "finished"))
+                                  choices=METRIC_CHOICES)
 
 
 @dataclass
@@ -187,7 +192,7 @@ class GetupTaskConfig(BackplayConfig, AssistConfig):
                                          "get-up clips stand up, then walk off)")
     backplay_metric: str = option("finished", "backplay: what a frontier success is ('finished': IET, "
                                               "upright at the target with --getup.iet-upright)",
-                                  choices=("success", "finished"))
+                                  choices=METRIC_CHOICES)
 
     database: str = option("data/seated/train", "seated-pose database (stem) the training episodes start from")
     test_database: str = option("data/seated/test", "seated-pose database (stem) for evaluation (test furniture)")
@@ -246,7 +251,7 @@ class GetupFloorTaskConfig(BackplayConfig, AssistConfig):
                                  choices=("getup", "standing"))
     backplay_metric: str = option("finished", "backplay: what a frontier success is ('finished': IET, the root "
                                               "height near the standing height for iet_steps steps)",
-                                  choices=("success", "finished"))
+                                  choices=METRIC_CHOICES)
     fallen_states: int = option(512, "fallen states generated (and cached) per task instance")
     fallen_seed: int = option(0, "seed of the fallen-state generation (the split is mixed in)")
     push_min_speed: float = option(1.0, "slowest horizontal push (root velocity, m/s) that topples the standing pose")

@@ -24,6 +24,7 @@ from interscene_core.humanoid import BODY_NAMES, PhysicsConfig
 
 from .config import EnvConfig
 from .tasks.base import Task
+from .dwell import DwellStreak
 from .vec_env import CharacterBatch, VecPhysics
 
 _FEET = [BODY_NAMES.index("right_foot"), BODY_NAMES.index("left_foot")]
@@ -43,6 +44,7 @@ class StepResult:
     final_obs: np.ndarray  # (N, obs_size) float32
     amp_obs: np.ndarray  # (N, amp_obs_size) float32, of the transition (before any reset)
     target_distance: np.ndarray  # (N,) m, before any reset
+    held: np.ndarray | None = None  # (N,) bool: `task.hold_steps` holding steps in a row end here (None: no measure)
 
     @property
     def done(self) -> np.ndarray:
@@ -83,6 +85,7 @@ class TaskEnv:
         self.batch: CharacterBatch | None = None
         self.obs = np.zeros((n, self.obs_size), dtype=np.float32)
         self.episodes_started = 0
+        self._hold = DwellStreak(n, task.hold_steps)  # consecutive `task.holding` steps per env
 
     def close(self) -> None:
         self.physics.close()
@@ -121,6 +124,7 @@ class TaskEnv:
         self._reset_envs(np.asarray(env_ids, dtype=np.int64))
 
     def _reset_envs(self, env_ids: np.ndarray) -> None:
+        self._hold.reset(env_ids)
         starts = self.task.sample_starts(env_ids, self.rng)
         self.physics.reset(env_ids, starts.model_index, starts.qpos, starts.qvel, starts.object_pos,
                            starts.object_quat)
@@ -161,6 +165,8 @@ class TaskEnv:
         fell |= diverged
         reward = np.where(diverged | ~np.isfinite(reward), 0.0, reward)
         finished = self.task.finished(batch) & ~fell
+        holding = self.task.holding(batch)
+        held = None if holding is None else self._hold.update(holding & ~fell)
         timed_out = (self.episode_step >= self.episode_steps) & ~fell & ~finished
         self.history[:, 1:] = self.history[:, :-1]
         self.history[:, 0] = self._disc_frames(batch)
@@ -177,4 +183,4 @@ class TaskEnv:
         if done.any():
             self._reset_envs(np.flatnonzero(done))
         return StepResult(self.obs.copy(), reward, fell, timed_out, finished, final_obs, amp_obs,
-                          distance)
+                          distance, held)

@@ -40,7 +40,9 @@ class EpisodeStats:
 
     `start_kind` (optional, (num_envs,) labels kept up to date by the task, e.g. "approach" or
     "rsi_seated"): the summary then also breaks success, falls and early finishes down by what each episode
-    started from (`episode/by_start/<kind>/success`, `.../fall`, `.../finished`, `.../count`).
+    started from (`episode/by_start/<kind>/success`, `.../fall`, `.../finished`, `.../count`). Where the
+    steps report `held` (`StepResult.held`), the share of episodes that held is `episode/held` and
+    `episode/by_start/<kind>/held`.
     """
 
     num_envs: int
@@ -50,12 +52,14 @@ class EpisodeStats:
     lengths: np.ndarray = field(init=False)
     reached: np.ndarray = field(init=False)
     kinds: np.ndarray = field(init=False)  # the start kind of each env's running episode
-    completed: list = field(default_factory=list)  # (return, length, reached, fell, finished, kind)
+    completed: list = field(default_factory=list)  # (return, length, reached, fell, finished, held, kind)
+    reports_held: bool = field(init=False, default=False)
 
     def __post_init__(self):
         self.returns = np.zeros(self.num_envs)
         self.lengths = np.zeros(self.num_envs, dtype=np.int64)
         self.reached = np.zeros(self.num_envs, dtype=bool)
+        self.held = np.zeros(self.num_envs, dtype=bool)
         self.kinds = np.full(self.num_envs, "", dtype=object)
         if self.start_kind is not None:
             self.kinds[:] = self.start_kind
@@ -66,10 +70,13 @@ class EpisodeStats:
         self.returns += result.reward
         self.lengths += 1
         self.reached |= result.target_distance < self.success_radius
+        if result.held is not None:
+            self.reports_held = True
+            self.held |= result.held
         for i in np.flatnonzero(result.done):
             self.completed.append((self.returns[i], self.lengths[i], self.reached[i],
-                                   result.fell[i], result.finished[i], self.kinds[i]))
-            self.returns[i], self.lengths[i], self.reached[i] = 0.0, 0, False
+                                   result.fell[i], result.finished[i], self.held[i], self.kinds[i]))
+            self.returns[i], self.lengths[i], self.reached[i], self.held[i] = 0.0, 0, False, False
             if self.start_kind is not None:
                 self.kinds[i] = self.start_kind[i]
 
@@ -77,17 +84,21 @@ class EpisodeStats:
         if not self.completed:
             return {}
         *columns, kinds = zip(*self.completed)
-        ret, length, reached, fell, finished = (np.array(x, dtype=float) for x in columns)
+        ret, length, reached, fell, finished, held = (np.array(x, dtype=float) for x in columns)
         kinds = np.array(kinds, dtype=object)
         self.completed = []
         out = {"episode/task_return": ret.mean(), "episode/length": length.mean(),
                "episode/success": reached.mean(), "episode/fall": fell.mean(),
                "episode/finished": finished.mean(), "episode/count": float(len(ret))}
+        if self.reports_held:
+            out["episode/held"] = held.mean()
         for kind in sorted(set(kinds) - {""}):
             mine = kinds == kind
             out[f"episode/by_start/{kind}/success"] = reached[mine].mean()
             out[f"episode/by_start/{kind}/fall"] = fell[mine].mean()
             out[f"episode/by_start/{kind}/finished"] = finished[mine].mean()
+            if self.reports_held:
+                out[f"episode/by_start/{kind}/held"] = held[mine].mean()
             out[f"episode/by_start/{kind}/count"] = float(mine.sum())
         return out
 

@@ -14,7 +14,9 @@ episodes are labelled "rsi_frontier". When the frontier's success over at least 
 episodes reaches `success`, W grows by `step`, until it covers every frame the base distribution
 (uniform, or the RSI phase weights) can draw. Times in seconds of clip time. What counts as a
 frontier success is the episode summary's `metric`: "success" (the root came within the task's
-success radius) or "finished" (the episode ended early by IET, e.g. upright at the get-up target).
+success radius) or "finished" (the episode ended early by IET, e.g. upright at the get-up target)
+or "held" (the task's `holding` steps lasted `hold_steps` without a break, e.g. 1 s upright at the
+get-up target as the scheduler asks; for runs without IET).
 
 `ReferenceCurriculum` wires a task's clip reference (`demos.InteractionReference`), its RSI phase
 weights and the backplay curriculum to the task interface; the sit, lie and get-up tasks share it.
@@ -29,7 +31,7 @@ import numpy as np
 from .base import EpisodeStarts, merge_starts
 
 FRONTIER = "rsi_frontier"
-METRICS = ("success", "finished")
+METRICS = ("success", "finished", "held")
 
 
 def parse_phase_weights(text: str) -> dict[str, float]:
@@ -98,7 +100,11 @@ class Backplay:
         widen the window when enough of them succeeded. Returns scalars to log."""
         count = summary.get(f"episode/by_start/{FRONTIER}/count", 0.0)
         if count:
-            self._successes += summary[f"episode/by_start/{FRONTIER}/{self.metric}"] * count
+            key = f"episode/by_start/{FRONTIER}/{self.metric}"
+            if key not in summary:
+                raise ValueError(f"backplay metric {self.metric!r}: the task reports no such episode measure "
+                                 f"(held: the get-up tasks only)")
+            self._successes += summary[key] * count
             self._count += count
         out = {"curriculum/backplay_window": self.window}
         if self._count >= self.episodes:

@@ -156,6 +156,15 @@ class Task(ABC):
         """(num_envs,) episodes that failed without a fall; they end like falls (no bootstrap)."""
         return np.zeros(self.num_envs, dtype=bool)
 
+    hold_steps: int = 30
+    """Consecutive `holding` steps that make an episode *held* (1 s at 30 Hz, the scheduler's dwell)."""
+
+    def holding(self, batch: CharacterBatch) -> np.ndarray | None:
+        """(num_envs,) bool: the step counts towards a held success (e.g. upright within the success
+        radius), or None where the task has no such measure. The environment counts streaks of
+        `hold_steps` such steps without a break and a fall (`StepResult.held`)."""
+        return None
+
     @abstractmethod
     def target_distance(self, batch: CharacterBatch) -> np.ndarray:
         """(num_envs,) distance (m) from the root to the goal's target point."""

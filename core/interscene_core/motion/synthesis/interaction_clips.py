@@ -22,10 +22,11 @@ from ...rotations import heading_angle, quat_mul
 from ...scene.furniture import FurnitureGeometry, resolve_asset
 from ..clip import InteractionObject, MotionClip, clip_from_qpos
 from .ik import FOOT_BOX_HALF
-from .keyposes import feet_side_by_side, seat_feet, seated, sit_transition_poses, stand_up_poses, standing
+from .keyposes import (feet_side_by_side, fit_rise, seat_feet, seated, sit_transition_poses, stand_up_poses,
+                       standing)
 from .locomotion import GaitParams, PlanarPath, turn_in_place, walk
 from .lying import lie_down_poses, lying_spot
-from .seat_fit import SeatFit, SeatSpot, boxes_in_spot, fit_rise, fit_seated_pose
+from .seat_fit import SeatFit, SeatSpot, boxes_in_spot, fit_seated_pose
 from .track import FrameTrack, concatenate, hold, transition
 
 KINDS = ("sit", "getup", "lie", "getup_lying")

@@ -6,9 +6,9 @@ Frames and units: the furniture's object frame (origin on the floor at the footp
 DoFs always agree with its `feet`.
 
 Decisions (see docs/interaction-clips.md): the pelvis stays upright in seated poses and its lower
-sphere rests `SeatFit.gap` above the seat; the trunk leans forward 0.08 rad when seated and up to
-0.75 rad (pelvis 0.3 + abdomen) in the lowering / rising poses; the hands rest on the thighs while
-seated. Lying is on the back with the pelvis tipped 80° (not 90°, so its heading stays defined,
+sphere rests `SeatFit.gap` above the seat; the trunk leans forward 0.08 rad when seated, 0.75 rad
+(pelvis 0.3 + abdomen) when lowering, and as far as brings the centre of mass over the feet (up to
+1.2 rad, `stand_up_poses`) when rising; the hands rest on the thighs while seated. Lying is on the back with the pelvis tipped 80° (not 90°, so its heading stays defined,
 pointing to the feet), trunk and head straightened so pelvis, torso and head spheres touch the surface.
 """
 
@@ -20,7 +20,7 @@ from ...humanoid import BODIES, DOF_NAMES, NUM_DOF
 from .ik import (SHIN_LENGTH, SIDES, THIGH_LENGTH, FootPlacement, foot_targets, max_root_height, rot_y, rot_z,
                  solve_legs)
 from ..balance import com_ahead_of_feet
-from .seat_fit import RiseFit, SeatFit
+from .seat_fit import RiseFit, SeatFit, rise_candidates
 from .track import KeyPose
 from ...rotations import quat_from_matrix
 
@@ -135,6 +135,29 @@ def _pose_qpos(pose: KeyPose) -> np.ndarray:
     return np.concatenate((pose.root_pos, pose.root_quat, pose.dof))
 
 
+RISE_LEAN = (0.45, 0.55)
+"""(pelvis, abdomen) pitch (rad, 1.0 in all) at which `fit_rise` asks the CoM to reach LEAN_COM_AHEAD."""
+
+
+def _leaning(fit: SeatFit, rise: RiseFit, lean: tuple[float, float]) -> KeyPose:
+    root = fit.spot.to_object(np.array([rise.root_x + 0.02, 0.0, rise.root_z + 0.004]))
+    return posed(root, yaw_pitch_quat(fit.spot.yaw, lean[0]), upper_body("reach_forward", lean[1], -0.35),
+                 rise_feet(fit, rise))
+
+
+def fit_rise(geometry, fit: SeatFit) -> RiseFit:
+    """The pelvis slide and feet for rising from `fit` (`seat_fit.rise_candidates`): the least
+    slide at which leaning RISE_LEAN brings the CoM LEAN_COM_AHEAD ahead of the feet's centre;
+    where no slide does, the candidate that brings it furthest forward."""
+    candidates = rise_candidates(geometry, fit)
+    ahead = []
+    for rise in candidates:
+        ahead.append(com_ahead_of_feet(_pose_qpos(_leaning(fit, rise, RISE_LEAN)))[0])
+        if ahead[-1] >= LEAN_COM_AHEAD:
+            return rise
+    return candidates[int(np.argmax(ahead))]
+
+
 def stand_up_poses(fit: SeatFit, rise: RiseFit, arms: str = "relaxed") -> tuple[KeyPose, KeyPose, KeyPose, KeyPose,
                                                                                   KeyPose]:
     """(feet lifted halfway back, tucked, leaning forward, seat-off, standing) poses of rising from
@@ -157,11 +180,11 @@ def stand_up_poses(fit: SeatFit, rise: RiseFit, arms: str = "relaxed") -> tuple[
     lifting = posed(mid_root, yaw_pitch_quat(yaw, 0.1), upper_body("hands_on_thighs", 0.15), lifted)
     tuck_root = fit.spot.to_object(np.array([rise.root_x, 0.0, rise.root_z]))
     tucked = posed(tuck_root, yaw_pitch_quat(yaw, 0.15), upper_body("hands_on_thighs", 0.2), feet)
-    lean_root = fit.spot.to_object(np.array([rise.root_x + 0.02, 0.0, rise.root_z + 0.004]))
     for pitch, abdomen in TRUNK_LEANS:
-        lean = posed(lean_root, yaw_pitch_quat(yaw, pitch), upper_body("reach_forward", abdomen, -0.35), feet)
+        lean = _leaning(fit, rise, (pitch, abdomen))
         if com_ahead_of_feet(_pose_qpos(lean))[0] >= LEAN_COM_AHEAD:
             break
+    lean_root = np.asarray(lean.root_pos)
     stand = standing({side: FootPlacement(p.toe, p.yaw, 0.0) for side, p in feet.items()}, yaw, arms)
     stand_root = np.asarray(stand.root_pos)
     off_z = max(rise.root_z + 0.06, lean_root[2] + 0.3 * (stand_root[2] - lean_root[2]))
@@ -186,6 +209,6 @@ def feet_side_by_side(center_xy, yaw: float, half_width: float = 0.095) -> dict[
             for side, sign in (("right", -1.0), ("left", 1.0))}
 
 
-__all__ = ["ARM_PRESETS", "SIDES", "feet_side_by_side", "posed", "rise_feet", "seat_feet", "seated",
+__all__ = ["ARM_PRESETS", "SIDES", "feet_side_by_side", "fit_rise", "posed", "rise_feet", "seat_feet", "seated",
            "sit_transition_poses", "stand_up_poses", "standing", "standing_height", "upper_body",
            "yaw_pitch_quat"]

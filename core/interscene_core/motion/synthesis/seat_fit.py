@@ -234,24 +234,31 @@ RISE_FRONT_MARGIN = 0.07
 pelvis sphere still rests on the seat."""
 
 
-def fit_rise(geometry: FurnitureGeometry, fit: SeatFit, max_overlap: float = 0.015) -> RiseFit:
-    """Pelvis slid forward on the seat and feet drawn back, as people do before rising from a seat.
+def rise_candidates(geometry: FurnitureGeometry, fit: SeatFit, max_overlap: float = 0.015) -> list[RiseFit]:
+    """Where the pelvis and feet can go before rising from `fit`, least sliding first.
 
     Standing up is balanced only if the centre of mass comes over the feet when the pelvis leaves
-    the seat; from the seated pose the feet are ~0.4 m ahead of it. Among the clear candidates
-    (the seat fit's overlap test, the standing pose on the same toe points included; the pelvis
-    up to 3 cm above the seat, as the weight moves onto the feet) with the knees at most
-    RISE_MAX_KNEE and the heels lifted at most 12°, the one with the toes nearest the hips is
-    taken (ties: less sliding, flatter feet, a lower pelvis). Falls back to the seated fit itself.
+    the seat; from the seated pose the feet are ~0.4 m ahead of it. People draw the feet back and,
+    on deep seats, slide forward first. For every slide of the pelvis (0.01 m steps, up to
+    RISE_FRONT_MARGIN short of the seat's front edge, the pelvis up to 3 cm above the seat as the
+    weight moves onto the feet), the clear candidate (the seat fit's overlap test, the standing
+    pose on the same toe points included) with the knees at most RISE_MAX_KNEE, the heels lifted
+    at most 12° and the toes nearest the hips, no further ahead of them than seated (ties: flatter
+    feet, a lower pelvis); on a deep seat slid forward the feet may step forward too. Which slide is
+    needed is the balance's to say (`keyposes.fit_rise`). Just the seated fit when none is clear.
     """
     context, front = _context(geometry, fit.spot, fit.foot_y, 0.3, fit.root_x, max_overlap)
     xs = np.arange(fit.root_x, max(fit.root_x, front - RISE_FRONT_MARGIN) + 1e-9, 0.01)
     c = _candidates(context, xs, np.array([fit.gap, 0.02, 0.03]), np.deg2rad(np.array([0.0, 6.0, 12.0])),
                     np.arange(0.10, fit.toe_x - fit.root_x + 1e-9, 0.01))
-    ok = c["feasible"] & (c["knee"] <= RISE_MAX_KNEE) & (c["toe_dx"] <= fit.toe_x - fit.root_x + 1e-9)
-    if not ok.any():
-        return RiseFit(fit.root_x, fit.root_z, fit.toe_x, fit.heel_pitch, fit.knee, fit.overlap)
-    score = c["toe_dx"] + 0.1 * (c["x_h"] - fit.root_x) + 0.02 * c["pitch"] + 0.5 * c["gap"]
-    best = int(np.argmin(np.where(ok, score, np.inf)))
-    return RiseFit(float(c["x_h"][best]), float(c["root_z"][best]), float(c["x_h"][best] + c["toe_dx"][best]),
-                   float(c["pitch"][best]), float(c["knee"][best]), float(c["overlap"][best]))
+    ok = c["feasible"] & (c["knee"] <= RISE_MAX_KNEE)
+    score = c["toe_dx"] + 0.02 * c["pitch"] + 0.5 * c["gap"]
+    out = []
+    for x in xs:
+        mine = ok & np.isclose(c["x_h"], x)
+        if mine.any():
+            best = int(np.argmin(np.where(mine, score, np.inf)))
+            out.append(RiseFit(float(c["x_h"][best]), float(c["root_z"][best]),
+                               float(c["x_h"][best] + c["toe_dx"][best]), float(c["pitch"][best]),
+                               float(c["knee"][best]), float(c["overlap"][best])))
+    return out or [RiseFit(fit.root_x, fit.root_z, fit.toe_x, fit.heel_pitch, fit.knee, fit.overlap)]
