@@ -123,7 +123,7 @@ TRUNK_LEANS = ((0.10, 0.20), (0.15, 0.25), (0.20, 0.30), (0.25, 0.35), (0.30, 0.
 
 
 def rise_feet(fit: SeatFit, rise: RiseFit) -> dict[str, FootPlacement]:
-    """Foot placements (object frame) drawn back for rising (`seat_fit.fit_rise`)."""
+    """Foot placements (object frame) drawn back for rising (`fit_rise`)."""
     out = {}
     for side, sign in (("right", -1.0), ("left", 1.0)):
         toe = fit.spot.to_object(np.array([rise.toe_x, sign * fit.foot_y, 0.0]))
