@@ -11,8 +11,8 @@ from interscene_core.motion.clip import InteractionObject, clip_from_qpos, forwa
 from interscene_core.motion.rise_tracking import track_rise
 from interscene_core.motion.clip_io import load_clip
 from interscene_core.motion.interaction import object_world_pose
-from interscene_core.motion.balance import (capture_ahead_of_feet, com_ahead_of_feet, com_and_feet, lift_off_frame,
-                                            seat_off_balance)
+from interscene_core.motion.balance import (balance_lost_height, capture_ahead_of_feet, com_ahead_of_feet,
+                                            com_and_feet, lift_off_frame, seat_off_balance)
 from interscene_core.motion.kinematic_checks import check_clip, check_rise_balance
 from interscene_core.motion.synthesis import generate
 from interscene_core.motion.synthesis.ik import TOE_POINT, FootPlacement, foot_targets, solve_legs
@@ -158,6 +158,13 @@ def test_balance_measures_by_hand():
     moving[:, 0] += 0.5 * np.arange(3) / 30.0  # 0.5 m/s
     omega = np.sqrt(9.81 / com[0, 2])
     np.testing.assert_allclose(capture_ahead_of_feet(moving, 30.0), ahead + 0.5 / omega, atol=1e-9)
+    # Backing off at 0.5 m/s the capture point is behind the heels at once: the drop is the first
+    # frame's height above the surface; held still over the feet, never.
+    backing = still.copy()
+    backing[:, 0] -= 0.5 * np.arange(3) / 30.0
+    assert ahead - 0.5 / omega < -0.0885
+    assert balance_lost_height(backing, 30.0, (0, 3), np.array([0.6, 0.55, 0.5]), 0.45) == pytest.approx(0.15)
+    assert balance_lost_height(still, 30.0, (0, 3), np.array([0.6, 0.55, 0.5]), 0.45) == 0.0
     assert lift_off_frame(np.array([0.5, 0.51, 0.525, 0.531, 0.6]), 0, 5) == 3
     assert lift_off_frame(np.array([0.5, 0.51, 0.52]), 0, 3) is None
 

@@ -10,6 +10,12 @@ of mass (CoM) is over the feet then, or moving forward fast enough to get there:
 x + v / omega, omega = sqrt(g / z_com) (the linear inverted pendulum), must not lie behind the
 heels. A kinematic clip that rises with the CoM far behind them is one that a simulated character
 cannot follow without falling back onto the seat.
+
+    python -m interscene_core.motion.balance [--clips data/motions/clips]
+
+prints, for the clips with a "stand_up" range, the CoM ahead of the feet at lift-off and the
+heel margin (`seat_off_balance`), and for those with a "sit_down" range how high above the seat
+the pelvis is when the capture point passes behind the heels (`balance_lost_height`).
 """
 
 from __future__ import annotations
@@ -91,3 +97,55 @@ def seat_off_balance(qpos: np.ndarray, fps: float, stand_up: tuple[int, int]) ->
     com = float(com_ahead_of_feet(qpos[lift])[0])
     return {"lift_off_frame": lift, "com_ahead": com, "capture_ahead": float(capture[0]),
             "heel_margin": float(capture.min() + HEEL_BEHIND_FOOT_CENTRE)}
+
+
+def balance_lost_height(qpos: np.ndarray, fps: float, frames: tuple[int, int], pelvis_bottom: np.ndarray,
+                        surface: float) -> float:
+    """Height (m) of the pelvis' lowest point above `surface` at the first frame of the range
+    [start, stop) whose capture point lies behind the heels; 0 when it never does. Sitting down,
+    this is how far a character following the frames drops into the seat."""
+    start, stop = frames
+    capture = capture_ahead_of_feet(qpos[start:stop], fps)
+    behind = np.flatnonzero(capture + HEEL_BEHIND_FOOT_CENTRE < 0)
+    return float(max(pelvis_bottom[start + behind[0]] - surface, 0.0)) if len(behind) else 0.0
+
+
+def _summary(values: list[float]) -> str:
+    v = np.asarray(values)
+    return f"min {v.min():+.3f} / median {np.median(v):+.3f} / max {v.max():+.3f} m"
+
+
+def main(argv=None) -> int:
+    import argparse
+    import glob
+    from pathlib import Path
+
+    from .clip_io import load_clip
+    from .interaction import pelvis_bottom_height
+
+    parser = argparse.ArgumentParser(description="balance of the interaction clips' rises and sit-downs")
+    parser.add_argument("--clips", default="data/motions/clips", help="folder of <name>.npz/.json clips")
+    args = parser.parse_args(argv)
+    com, margin, drops = [], [], []
+    for path in sorted(glob.glob(str(Path(args.clips) / "*.npz"))):
+        clip = load_clip(path)
+        if "stand_up" in clip.annotations:
+            rise = seat_off_balance(clip.qpos, clip.fps, clip.annotations["stand_up"])
+            if rise is not None:
+                com.append(rise["com_ahead"])
+                margin.append(rise["heel_margin"])
+        if "sit_down" in clip.annotations and clip.interaction is not None:
+            seat = clip.interaction.dimensions.get("seat_height", clip.interaction.dimensions.get("mattress_height"))
+            drops.append(balance_lost_height(clip.qpos, clip.fps, clip.annotations["sit_down"],
+                                             pelvis_bottom_height(clip), float(seat)))
+    if com:
+        print(f"rises ({len(com)}): CoM ahead of the feet at lift-off {_summary(com)}; heel margin "
+              f"{_summary(margin)}; {sum(m < 0 for m in margin)} tip back")
+    if drops:
+        print(f"sit-downs ({len(drops)}): pelvis above the seat when the capture point passes behind the "
+              f"heels {_summary(drops)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
