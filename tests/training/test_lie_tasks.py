@@ -170,14 +170,20 @@ def test_the_lie_pool_has_lie_targets_and_the_task_aims_at_them():
         LieTask(chairs.lie, 2, "train")
 
 
+def clip_start_env(kind: str, demos, n: int, **task_fields):
+    """(config, task, env) of task `kind` with every training reset from a clip frame."""
+    config = tiny_config(kind, n)
+    for name, value in {**task_fields, "rsi_probability": 1.0}.items():
+        setattr(getattr(config, kind), name, value)
+    task = tasks.make_task(kind, config, n, "train", demos)
+    return config, task, TaskEnv(task, config.env, seed=0)
+
+
 def test_lie_rsi_comes_from_lie_clips(clips):
     demos = load_demos(clips, ("lie",), 10, 1 / 30, object_conditioning=True)
     assert demos.sit_reference is None and demos.lie_reference is not None
     assert demos.reference("lie").kind == "lie"
-    config = tiny_config("lie")
-    config.lie.rsi_probability = 1.0
-    task = tasks.make_task("lie", config, 4, "train", demos)
-    env = TaskEnv(task, config.env, seed=0)
+    _, task, env = clip_start_env("lie", demos, 4)
     try:
         env.reset()
         assert (task.object_index >= task._reference_offset).all()  # the clip's fitted sofa
@@ -371,11 +377,7 @@ def test_getup_lying_rsi_comes_from_getup_lying_clips_with_the_schedulers_standi
     stem, _, lie_demos = lying_database
     demos = load_demos(clips, ("getup_lying",), 10, 1 / 30, object_conditioning=True)
     assert demos.reference("getup_lying").kind == "getup_lying" and demos.getup_reference is None
-    config = tiny_config("getup_lying", 6)
-    config.getup_lying.database = str(stem)
-    config.getup_lying.rsi_probability = 1.0
-    task = tasks.make_task("getup_lying", config, 6, "train", demos)
-    env = TaskEnv(task, config.env, seed=0)
+    config, task, env = clip_start_env("getup_lying", demos, 6, database=str(stem))
     try:
         env.reset()
         assert (task.object_index >= task._reference_offset).all()  # the clip's fitted sofa
