@@ -36,7 +36,7 @@ class EnvConfig:
 
 
 METRIC_CHOICES = ("success", "finished", "held")
-"""Backplay frontier metrics (`tasks/backplay.METRICS`)."""
+"""What a backplay frontier success is (`tasks/backplay.py`)."""
 
 
 @dataclass

@@ -56,24 +56,26 @@ def com_and_feet(qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return com, foot
 
 
-def com_ahead_of_feet(qpos: np.ndarray) -> np.ndarray:
-    """(T,) m the CoM lies ahead of the feet's centre along the root heading (negative: behind)."""
+def _ahead_of_feet(qpos: np.ndarray, fps: float | None) -> np.ndarray:
     qpos = np.atleast_2d(np.asarray(qpos, dtype=np.float64))
     com, foot = com_and_feet(qpos)
     yaw = heading_angle(qpos[:, 3:7])
-    return np.sum((com[:, :2] - foot) * np.stack((np.cos(yaw), np.sin(yaw)), axis=-1), axis=-1)
+    point = com[:, :2]
+    if fps is not None and len(qpos) > 1:
+        omega = np.sqrt(GRAVITY / np.maximum(com[:, 2], 0.05))
+        point = point + np.gradient(com[:, :2], 1.0 / fps, axis=0) / omega[:, None]
+    return np.sum((point - foot) * np.stack((np.cos(yaw), np.sin(yaw)), axis=-1), axis=-1)
+
+
+def com_ahead_of_feet(qpos: np.ndarray) -> np.ndarray:
+    """(T,) m the CoM lies ahead of the feet's centre along the root heading (negative: behind)."""
+    return _ahead_of_feet(qpos, None)
 
 
 def capture_ahead_of_feet(qpos: np.ndarray, fps: float) -> np.ndarray:
-    """(T,) m the capture point lies ahead of the feet's centre (CoM velocity by central
-    differences of the rows, which are frames `1 / fps` s apart)."""
-    qpos = np.atleast_2d(np.asarray(qpos, dtype=np.float64))
-    com, foot = com_and_feet(qpos)
-    yaw = heading_angle(qpos[:, 3:7])
-    forward = np.stack((np.cos(yaw), np.sin(yaw)), axis=-1)
-    velocity = np.gradient(com[:, :2], 1.0 / fps, axis=0) if len(qpos) > 1 else np.zeros((1, 2))
-    omega = np.sqrt(GRAVITY / np.maximum(com[:, 2], 0.05))
-    return np.sum((com[:, :2] + velocity / omega[:, None] - foot) * forward, axis=-1)
+    """(T,) m the capture point lies ahead of the feet's centre (CoM velocity by finite
+    differences of the rows, which are frames `1 / fps` s apart; one row: the CoM itself)."""
+    return _ahead_of_feet(qpos, fps)
 
 
 def lift_off_frame(root_height: np.ndarray, start: int, stop: int) -> int | None:
@@ -91,12 +93,9 @@ def seat_off_balance(qpos: np.ndarray, fps: float, stand_up: tuple[int, int]) ->
     lift = lift_off_frame(qpos[:, 2], start, stop)
     if lift is None:
         return None
-    rows = qpos[max(lift - 1, 0):stop + 1]
-    capture = capture_ahead_of_feet(rows, fps)[min(lift, 1):]
-    capture = capture[:stop - lift]
-    com = float(com_ahead_of_feet(qpos[lift])[0])
-    return {"lift_off_frame": lift, "com_ahead": com, "capture_ahead": float(capture[0]),
-            "heel_margin": float(capture.min() + HEEL_BEHIND_FOOT_CENTRE)}
+    capture = capture_ahead_of_feet(qpos[start:stop], fps)[lift - start:]
+    return {"lift_off_frame": lift, "com_ahead": float(com_ahead_of_feet(qpos[lift])[0]),
+            "capture_ahead": float(capture[0]), "heel_margin": float(capture.min() + HEEL_BEHIND_FOOT_CENTRE)}
 
 
 def balance_lost_height(qpos: np.ndarray, fps: float, frames: tuple[int, int], pelvis_bottom: np.ndarray,
@@ -121,7 +120,7 @@ def main(argv=None) -> int:
     from pathlib import Path
 
     from .clip_io import load_clip
-    from .interaction import pelvis_bottom_height
+    from .interaction import pelvis_bottom_height, surface_height
 
     parser = argparse.ArgumentParser(description="balance of the interaction clips' rises and sit-downs")
     parser.add_argument("--clips", default="data/motions/clips", help="folder of <name>.npz/.json clips")
@@ -134,10 +133,10 @@ def main(argv=None) -> int:
             if rise is not None:
                 com.append(rise["com_ahead"])
                 margin.append(rise["heel_margin"])
-        if "sit_down" in clip.annotations and clip.interaction is not None:
-            seat = clip.interaction.dimensions.get("seat_height", clip.interaction.dimensions.get("mattress_height"))
+        seat = surface_height(clip)
+        if "sit_down" in clip.annotations and seat is not None:
             drops.append(balance_lost_height(clip.qpos, clip.fps, clip.annotations["sit_down"],
-                                             pelvis_bottom_height(clip), float(seat)))
+                                             pelvis_bottom_height(clip), seat))
     if com:
         print(f"rises ({len(com)}): CoM ahead of the feet at lift-off {_summary(com)}; heel margin "
               f"{_summary(margin)}; {sum(m < 0 for m in margin)} tip back")

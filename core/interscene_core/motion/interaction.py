@@ -88,6 +88,17 @@ def clip_geometry(clip: MotionClip) -> FurnitureGeometry:
     return resolver.build(category, asset_id, {k: float(v) for k, v in info["dimensions"].items() if k in keys})
 
 
+def surface_height(clip: MotionClip, geometry: FurnitureGeometry | None = None) -> float | None:
+    """Height (m) of the surface the clip sits or lies on: `geometry`'s (e.g. `clip_geometry`)
+    seat height, else the recorded `interaction.dimensions` ("seat_height", for beds
+    "mattress_height"); None when neither says."""
+    surface = geometry.seat_height if geometry is not None else None
+    if surface is None and clip.interaction is not None:
+        dims = clip.interaction.dimensions
+        surface = dims.get("seat_height", dims.get("mattress_height"))
+    return None if surface is None else float(surface)
+
+
 def build_check_model(geometry: FurnitureGeometry, x: float, y: float, yaw: float, floor: bool = True):
     """Compiled MuJoCo model: floor plane, our humanoid, the furniture's boxes ("furniture/<part>")
     on a static body "furniture" at (x, y, 0) yawed `yaw` (rad). Raises ValueError for furniture
@@ -183,9 +194,7 @@ def check_interaction(clip: MotionClip, furniture_model=None,
         results.append(CheckResult("furniture_penetration", depth, MAX_FURNITURE_PENETRATION, "m",
                                    depth <= MAX_FURNITURE_PENETRATION,
                                    f"(frame {worst}, {profile.pair[worst] or 'no contact'})"))
-    surface = geometry.seat_height if geometry is not None else None
-    if surface is None and clip.interaction is not None:
-        surface = clip.interaction.dimensions.get("seat_height")
+    surface = surface_height(clip, geometry)
     if surface is not None and SEATED in clip.annotations:
         results.append(_surface_gap("seat_gap", pelvis_bottom_height(clip), surface,
                                     clip.annotations[SEATED], MAX_SEAT_GAP))

@@ -18,11 +18,10 @@ import glob
 from pathlib import Path
 
 import mujoco
-import numpy as np
 
 from .clip import MotionClip
 from .clip_io import load_clip
-from .interaction import build_check_model, clip_geometry, object_world_pose
+from .interaction import build_check_model, clip_geometry, object_world_pose, surface_height
 
 LEAD_FRAMES = 5
 HOLD_SECONDS = 1.0
@@ -52,11 +51,6 @@ def track_rise(clip: MotionClip) -> dict[str, float]:
             "stood": float(root > STOOD_ROOT_HEIGHT and head > STOOD_HEAD_HEIGHT)}
 
 
-def seat_height(clip: MotionClip) -> float:
-    dims = clip.interaction.dimensions
-    return float(dims.get("seat_height", dims.get("mattress_height", np.nan)))
-
-
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--clips", default="data/motions/clips", help="folder of <name>.npz/.json clips")
@@ -68,7 +62,7 @@ def main(argv=None) -> int:
         clip = load_clip(path)
         if clip.kind not in kinds:
             continue
-        result, height = track_rise(clip), seat_height(clip)
+        result, height = track_rise(clip), surface_height(clip)
         group = f"seat < {LOW_SEAT} m" if height < LOW_SEAT else f"seat >= {LOW_SEAT} m"
         groups.setdefault(group, []).append(result["stood"])
         print(f"{clip.name:28s} seat {height:.2f} m  root {result['root_height']:.2f} m  "

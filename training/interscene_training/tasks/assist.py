@@ -154,10 +154,16 @@ class AssistedRising:
             self._assisted[env_ids] = helped
             self._episode_time[env_ids] = 0.0
 
+    def holding(self, batch) -> np.ndarray:
+        """Upright (head at least UPRIGHT_HEAD_HEIGHT) within the success radius of the task's
+        `target_distance`: the scheduler's getup and recover rules, whose 1 s without a break is a
+        held episode (`Task.holding`) and, for the assist, the stand held."""
+        return ((self.target_distance(batch) < self.config.iet_radius)
+                & (batch.body_pos[:, _HEAD, 2] >= UPRIGHT_HEAD_HEIGHT))
+
     def _track_hold(self, batch) -> None:
         if self.assist is not None:
-            self.assist.track((self.target_distance(batch) < self.config.iet_radius)
-                              & (batch.body_pos[:, _HEAD, 2] >= UPRIGHT_HEAD_HEIGHT))
+            self.assist.track(self.holding(batch))
 
     def root_forces(self, batch) -> np.ndarray | None:
         if self.assist is None or not self.assist.active or self.eval_mode:

@@ -28,10 +28,11 @@ import copy
 
 import numpy as np
 
+from ..config import METRIC_CHOICES
 from .base import EpisodeStarts, merge_starts
 
 FRONTIER = "rsi_frontier"
-METRICS = ("success", "finished", "held")
+METRICS = METRIC_CHOICES
 
 
 def parse_phase_weights(text: str) -> dict[str, float]:

@@ -239,12 +239,6 @@ class GetupTask(AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
         return stand_up_reward(batch.root_pos, head_height, batch.body_pos[:, FEET, 2],
                                self.target, head, foot, root_gate=gate)
 
-    def holding(self, batch: CharacterBatch) -> np.ndarray:
-        """Upright (head at least UPRIGHT_HEAD_HEIGHT) within the success radius: the scheduler's
-        getup rule, whose 1 s without a break makes a held episode."""
-        return (self.target_distance(batch) < self.config.iet_radius) & (batch.body_pos[:, HEAD, 2]
-                                                                          >= UPRIGHT_HEAD_HEIGHT)
-
     def iet_inside(self, batch: CharacterBatch) -> np.ndarray:
         inside = super().iet_inside(batch)
         if self.config.iet_upright:
@@ -258,9 +252,6 @@ class GetupLyingTask(GetupTask):
 
     name = "getup_lying"
     posture = "lie"
-
-    def __init__(self, config: GetupLyingTaskConfig, num_envs: int, split: str = "train", reference=None):
-        super().__init__(config, num_envs, split, reference)
 
     def _seat_points(self, index, position, yaw, qpos) -> np.ndarray:
         return object_to_world(self._pool.lie_target[index], position, yaw)

@@ -264,10 +264,6 @@ class GetupFloorTask(AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
         """Root height error (m) against the standing height: the scheduler's recover rule."""
         return np.abs(batch.root_pos[:, 2] - self.target[:, 2])
 
-    def holding(self, batch: CharacterBatch) -> np.ndarray:
-        """The root height within the success radius of standing (the recover rule: 1 s of it)."""
-        return self.target_distance(batch) < self.config.iet_radius
-
 
 def _make_getup_floor(config, num_envs: int, split: str, demos) -> GetupFloorTask:
     reference = None
