@@ -13,11 +13,13 @@ from interscene_core.motion.clip_io import load_clip
 from interscene_core.motion.interaction import object_world_pose
 from interscene_core.motion.balance import (balance_lost_height, capture_ahead_of_feet, com_ahead_of_feet,
                                             com_and_feet, lift_off_frame, seat_off_balance)
-from interscene_core.motion.kinematic_checks import check_clip, check_rise_balance
+from interscene_core.motion.kinematic_checks import (MAX_SIT_DROP, check_clip, check_rise_balance,
+                                                     check_sit_down_balance)
 from interscene_core.motion.synthesis import generate
 from interscene_core.motion.synthesis.ik import TOE_POINT, FootPlacement, foot_targets, solve_legs
 from interscene_core.motion.synthesis.interaction_clips import InteractionSpec, build_clip
-from interscene_core.motion.synthesis.keyposes import fit_rise, seat_feet, seated, stand_up_poses, standing
+from interscene_core.motion.synthesis.keyposes import (fit_rise, seat_feet, seated,
+                                                       sit_down_poses, stand_up_poses, standing)
 from interscene_core.motion.synthesis.seat_fit import RISE_MAX_KNEE, SeatSpot, fit_seated_pose, rise_candidates
 from interscene_core.motion.synthesis.track import transition
 from interscene_core.rotations import quat_rotate
@@ -139,6 +141,27 @@ def test_open_loop_tracking_of_a_rise_that_tips_back_does_not_stand(chair_fit):
     assert result["stood"] == 0.0 and result["head_height"] < 1.2  # it never gets over its feet
     with pytest.raises(ValueError, match="no stand_up range"):
         track_rise(clip_from_qpos("no_rise", qpos, 30.0, kind="getup"))
+
+
+def test_a_sit_down_without_leaning_drops_into_the_seat_and_the_synthesised_one_does_not(chair_fit, sit_clip):
+    chair = CHAIR_045
+    feet = {side: FootPlacement(p.toe, p.yaw, 0.0) for side, p in seat_feet(chair_fit).items()}
+    qpos = transition([standing(feet, 0.0), seated(chair_fit)], [1.2], 30.0).qpos()
+    interaction = InteractionObject("chair", dict(chair), -qpos[0, 0], -qpos[0, 1], 0.0)  # in the start frame
+    plain = clip_from_qpos("plain_sit", qpos, 30.0, kind="sit", interaction=interaction,
+                           annotations={"sit_down": (0, len(qpos))},
+                           import_info={"furniture": {"asset": "primitive", "dimensions": dict(chair)}})
+    [result] = check_sit_down_balance(plain)
+    assert not result.passed and result.value > 0.1  # straight down, the CoM passes the heels early
+    [result] = check_sit_down_balance(sit_clip)
+    assert result.passed and result.value <= MAX_SIT_DROP
+    # The synthesised sit-down touches the seat with the CoM still ahead of the heel edge (0.0885 m
+    # behind the feet's centre); the seated pose it ends in has it far behind.
+    stand, lowering, touchdown, tucked, _ = sit_down_poses(chair_fit, fit_rise(build_chair(**CHAIR_045), chair_fit))
+    ahead = com_ahead_of_feet(np.stack([np.concatenate((p.root_pos, p.root_quat, p.dof))
+                                        for p in (lowering, touchdown, seated(chair_fit))]))
+    assert ahead[0] > ahead[1] > -0.0885 > ahead[2]
+    assert all(stand.feet[side].toe == tucked.feet[side].toe for side in stand.feet)  # on the rise's toe points
 
 
 def test_balance_measures_by_hand():

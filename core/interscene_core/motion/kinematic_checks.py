@@ -33,6 +33,9 @@ MAX_FOOT_PENETRATION = 0.01  # m below the floor
 MAX_PLANTED_SLIDING = 0.02  # m/s
 JOINT_LIMIT_TOLERANCE = 1e-6  # rad
 MAX_RISE_TIP_BACK = 0.0  # m the capture point may lie behind the heels while rising
+MAX_SIT_DROP = 0.08
+"""m the pelvis may still be above the seat when, sitting down, the capture point passes behind
+the heels (the height a character following the clip drops into the seat)."""
 
 
 def _foot_box_corners() -> np.ndarray:
@@ -212,6 +215,20 @@ def check_rise_balance(clip: MotionClip) -> list[CheckResult]:
                         f"ahead of the feet's centre)")]
 
 
+def check_sit_down_balance(clip: MotionClip) -> list[CheckResult]:
+    """The sit-down of the clip's "sit_down" range keeps its balance until the pelvis is at most
+    MAX_SIT_DROP above the seat (`balance.balance_lost_height`; no result without a seat height)."""
+    from .balance import balance_lost_height  # imported here: balance builds a MuJoCo model
+    from .interaction import pelvis_bottom_height, surface_height
+
+    surface = surface_height(clip)
+    if surface is None:
+        return []
+    drop = balance_lost_height(clip.qpos, clip.fps, clip.annotations["sit_down"], pelvis_bottom_height(clip), surface)
+    return [CheckResult("sit_drop", drop, MAX_SIT_DROP, "m", drop <= MAX_SIT_DROP,
+                        "(pelvis above the seat when the capture point passes behind the heels)")]
+
+
 def check_clip(clip: MotionClip, furniture_model=None) -> ClipReport:
     """All checks for `clip`: feet and joint limits, plus the furniture checks of
     `interaction.check_interaction` when the clip has an interaction object or `furniture_model`
@@ -225,6 +242,8 @@ def check_clip(clip: MotionClip, furniture_model=None) -> ClipReport:
     report = ClipReport(clip.name, check_feet_and_limits(clip))
     if "stand_up" in clip.annotations:
         report.results.extend(check_rise_balance(clip))
+    if "sit_down" in clip.annotations:
+        report.results.extend(check_sit_down_balance(clip))
     if furniture_model is not None or clip.interaction is not None:
         from .interaction import check_interaction  # imported here: interaction imports CheckResult
 

@@ -34,8 +34,9 @@ from ..kinematic_checks import check_clip
 from .interaction_clips import KINDS, InteractionSpec, build_clip
 from .locomotion import GaitParams
 
-LIST_FORMAT = "interscene-interaction-clip-list-3"
-"""-2: centred sofa sit clips; -3: stand-ups balanced over the feet (an older list regenerates)."""
+LIST_FORMAT = "interscene-interaction-clip-list-4"
+"""-2: centred sofa sit clips; -3: stand-ups balanced over the feet; -4: sit-downs balanced too
+(an older list regenerates)."""
 KIND_SHARES = {"sit": 0.3, "getup": 0.3, "lie": 0.2, "getup_lying": 0.2}
 SIT_CATEGORIES = {"chair": 0.4, "stool": 0.3, "sofa": 0.3}
 LIE_CATEGORIES = {"bed": 0.5, "sofa": 0.5}
@@ -197,7 +198,7 @@ def summarise(entries: list[dict], seconds: float) -> dict:
         counts[key] = counts.get(key, 0) + 1
     return {"per_kind": {k: sum(e["kind"] == k for e in entries) for k in KINDS},
             "per_kind_category": dict(sorted(counts.items())),
-            "max": {m: worst(m) for m in ("furniture_penetration", "seat_gap", "lying_gap", "rise_tip_back",
+            "max": {m: worst(m) for m in ("furniture_penetration", "seat_gap", "lying_gap", "rise_tip_back", "sit_drop",
                                           "planted_foot_sliding", "foot_penetration", "joint_limit_excess")},
             "seat_height_range": [min(e["seat_height"] for e in entries), max(e["seat_height"] for e in entries)],
             "redrawn_clips": sum(e["attempts"] > 1 for e in entries),

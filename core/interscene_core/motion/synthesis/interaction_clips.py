@@ -22,11 +22,10 @@ from ...rotations import heading_angle, quat_mul
 from ...scene.furniture import FurnitureGeometry, resolve_asset
 from ..clip import InteractionObject, MotionClip, clip_from_qpos
 from .ik import FOOT_BOX_HALF
-from .keyposes import (feet_side_by_side, fit_rise, seat_feet, seated, sit_transition_poses, stand_up_poses,
-                       standing)
+from .keyposes import feet_side_by_side, fit_rise, seated, sit_down_poses, stand_up_poses, standing
 from .locomotion import GaitParams, PlanarPath, turn_in_place, walk
 from .lying import lie_down_poses, lying_spot
-from .seat_fit import SeatFit, SeatSpot, boxes_in_spot, fit_seated_pose
+from .seat_fit import SeatFit, SeatSpot, boxes_in_spot, fit_seated_pose, rise_candidates
 from .track import FrameTrack, concatenate, hold, transition
 
 KINDS = ("sit", "getup", "lie", "getup_lying")
@@ -100,11 +99,17 @@ def _walk_away(spec: InteractionSpec, stand_track: FrameTrack) -> FrameTrack:
     return walk(start, PlanarPath(p0, yaw, p1, direction + spec.path_bend), spec.fps, spec.gait)
 
 
-def _sit_down(spec, fit: SeatFit, stand_track: FrameTrack) -> tuple[FrameTrack, object]:
-    stand = stand_track.last_pose()
-    lowering, touchdown = sit_transition_poses(fit, stand)
-    sit = seated(fit)
-    return transition([stand, lowering, touchdown, sit], [0.8, 0.45, 0.55], spec.fps), sit
+SIT_DOWN_SECONDS = ((0.9, 0.6), (0.4,), (0.3, 0.3))
+"""s between the sit-down's keys, in groups that each start and end at rest: standing → lowering →
+touchdown (the pelvis comes to rest on the seat), → tucked, → feet halfway forward → seated."""
+
+
+def _sit_down(spec, fit: SeatFit, poses, stand_track: FrameTrack) -> FrameTrack:
+    """From the end of `stand_track` through `sit_down_poses` (`poses`, whose standing pose the
+    turn ended on) to seated on `fit`."""
+    _, lowering, touchdown, tucked, feet_forward = poses
+    groups = ([stand_track.last_pose(), lowering, touchdown], [touchdown, tucked], [tucked, feet_forward, seated(fit)])
+    return concatenate([transition(keys, list(seconds), spec.fps) for keys, seconds in zip(groups, SIT_DOWN_SECONDS)])
 
 
 def _stand_up(spec, fit: SeatFit, start) -> FrameTrack:
@@ -112,11 +117,6 @@ def _stand_up(spec, fit: SeatFit, start) -> FrameTrack:
     lifting, tucked, lean, seat_off, stand = stand_up_poses(fit, fit_rise(spec.geometry(), fit))
     return concatenate([transition([start, lifting, tucked], [0.3, 0.3], spec.fps),
                         transition([tucked, lean, seat_off, stand], [0.5, 0.35, 0.75], spec.fps)])
-
-
-def _stand_for(fit: SeatFit):
-    feet = {side: type(p)(p.toe, p.yaw, 0.0) for side, p in seat_feet(fit).items()}
-    return standing(feet, fit.spot.yaw)
 
 
 def build_object_frame_track(spec: InteractionSpec) -> tuple[FrameTrack, dict[str, tuple[int, int]], dict]:
@@ -129,11 +129,11 @@ def build_object_frame_track(spec: InteractionSpec) -> tuple[FrameTrack, dict[st
     if not fit.feasible:
         raise ValueError(f"no seated pose fits {spec.category} {spec.dimensions} (best overlap "
                          f"{fit.overlap:.3f} m)")
-    stand = _stand_for(fit)
     segments: list[tuple[str, FrameTrack]] = []
     if spec.kind in ("sit", "lie"):
-        walking, turning = _walk_in(spec, stand)
-        sitting, sit = _sit_down(spec, fit, turning)
+        poses = sit_down_poses(fit, fit_rise(geometry, fit))
+        walking, turning = _walk_in(spec, poses[0])
+        sitting = _sit_down(spec, fit, poses, turning)
         segments += [("walk", walking), ("turn", turning), ("sit_down", sitting)]
         if spec.kind == "sit":
             segments.append(("seated", hold(sitting.last_pose(), spec.seated_time, spec.fps)))

@@ -6,9 +6,9 @@ Frames and units: the furniture's object frame (origin on the floor at the footp
 DoFs always agree with its `feet`.
 
 Decisions (see docs/interaction-clips.md): the pelvis stays upright in seated poses and its lower
-sphere rests `SeatFit.gap` above the seat; the trunk leans forward 0.08 rad when seated, 0.75 rad
-(pelvis 0.3 + abdomen) when lowering, and as far as brings the centre of mass over the feet (up to
-1.2 rad, `stand_up_poses`) when rising; the hands rest on the thighs while seated. Lying is on the back with the pelvis tipped 80° (not 90°, so its heading stays defined,
+sphere rests `SeatFit.gap` above the seat; the trunk leans forward 0.08 rad when seated and, sitting
+down or rising, as far as brings the centre of mass over the feet (up to 1.2 rad, `stand_up_poses`;
+sitting down is that rise backwards, `sit_down_poses`); the hands rest on the thighs while seated. Lying is on the back with the pelvis tipped 80° (not 90°, so its heading stays defined,
 pointing to the feet), trunk and head straightened so pelvis, torso and head spheres touch the surface.
 """
 
@@ -93,25 +93,6 @@ def seated(fit: SeatFit, lean: float = 0.08) -> KeyPose:
     return posed(root, yaw_pitch_quat(fit.spot.yaw), upper_body("hands_on_thighs", lean), seat_feet(fit))
 
 
-def sit_transition_poses(fit: SeatFit, stand: KeyPose) -> tuple[KeyPose, KeyPose]:
-    """(lowering, touchdown) poses between `stand` and seated on `fit` (same feet).
-
-    Lowering: pelvis 40 % of the way back and down, pitched 0.3 rad forward, abdomen 0.45 rad,
-    arms forward. Touchdown: pelvis at its seated spot 2.5 cm higher, trunk 0.45 rad forward.
-    """
-    feet = seat_feet(fit)
-    seat_root = fit.spot.to_object(np.array([fit.root_x, 0.0, fit.root_z]))
-    stand_root = np.asarray(stand.root_pos)
-    lowering_root = stand_root + np.array([0.55, 0.55, 0.45]) * (seat_root - stand_root)
-    lowering_root[2] = max(lowering_root[2], fit.seat_height + 0.14)
-    # The pelvis must not reach the seat's front edge lower than its surface.
-    lowering = posed(lowering_root, yaw_pitch_quat(fit.spot.yaw, 0.3),
-                     upper_body("reach_forward", 0.45, -0.35), feet)
-    touchdown = posed(seat_root + np.array([0.0, 0.0, 0.025]), yaw_pitch_quat(fit.spot.yaw, 0.2),
-                      upper_body("reach_forward", 0.25, -0.25), feet)
-    return lowering, touchdown
-
-
 LEAN_COM_AHEAD = -0.10
 """m: the forward lean before rising is the smallest that brings the CoM this far behind the feet's
 centre (0.01 m behind the heel edge; the rise's momentum carries the capture point over the feet)."""
@@ -145,6 +126,16 @@ def _leaning(fit: SeatFit, rise: RiseFit, lean: tuple[float, float]) -> KeyPose:
                  rise_feet(fit, rise))
 
 
+def _least_lean(fit: SeatFit, rise: RiseFit, com_ahead: float) -> tuple[tuple[float, float], KeyPose]:
+    """The least lean of TRUNK_LEANS whose pose on the seat (`_leaning`) has the CoM at least
+    `com_ahead` m ahead of the feet's centre (the deepest one otherwise), and that pose."""
+    for lean in TRUNK_LEANS:
+        pose = _leaning(fit, rise, lean)
+        if com_ahead_of_feet(_pose_qpos(pose))[0] >= com_ahead:
+            break
+    return lean, pose
+
+
 def fit_rise(geometry, fit: SeatFit) -> RiseFit:
     """The pelvis slide and feet for rising from `fit` (`seat_fit.rise_candidates`): the least
     slide at which leaning RISE_LEAN brings the CoM LEAN_COM_AHEAD ahead of the feet's centre;
@@ -156,6 +147,25 @@ def fit_rise(geometry, fit: SeatFit) -> RiseFit:
         if ahead[-1] >= LEAN_COM_AHEAD:
             return rise
     return candidates[int(np.argmax(ahead))]
+
+
+def _seat_off(fit: SeatFit, rise: RiseFit, lean: KeyPose, stand: KeyPose, deepest: int, com_ahead: float) -> KeyPose:
+    """The pose with the pelvis just off the seat between `lean` (on the seat) and `stand`: the
+    root 30 % of the way up (at least 6 cm above the seat), moved forward up to 0.3 m, and a lean
+    of TRUNK_LEANS up to index `deepest`, chosen to put the CoM nearest `com_ahead` m ahead of the
+    feet's centre (within 1 cm: the deeper lean and the least shift)."""
+    yaw, feet = fit.spot.yaw, rise_feet(fit, rise)
+    lean_root, stand_root = np.asarray(lean.root_pos), np.asarray(stand.root_pos)
+    off_z = max(rise.root_z + 0.06, lean_root[2] + 0.3 * (stand_root[2] - lean_root[2]))
+    forward = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+    candidates = []
+    for k, (off_pitch, off_abdomen) in enumerate(TRUNK_LEANS[:deepest + 1]):
+        for shift in np.arange(0.0, 0.301, 0.02):
+            root = np.array([lean_root[0], lean_root[1], off_z]) + shift * forward
+            pose = posed(root, yaw_pitch_quat(yaw, off_pitch), upper_body("reach_forward", off_abdomen, -0.3), feet)
+            error = abs(com_ahead_of_feet(_pose_qpos(pose))[0] - com_ahead)
+            candidates.append((round(error, 2), -k, shift, pose))
+    return min(candidates, key=lambda c: c[:3])[3]
 
 
 def stand_up_poses(fit: SeatFit, rise: RiseFit, arms: str = "relaxed") -> tuple[KeyPose, KeyPose, KeyPose, KeyPose,
@@ -180,24 +190,29 @@ def stand_up_poses(fit: SeatFit, rise: RiseFit, arms: str = "relaxed") -> tuple[
     lifting = posed(mid_root, yaw_pitch_quat(yaw, 0.1), upper_body("hands_on_thighs", 0.15), lifted)
     tuck_root = fit.spot.to_object(np.array([rise.root_x, 0.0, rise.root_z]))
     tucked = posed(tuck_root, yaw_pitch_quat(yaw, 0.15), upper_body("hands_on_thighs", 0.2), feet)
-    for pitch, abdomen in TRUNK_LEANS:
-        lean = _leaning(fit, rise, (pitch, abdomen))
-        if com_ahead_of_feet(_pose_qpos(lean))[0] >= LEAN_COM_AHEAD:
-            break
-    lean_root = np.asarray(lean.root_pos)
+    (pitch, abdomen), lean = _least_lean(fit, rise, LEAN_COM_AHEAD)
     stand = standing({side: FootPlacement(p.toe, p.yaw, 0.0) for side, p in feet.items()}, yaw, arms)
-    stand_root = np.asarray(stand.root_pos)
-    off_z = max(rise.root_z + 0.06, lean_root[2] + 0.3 * (stand_root[2] - lean_root[2]))
-    forward = np.array([np.cos(yaw), np.sin(yaw), 0.0])
-    candidates = []
-    for k, (off_pitch, off_abdomen) in enumerate(TRUNK_LEANS[:TRUNK_LEANS.index((pitch, abdomen)) + 1]):
-        for shift in np.arange(0.0, 0.301, 0.02):
-            root = np.array([lean_root[0], lean_root[1], off_z]) + shift * forward
-            pose = posed(root, yaw_pitch_quat(yaw, off_pitch), upper_body("reach_forward", off_abdomen, -0.3), feet)
-            error = abs(com_ahead_of_feet(_pose_qpos(pose))[0] - SEAT_OFF_COM_AHEAD)
-            candidates.append((round(error, 2), -k, shift, pose))  # within 1 cm: the deeper lean, less shift
-    seat_off = min(candidates, key=lambda c: c[:3])[3]
+    seat_off = _seat_off(fit, rise, lean, stand, TRUNK_LEANS.index((pitch, abdomen)), SEAT_OFF_COM_AHEAD)
     return lifting, tucked, lean, seat_off, stand
+
+
+SIT_TOUCHDOWN_COM_AHEAD = -0.06
+"""m: sitting down, the pelvis touches the seat with the CoM at least this far ahead of the feet's
+centre (2.9 cm in front of the heel edge), so the character is still balanced until it touches."""
+
+
+def sit_down_poses(fit: SeatFit, rise: RiseFit, arms: str = "relaxed") -> tuple[KeyPose, KeyPose, KeyPose,
+                                                                                KeyPose, KeyPose]:
+    """(standing, lowering, touchdown, tucked, feet halfway forward) poses of sitting down on `fit`:
+    the rise of `stand_up_poses` with the same `rise` backwards (docs/interaction-clips.md,
+    "Sitting down"). Standing upright over the drawn-back feet; lowering = the rise's seat-off
+    (the CoM about over the ankles, the pelvis 30 % of the way down); touchdown: the pelvis on
+    the seat at the rise's slid-forward spot, leaning the least of TRUNK_LEANS that keeps the CoM
+    SIT_TOUCHDOWN_COM_AHEAD ahead of the feet; tucked upright; the feet halfway to the seated
+    placement, 4 cm up (`seated(fit)` follows)."""
+    lifting, tucked, _, lowering, stand = stand_up_poses(fit, rise, arms)
+    _, touchdown = _least_lean(fit, rise, SIT_TOUCHDOWN_COM_AHEAD)
+    return stand, lowering, touchdown, tucked, lifting
 
 
 def feet_side_by_side(center_xy, yaw: float, half_width: float = 0.095) -> dict[str, FootPlacement]:
@@ -210,5 +225,5 @@ def feet_side_by_side(center_xy, yaw: float, half_width: float = 0.095) -> dict[
 
 
 __all__ = ["ARM_PRESETS", "SIDES", "feet_side_by_side", "fit_rise", "posed", "rise_feet", "seat_feet", "seated",
-           "sit_transition_poses", "stand_up_poses", "standing", "standing_height", "upper_body",
+           "sit_down_poses", "stand_up_poses", "standing", "standing_height", "upper_body",
            "yaw_pitch_quat"]
