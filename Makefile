@@ -21,7 +21,7 @@ data: setup
 	  python -m interscene_core.furniture_lib.prepare --data-dir data
 
 demo: setup
-	@$(RUN) ros2 run interscene_scheduler plan
+	@$(RUN) ros2 run interscene_scheduler plan --mode lockstep
 
 test: setup
 	@$(RUN) python -m pytest tests -q

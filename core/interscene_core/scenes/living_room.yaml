@@ -57,3 +57,5 @@ plans:
   plan_1: [sit chair_2, getup chair_2, lie sofa_2, getup sofa_2, sit stool_2]
   plan_2: [lie sofa_1, getup sofa_1, sit stool_2, getup stool_2, walk_to -0.5 -1.5, sit chair_2]
   stand_still: [wait 10]
+  # demo: `make demo` runs it: walk to the 0.6 m stool, sit, stand up, walk back to the start.
+  demo: [sit stool_2, getup stool_2, walk_to 0.0 -1.0]

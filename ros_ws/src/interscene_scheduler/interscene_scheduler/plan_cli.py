@@ -54,7 +54,7 @@ class PlanConfig:
     """Run a scene's plan end to end through the scheduler: simulator, planner, policies, recorder."""
 
     scene: str = option("living_room", "bundled scene name or scene YAML file")
-    plan: str = option("stand_still", "plan name from the scene file, or inline text / ';'-separated steps")
+    plan: str = option("demo", "plan name from the scene file, or inline text / ';'-separated steps")
     out_root: str = option("runs", "folder for episode folders (<out-root>/<timestamp>, <out-root>/latest)")
     mode: str = option("realtime", "simulator mode", choices=("realtime", "lockstep"))
     gated: bool = option(True, "lockstep: the scheduler grants every simulator step, so a run repeats exactly")
