@@ -25,7 +25,7 @@ from .ik import FOOT_BOX_HALF
 from .keyposes import feet_side_by_side, fit_rise, seated, sit_down_poses, stand_up_poses, standing
 from .locomotion import GaitParams, PlanarPath, turn_in_place, walk
 from .lying import lie_down_poses, lying_spot
-from .seat_fit import SeatFit, SeatSpot, boxes_in_spot, fit_seated_pose, rise_candidates
+from .seat_fit import SeatFit, SeatSpot, boxes_in_spot, fit_seated_pose
 from .track import FrameTrack, concatenate, hold, transition
 
 KINDS = ("sit", "getup", "lie", "getup_lying")
