@@ -8,8 +8,9 @@ DoFs always agree with its `feet`.
 Decisions (see docs/interaction-clips.md): the pelvis stays upright in seated poses and its lower
 sphere rests `SeatFit.gap` above the seat; the trunk leans forward 0.08 rad when seated and, sitting
 down or rising, as far as brings the centre of mass over the feet (up to 1.2 rad, `stand_up_poses`;
-sitting down is that rise backwards, `sit_down_poses`); the hands rest on the thighs while seated. Lying is on the back with the pelvis tipped 80° (not 90°, so its heading stays defined,
-pointing to the feet), trunk and head straightened so pelvis, torso and head spheres touch the surface.
+sitting down is that rise backwards, `sit_down_poses`); the hands rest on the thighs while seated.
+Lying is on the back with the pelvis tipped 80° (not 90°, so its heading stays defined, pointing to
+the feet), trunk and head straightened so pelvis, torso and head spheres touch the surface.
 """
 
 from __future__ import annotations
