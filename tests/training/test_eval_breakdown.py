@@ -1,10 +1,13 @@
-"""Get-up results by the seated start (eval_breakdown.py): hand-made trials, the merge of seeds,
-the breakdown in a real get-up evaluation, and the training filter on raised feet."""
+"""Results by the seated start and by the furniture object (eval_breakdown.py): hand-made trials,
+the merge of seeds, the breakdowns in a real get-up evaluation, and the training filter on raised
+feet."""
 
 import numpy as np
 import pytest
 
-from interscene_training.eval_breakdown import breakdown_markdown, combine_breakdowns, start_breakdown
+from interscene_training.eval_breakdown import (breakdown_markdown, combine_breakdowns, combine_object_breakdowns,
+                                                object_breakdown, object_breakdown_markdown, object_label,
+                                                start_breakdown)
 from interscene_training.evaluate import combine, evaluate, markdown_table
 from interscene_training.tasks.getup import GetupTask
 from test_getup_task import config_on_small_database
@@ -34,6 +37,25 @@ def test_breakdown_by_hand():
     assert "| feet down, root < 0.60 m | 3 | 66.7% |" in breakdown_markdown(merged)
 
 
+def test_object_breakdown_by_hand():
+    assert object_label("chair", {"seat_height": 0.451, "seat_depth": 0.5}) == "chair seat_height 0.45, seat_depth 0.50"
+    assert object_label("sofa", {}) == "sofa"
+    labels = ["#1 sofa", "#0 chair", "#1 sofa", "#1 sofa"]
+    success = np.array([True, False, False, True])
+    fell = np.array([False, True, False, False])
+    sofa, chair = object_breakdown(labels, {"success_rate": success, "lying_success_rate": None, "fall_rate": fell})
+    assert sofa == {"object": "#1 sofa", "trials": 3, "success_rate": 2 / 3, "upright_success_rate": None,
+                    "lying_success_rate": None, "held_success_rate": None, "fall_rate": 0.0}
+    assert (chair["object"], chair["trials"], chair["success_rate"], chair["fall_rate"]) == ("#0 chair", 1, 0.0, 1.0)
+    other_seed = object_breakdown(["#0 chair"], {"success_rate": np.array([True]), "fall_rate": np.array([False])})
+    merged = combine_object_breakdowns([[sofa, chair], other_seed])
+    assert [(r["object"], r["trials"], r["success_rate"]) for r in merged] == [("#1 sofa", 3, 2 / 3),
+                                                                              ("#0 chair", 2, 0.5)]
+    table = object_breakdown_markdown(merged)
+    assert table.splitlines()[0] == "| object | trials | success | falls |"  # no row judges lying
+    assert "| #0 chair | 2 | 50.0% | 50.0% |" in table
+
+
 def test_getup_evaluation_reports_the_breakdown(tmp_path):
     config, _ = config_on_small_database(tmp_path, 4)  # standing states: feet down, root at 0.89 m
     config.task = "getup"
@@ -45,7 +67,11 @@ def test_getup_evaluation_reports_the_breakdown(tmp_path):
     row = vars(result) | {"seed": 0}
     total = combine([row, row])
     assert total["by_start"][3]["trials"] == 8
-    assert "By the seated start" in markdown_table([row], total, "getup")
+    assert sum(r["trials"] for r in result.by_object) == 4
+    assert sum(r["trials"] * r["success_rate"] for r in result.by_object) == pytest.approx(4 * result.success_rate)
+    assert total["by_object"][0]["trials"] == 2 * result.by_object[0]["trials"]
+    table = markdown_table([row], total, "getup")
+    assert "By the seated start" in table and "By the furniture object" in table
 
 
 def test_training_can_leave_out_starts_with_raised_feet(tmp_path):

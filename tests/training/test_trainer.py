@@ -219,6 +219,7 @@ def test_evaluation_protocol_on_a_trivial_policy():
     assert result.mean_closest_m == pytest.approx(result.mean_error_mm / 1000.0)
     assert result.upright_success_rate is None  # only the get-ups judge the posture
     assert result.held_success_rate is None  # no scheduler step runs the reach task
+    assert result.by_object is None  # nor has it furniture
     # the zero action bends the knees to 80 degrees: every trial falls, each at its own time
     falls = evaluate(lambda obs: np.zeros((len(obs), 28)), config, trials=4, seed=0, episode_seconds=3.0)
     assert falls.fall_rate == 1.0 and 0.2 < falls.mean_time_to_fall_s < 2.5

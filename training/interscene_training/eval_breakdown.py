@@ -1,4 +1,5 @@
-"""Get-up evaluation results broken down by how the character sat when the trial started.
+"""Evaluation results broken down: get-ups by how the character sat when the trial started, and
+object tasks by the furniture object of each trial.
 
 Why: the seated root of a high stool (~0.75-0.8 m) is close to the standing root height (0.89 m),
 so standing up from it takes hardly more than straightening; from a chair (seated root ~0.6-0.7 m)
@@ -7,7 +8,7 @@ often sits with its legs stretched out, the feet raised off the floor, from wher
 the legs down first. A single success rate over a database that mixes these hides which of them a
 policy can do.
 
-Rows: first the starts with raised feet (mean foot body-origin height above `RAISED_FEET_HEIGHT`),
+By the start (get-ups from sitting). Rows: first the starts with raised feet (mean foot body-origin height above `RAISED_FEET_HEIGHT`),
 then the others by the start root height (m, world frame, the floor at z = 0) in
 `SEAT_HEIGHT_BANDS`. Each row: label, trials, and the shares of those trials with success, upright
 success, held success and a fall (as `evaluate.EvalResult` defines them).
@@ -24,6 +25,9 @@ RAISED_FEET_HEIGHT = 0.2
 """m: feet above this (standing and seated on the floor: ~0.05-0.06 m) are off the floor."""
 
 RATES = ("success_rate", "upright_success_rate", "held_success_rate", "fall_rate")
+OBJECT_RATES = ("success_rate", "upright_success_rate", "lying_success_rate", "held_success_rate", "fall_rate")
+OBJECT_HEADERS = {"success_rate": "success", "upright_success_rate": "upright", "lying_success_rate": "lying",
+                  "held_success_rate": "held", "fall_rate": "falls"}
 
 
 def band_label(low: float, high: float) -> str:
@@ -73,4 +77,52 @@ def breakdown_markdown(rows: list[dict]) -> str:
              "|---|---:|---:|---:|---:|---:|"]
     for row in rows:
         lines.append(f"| {row['band']} | {row['trials']} | " + " | ".join(cell(row[k]) for k in RATES) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def object_label(category: str, dimensions: dict[str, float]) -> str:
+    """`category` with its dimensions (m, two decimals, the builder's names): one row's name."""
+    sizes = ", ".join(f"{k} {v:.2f}" for k, v in dimensions.items())
+    return f"{category} {sizes}" if sizes else category
+
+
+def object_breakdown(labels: list[str], outcomes: dict[str, np.ndarray | None]) -> list[dict]:
+    """Rows {"object", "trials", <rate>...} per distinct label of `labels` (one per trial, in the
+    order they first appear): the share of its trials with each outcome of `outcomes` (name in
+    OBJECT_RATES -> (n,) bool, or None where the task does not judge it, giving None rates)."""
+    labels_array = np.asarray(labels, dtype=object)
+    rows = []
+    for label in dict.fromkeys(labels):
+        mine = labels_array == label
+        rates = {name: (None if outcomes.get(name) is None else float(outcomes[name][mine].mean()))
+                 for name in OBJECT_RATES}
+        rows.append({"object": label, "trials": int(mine.sum())} | rates)
+    return rows
+
+
+def combine_object_breakdowns(breakdowns: list[list[dict]]) -> list[dict]:
+    """Trial-weighted merge of several seeds' object rows by their label."""
+    merged: dict[str, list[dict]] = {}
+    for rows in breakdowns:
+        for row in rows:
+            merged.setdefault(row["object"], []).append(row)
+    out = []
+    for label, parts in merged.items():
+        trials = sum(p["trials"] for p in parts)
+        row = {"object": label, "trials": trials}
+        for name in OBJECT_RATES:
+            weighted = [(p[name], p["trials"]) for p in parts if p.get(name) is not None]
+            row[name] = sum(v * t for v, t in weighted) / sum(t for _, t in weighted) if weighted else None
+        out.append(row)
+    return out
+
+
+def object_breakdown_markdown(rows: list[dict]) -> str:
+    """The rows as a markdown table; rates that no row has are left out."""
+    names = [n for n in OBJECT_RATES if any(r.get(n) is not None for r in rows)]
+    lines = ["| object | trials | " + " | ".join(OBJECT_HEADERS[n] for n in names) + " |",
+             "|---|---:|" + "---:|" * len(names)]
+    for row in rows:
+        cells = ["n/a" if row.get(n) is None else f"{row[n]:.1%}" for n in names]
+        lines.append(f"| {row['object']} | {row['trials']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

@@ -44,7 +44,8 @@ from interscene_core.checkpoint import load_policy
 from . import tasks
 from .config import TrainConfig
 from .dwell import SCHEDULER_ACTION, HeldSuccess
-from .eval_breakdown import breakdown_markdown, combine_breakdowns, start_breakdown
+from .eval_breakdown import (breakdown_markdown, combine_breakdowns, combine_object_breakdowns, object_breakdown,
+                             object_breakdown_markdown, object_label, start_breakdown)
 from .env import TaskEnv
 from .eval_video import TrialTrack, render_trials
 from .plausibility import PlausibilityMeter
@@ -68,6 +69,7 @@ class EvalResult:
     lying_success_rate: float | None = None  # lie: a success step with the head down at the target too
     held_success_rate: float | None = None  # the scheduler's step rule: dwell without a break, in time
     by_start: list | None = None  # get-ups from sitting: the rates by the seated start (eval_breakdown)
+    by_object: list | None = None  # object tasks: the rates by the trial's furniture object (eval_breakdown)
 
 
 def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trials: int, seed: int,
@@ -82,6 +84,7 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
         obs = env.reset()
         start_height = env.batch.root_pos[:, 2].copy()
         start_feet_height = env.batch.body_pos[:, FEET, 2].mean(axis=1)
+        objects = _trial_objects(task)
         meter = PlausibilityMeter(env.physics, env.dt)
         for i in range(min(video_trials, trials) if video_path else 0):
             data = env.physics.datas[i]
@@ -140,6 +143,12 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
     if isinstance(task, GetupTask) and task.posture == "sit":
         breakdown = start_breakdown(start_height, start_feet_height, success, upright,
                                     None if held is None else held.held, fell)
+    by_object = None
+    if objects is not None:
+        by_object = object_breakdown(objects, {
+            "success_rate": success, "upright_success_rate": None if upright_head is None else upright,
+            "lying_success_rate": None if lying_limit is None else lying,
+            "held_success_rate": None if held is None else held.held, "fall_rate": fell})
     return EvalResult(trials, float(success.mean()), mean(first_time[success]),
                       mean(min_error[success]) * 1000.0, float(fell.mean()),
                       float(depth.mean() * 1000.0), float(depth.max() * 1000.0),
@@ -147,7 +156,17 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
                       float(closest.mean()), float(fall_time.mean()),
                       None if upright_head is None else float(upright.mean()),
                       None if lying_limit is None else float(lying.mean()),
-                      None if held is None else float(held.held.mean()), breakdown)
+                      None if held is None else float(held.held.mean()), breakdown, by_object)
+
+
+def _trial_objects(task) -> list[str] | None:
+    """Per trial (one episode per environment): the label of the furniture object it started with
+    (`eval_breakdown.object_label`), or None for tasks without objects."""
+    pool, index = getattr(task, "pool", None), getattr(task, "object_index", None)
+    if pool is None or index is None:
+        return None
+    return [f"#{int(i)} " + object_label(pool.objects[int(i)].category, pool.objects[int(i)].dimensions)
+            for i in index]
 
 
 METRICS = (("success_rate", "success", "{:.1%}"), ("upright_success_rate", "upright success", "{:.1%}"),
@@ -176,6 +195,8 @@ def combine(results: list[dict]) -> dict:
                                      if r.get("max_penetration_mm") is not None), default=None)
     if all(r.get("by_start") for r in results):
         out["by_start"] = combine_breakdowns([r["by_start"] for r in results])
+    if all(r.get("by_object") for r in results):
+        out["by_object"] = combine_object_breakdowns([r["by_object"] for r in results])
     return out
 
 
@@ -193,6 +214,9 @@ def markdown_table(results: list[dict], total: dict, title: str) -> str:
     if total.get("by_start"):
         lines += ["", "By the seated start: feet raised, or by the root height (all seeds):", "",
                   breakdown_markdown(total["by_start"]).rstrip("\n")]
+    if total.get("by_object"):
+        lines += ["", "By the furniture object (all seeds):", "",
+                  object_breakdown_markdown(total["by_object"]).rstrip("\n")]
     return "\n".join(lines) + "\n"
 
 
