@@ -161,7 +161,10 @@ def test_a_sit_down_without_leaning_drops_into_the_seat_and_the_synthesised_one_
     ahead = com_ahead_of_feet(np.stack([np.concatenate((p.root_pos, p.root_quat, p.dof))
                                         for p in (lowering, touchdown, seated(chair_fit))]))
     assert ahead[0] > ahead[1] > -0.0885 > ahead[2]
-    assert all(stand.feet[side].toe == tucked.feet[side].toe for side in stand.feet)  # on the rise's toe points
+    # It stands where the rise puts the feet, drawn back towards the seat from where they rest seated.
+    for side, seated_foot in seat_feet(chair_fit).items():
+        assert stand.feet[side].toe == tucked.feet[side].toe
+        assert stand.feet[side].toe[0] < seated_foot.toe[0] - 0.05
 
 
 def test_balance_measures_by_hand():

@@ -8,9 +8,9 @@ often sits with its legs stretched out, the feet raised off the floor, from wher
 the legs down first. A single success rate over a database that mixes these hides which of them a
 policy can do.
 
-By the start (get-ups from sitting). Rows: first the starts with raised feet (mean foot body-origin height above `RAISED_FEET_HEIGHT`),
-then the others by the start root height (m, world frame, the floor at z = 0) in
-`SEAT_HEIGHT_BANDS`. Each row: label, trials, and the shares of those trials with success, upright
+By the start (get-ups from sitting). Rows: first the starts with raised feet (mean foot
+body-origin height above `RAISED_FEET_HEIGHT`), then the others by the start root height (m, world
+frame, the floor at z = 0) in `SEAT_HEIGHT_BANDS`. Each row: label, trials, and the shares of those trials with success, upright
 success, held success and a fall (as `evaluate.EvalResult` defines them).
 """
 
