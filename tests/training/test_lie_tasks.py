@@ -14,9 +14,9 @@ from interscene_core.actions import pd_target_to_action
 from interscene_core.controllers import Goal, make_controller
 from interscene_core.humanoid import BODY_NAMES, SPAWN_HEIGHT
 from interscene_core.learned_controllers import sit_goal, target_goal
-from interscene_core.motion import clip_from_qpos, save_clip
+from interscene_core.motion import clip_from_qpos, load_clip, save_clip
 from interscene_core.rotations import quat_mul, quat_rotate
-from interscene_core.scene.furniture import place_furniture
+from interscene_core.scene.furniture import PRIMITIVE_BUILDERS, place_furniture
 from interscene_core.scheduling import standing_point
 from interscene_core.scheduling.expansion import recover_step
 from interscene_core.standing_targets import LYING_HEAD_CLEARANCE, STANDING_ROOT_HEIGHT
@@ -28,14 +28,15 @@ from interscene_training.demos import load_demos
 from interscene_training.env import TaskEnv
 from interscene_training.evaluate import evaluate
 from interscene_training.networks import ActorCritic
-from interscene_training.object_pool import object_to_world, sample_primitive_objects, yaw_to_quat
+from interscene_training.object_pool import (lie_head_directions, object_to_world, sample_primitive_objects,
+                                             yaw_to_quat)
 from interscene_training.seated_poses import (LYING_BODIES, SeatContactProbe, SeatedPoseDatabase, object_from_record,
                                               object_record,
                                               posture_criteria, seated_checks)
 from interscene_training.seated_sampling import SeatedFrameTransplant, sample_from_clips
 from interscene_training.tasks.getup import FEET, GetupTask, stand_up_reward, standing_heights
 from interscene_training.tasks.getup_floor import FloorClipReference, generate_fallen_states
-from interscene_training.tasks.sit import LieTask, far_reward, lie_task_reward, sit_task_reward
+from interscene_training.tasks.sit import LieTask, far_reward, lie_task_reward, lying_head_error, sit_task_reward
 from interscene_training.train import Trainer
 from interscene_training.vec_env import VecPhysics
 
@@ -126,6 +127,40 @@ def test_lie_reward_by_hand():
         0.5 * np.exp(-4.5) + 0.4 * np.exp(-2.0 * 0.0 ** 2) + 0.0)  # 1.5 m/s towards it, facing away
 
 
+def test_head_goal_along_the_lying_axis_by_hand():
+    """The 'along' head goal: the head LYING_HEAD_REACH (0.456 m) from the pelvis along the
+    nearer lying direction; reclining towards the backrest (-x on a sofa) is far from both."""
+    root_xy = np.zeros((3, 2))
+    sofa = np.array([[[0.0, 1.0], [0.0, -1.0]]] * 3)
+    head_xy = np.array([[0.0, 0.456], [0.0, -0.456], [-0.3, 0.0]])
+    np.testing.assert_allclose(lying_head_error(root_xy, head_xy, sofa), [0.0, 0.0, 0.09 + 0.456 ** 2])
+    bed = np.array([[[-1.0, 0.0], [-1.0, 0.0]]])
+    assert lying_head_error(np.array([[1.0, 2.0]]), np.array([[1.0, 2.4]]), bed)[0] == pytest.approx(
+        0.456 ** 2 + 0.4 ** 2)
+    target = np.array([[0.1, 0.0, 0.55]])
+    quat, near_object = np.array([[1.0, 0, 0, 0]]), np.zeros((1, 2))
+    assert lie_task_reward(target, target, quat, [0.55], target, near_object, 1 / 30, head_xy_error=[0.2])[0] == \
+        pytest.approx(0.7 * np.exp(-2.0) + 0.3)
+
+
+def test_lie_head_directions_match_the_lie_clips_and_the_objects(clips):
+    """The synthesised lie clip lies with its head where the head goal puts it (within 3 cm); a
+    sofa lies along +-y, a bed along -x, a chair not at all."""
+    clip = load_clip(clips / "test_lie")
+    start, end = clip.annotations["lying"]
+    obj = clip.interaction
+    local = lie_head_directions(PRIMITIVE_BUILDERS["sofa"](**SOFA))
+    np.testing.assert_allclose(local, [[0.0, 1.0], [0.0, -1.0]])
+    c, s = np.cos(obj.yaw), np.sin(obj.yaw)
+    world = np.stack((c * local[:, 0] - s * local[:, 1], s * local[:, 0] + c * local[:, 1]), axis=-1)
+    body = clip.body_pos[start:end]
+    error = lying_head_error(body[:, 0, :2], body[:, HEAD, :2], np.repeat(world[None], len(body), axis=0))
+    assert np.sqrt(error).max() < 0.03
+    beds = [o for o in sample_primitive_objects(("bed", "chair"), 2, "train")]
+    np.testing.assert_allclose(lie_head_directions(beds[0].geometry), [[-1.0, 0.0], [-1.0, 0.0]])
+    assert np.isnan(lie_head_directions(beds[1].geometry)).all()
+
+
 def test_stand_up_reward_by_hand():
     head, foot = standing_heights()
     assert head == pytest.approx(SPAWN_HEIGHT + 0.236151 + 0.223894)  # pelvis -> torso -> head
@@ -162,6 +197,18 @@ def test_the_lie_pool_has_lie_targets_and_the_task_aims_at_them():
         expected = object_to_world(task.pool.lie_target[task.object_index], task.object_pos, task.object_yaw)
         np.testing.assert_allclose(task.target, expected)
         np.testing.assert_allclose(task.target_distance(env.batch), np.linalg.norm(expected - env.batch.root_pos, axis=1))
+        local = task.pool.lie_head_dirs[task.object_index]  # the head goal's directions, turned with the object
+        c, s = np.cos(task.object_yaw)[:, None], np.sin(task.object_yaw)[:, None]
+        np.testing.assert_allclose(task.head_dirs[..., 0], c * local[..., 0] - s * local[..., 1])
+        np.testing.assert_allclose(task.head_dirs[..., 1], s * local[..., 0] + c * local[..., 1])
+        batch, prev = env.batch, env.batch.root_pos - [0.02, 0.0, 0.0]
+        paper = task.reward(batch, prev, 1 / 30)
+        task.config = dataclasses.replace(task.config, head_goal="along")
+        error = lying_head_error(batch.root_pos[:, :2], batch.body_pos[:, HEAD, :2], task.head_dirs)
+        np.testing.assert_allclose(task.reward(batch, prev, 1 / 30), lie_task_reward(
+            batch.root_pos, prev, batch.root_quat, batch.body_pos[:, HEAD, 2], task.target,
+            task.object_pos[:, :2], 1 / 30, head_xy_error=error))
+        assert (task.reward(batch, prev, 1 / 30) <= paper + 1e-12).all()
     finally:
         env.close()
     chairs = tiny_config("lie")

@@ -125,6 +125,10 @@ class LieTaskConfig(SitTaskConfig):
                                                            "furniture) when --lie.seated-database is set")
     iet_lying: bool = option(True, "IET counts only steps with the head lying as well (at most "
                                    "standing_targets.LYING_HEAD_CLEARANCE above the target)")
+    head_goal: str = option("height", "the near term's head goal: 'height' (the paper: the head at the "
+                                      "target's height) or 'along' (also LYING_HEAD_REACH from the pelvis "
+                                      "along the lying axis, as the lie clips lie: head to -x on a bed, the "
+                                      "nearer of +y / -y on a sofa)", choices=("height", "along"))
     backplay_phase: str = option("lying", "backplay: the clip phase whose first frame has lead time 0")
     backplay_metric: str = option("finished", "backplay: what a frontier success is ('finished': IET, lying "
                                               "at the target with --lie.iet-lying)",
@@ -349,6 +353,7 @@ class TrainConfig:
     log_every: int = option(1, "iterations between TensorBoard/console log lines")
     motions: str = option("data/motions/clips", "folder of prepared motion clips ('' = none)")
     init_from: str = option("", "start a new run from the latest checkpoint of this run directory "
+                                "or run snapshot (`snapshot`) "
                                 "(weights, normalisers, optimiser moments, counters) with this "
                                 "run's learner options, e.g. other learning rates, minibatches or "
                                 "action noise (net.log_std); networks and observations must match")

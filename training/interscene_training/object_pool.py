@@ -20,6 +20,7 @@ import numpy as np
 
 from interscene_core.humanoid import CONTACT_FRICTION, PhysicsConfig, add_humanoid, configure_physics
 from interscene_core.furniture_lib.mesh_geometry import MeshPart
+from interscene_core.motion.synthesis.lying import lying_head_directions, surface_box
 from interscene_core.scene.furniture import (PRIMITIVE_BUILDERS, PRIMITIVE_DIMENSIONS,
                                              FurnitureGeometry)
 
@@ -42,7 +43,9 @@ class ObjectPool:
     """Models and object-frame geometry arrays (M objects) for vectorised world transforms.
 
     bbox_corners (M, 8, 3) ordered as `FurnitureGeometry.bbox_corners`; sit_target / lie_target
-    (M, 3), NaN where the object affords no sitting / lying; footprint (M, 4, 2) counter-clockwise.
+    (M, 3), NaN where the object affords no sitting / lying; footprint (M, 4, 2) counter-clockwise;
+    lie_head_dirs (M, 2, 2): the unit vectors from the pelvis to the head of the lie clips' lying
+    pose on that object (`synthesis.lying.lying_head_directions`), NaN where it affords no lying.
     """
 
     objects: tuple[PoolObject, ...]
@@ -51,10 +54,13 @@ class ObjectPool:
     sit_target: np.ndarray
     footprint: np.ndarray
     lie_target: np.ndarray | None = None
+    lie_head_dirs: np.ndarray | None = None
 
     def __post_init__(self):
         if self.lie_target is None:
             object.__setattr__(self, "lie_target", np.full(self.sit_target.shape, np.nan))
+        if self.lie_head_dirs is None:
+            object.__setattr__(self, "lie_head_dirs", np.full((len(self.sit_target), 2, 2), np.nan))
 
     def target(self, posture: str) -> np.ndarray:
         """(M, 3) object-frame targets of `posture` ("sit" or "lie"), NaN where not afforded."""
@@ -141,7 +147,22 @@ def build_pool(objects: list[PoolObject], physics: PhysicsConfig = PhysicsConfig
         sit_target=np.array([o.geometry.sit_target or nan3 for o in objects], dtype=float),
         footprint=np.stack([o.geometry.footprint() for o in objects]),
         lie_target=np.array([getattr(o.geometry, "lie_target", None) or nan3 for o in objects], dtype=float),
+        lie_head_dirs=np.stack([lie_head_directions(o.geometry) for o in objects]),
     )
+
+
+def lie_head_directions(geometry: FurnitureGeometry) -> np.ndarray:
+    """(2, 2) object-frame pelvis-to-head directions of lying on `geometry` (NaN where it affords
+    no lying): by its lying surface's box, or by its footprint where it has no box parts (meshes)."""
+    if getattr(geometry, "lie_target", None) is None:
+        return np.full((2, 2), np.nan)
+    try:
+        box = surface_box(geometry)
+    except ValueError:  # no box part at the seat height: a mesh item
+        corners = np.asarray(geometry.footprint())
+        box = (*(float(v) for v in (corners[:, 0].min(), corners[:, 0].max())),
+               *(float(v) for v in (corners[:, 1].min(), corners[:, 1].max())))
+    return lying_head_directions(*box)
 
 
 def empty_pool(physics: PhysicsConfig = PhysicsConfig()) -> ObjectPool:

@@ -10,7 +10,8 @@ towards the target; or, with `rsi_probability`, from a frame of a sit (lie)
 clip with its fitted object (reference state init), the whole frame turned by a random yaw.
 Reward (released sit code, see `sit_task_reward`), interaction early termination (IET) with a step
 parameter, off in evaluation. The lie task's reward differs only in its near term
-(`lie_task_reward`, the paper's Sec. "Learning to Lie Down").
+(`lie_task_reward`, the paper's Sec. "Learning to Lie Down"; with `head_goal` "along" it also asks
+for the head where the lie clips put it, `lying_head_error`).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import numpy as np
 from interscene_core.features import (OBJECT_STATE_LAYOUT, SIT_GOAL_LAYOUT, object_state_features,
                                       sit_goal_features)
 from interscene_core.humanoid import BODY_NAMES
+from interscene_core.motion.synthesis.lying import LYING_HEAD_REACH
 from interscene_core.rotations import heading_angle
 from interscene_core.scene import APPROACH_DISTANCE
 from interscene_core.standing_targets import LYING_HEAD_CLEARANCE
@@ -71,16 +73,28 @@ HEAD = BODY_NAMES.index("head")
 
 
 def lie_task_reward(root_pos, prev_root_pos, root_quat, head_height, target, object_xy, dt: float,
-                    target_speed: float = 1.5, near_distance_sq: float = 0.5) -> np.ndarray:
+                    target_speed: float = 1.5, near_distance_sq: float = 0.5,
+                    head_xy_error=0.0) -> np.ndarray:
     """0.7 near + 0.3 far with the lie-down near term
-    exp(-10 (|target - root|^2 + (target_z - head_z)^2)) (paper, "Learning to Lie Down": the head's
-    target height is the target's height); far: `far_reward`. head_height (n,): the head body's z (m).
+    exp(-10 (|target - root|^2 + (target_z - head_z)^2 + head_xy_error)) (paper, "Learning to Lie
+    Down": the head's target height is the target's height; `head_xy_error` (n,) m^2, 0 in the
+    paper, e.g. `lying_head_error`); far: `far_reward`. head_height (n,): the head body's z (m).
     """
     root_pos = np.asarray(root_pos, dtype=np.float64)
     target = np.asarray(target, dtype=np.float64)
     error = np.sum((target - root_pos) ** 2, axis=-1) + (target[:, 2] - np.asarray(head_height)) ** 2
+    error = error + np.asarray(head_xy_error, dtype=np.float64)
     far = far_reward(root_pos, prev_root_pos, root_quat, object_xy, dt, target_speed, near_distance_sq)
     return 0.7 * np.exp(-10.0 * error) + 0.3 * far
+
+
+def lying_head_error(root_xy, head_xy, head_dirs, reach: float = LYING_HEAD_REACH) -> np.ndarray:
+    """(n,) squared horizontal distance (m^2) of the head from the nearer of its lying places:
+    root_xy + reach * head_dirs[:, k] for k = 0, 1. root_xy, head_xy (n, 2) world m; head_dirs
+    (n, 2, 2) world unit vectors (`ObjectPool.lie_head_dirs` turned by the object's yaw)."""
+    places = np.asarray(root_xy, dtype=np.float64)[:, None, :] + reach * np.asarray(head_dirs)
+    squared = np.sum((np.asarray(head_xy, dtype=np.float64)[:, None, :] - places) ** 2, axis=-1)
+    return squared.min(axis=1)
 
 
 def ring_positions(n: int, rng: np.random.Generator, r_min: float, r_max: float) -> np.ndarray:
@@ -223,6 +237,7 @@ class LieTask(SitTask):
         if config.seated_database:
             self.seated, objects = _seated_on_lie_objects(
                 config.seated_database if split == "train" else config.seated_test_database)
+        self.head_dirs = np.full((num_envs, 2, 2), np.nan)  # world pelvis-to-head directions of lying
         super().__init__(config, num_envs, split, reference, extra_objects=objects)
 
     def _default_starts(self, env_ids, rng) -> EpisodeStarts:
@@ -240,6 +255,13 @@ class LieTask(SitTask):
         self.start_kind[env_ids] = "seated"
         return EpisodeStarts(index, start_qpos, start_qvel, position, turn)
 
+    def _set_objects(self, env_ids, index, position, yaw) -> None:
+        super()._set_objects(env_ids, index, position, yaw)
+        c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+        local = self._pool.lie_head_dirs[index]  # (n, 2, 2) object frame
+        self.head_dirs[env_ids] = np.stack((c * local[..., 0] - s * local[..., 1],
+                                            s * local[..., 0] + c * local[..., 1]), axis=-1)
+
     def lying_head_limit(self) -> np.ndarray:
         return self.target[:, 2] + LYING_HEAD_CLEARANCE
 
@@ -250,9 +272,12 @@ class LieTask(SitTask):
         return inside
 
     def reward(self, batch: CharacterBatch, prev_root_pos, dt: float) -> np.ndarray:
+        head_xy_error = 0.0
+        if self.config.head_goal == "along":
+            head_xy_error = lying_head_error(batch.root_pos[:, :2], batch.body_pos[:, HEAD, :2], self.head_dirs)
         return lie_task_reward(batch.root_pos, prev_root_pos, batch.root_quat, batch.body_pos[:, HEAD, 2],
                                self.target, self.object_pos[:, :2], dt, self.config.target_speed,
-                               self.config.near_distance_sq)
+                               self.config.near_distance_sq, head_xy_error)
 
 
 def _seated_on_lie_objects(path: str):

@@ -27,6 +27,7 @@ from ...rotations import quat_conj, quat_mul, quat_to_exp_map, exp_map_to_quat
 LYING_TILT = np.deg2rad(10.0)  # rad the pelvis stays short of lying flat
 LYING_GAP = 0.004  # m between the back's spheres and the surface
 HEAD_CLEARANCE = 0.77  # m from the pelvis to beyond the top of the head (+ 4 cm margin)
+LYING_HEAD_REACH = 0.456  # m, horizontal pelvis-to-head distance of `lying_pose` (tested against it)
 STRAIGHT_LEG_CLEARANCE = 0.93  # m from the pelvis to beyond the soles with straight legs
 BENT_LEG_MIN = 0.42  # m from the pelvis to the toes with the knees fully raised
 FOOT_RELAX = 0.45  # rad plantarflexion of the feet when lying with straight legs
@@ -46,11 +47,25 @@ def surface_box(geometry: FurnitureGeometry) -> tuple[float, float, float, float
     return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
 
 
+def lies_along_x(x0: float, x1: float, y0: float, y1: float) -> bool:
+    """Whether a lying surface (x0, x1, y0, y1: its object-frame box, m) is lain on along x
+    (a bed: head at -x) rather than along y (a sofa: head at +y or -y)."""
+    return (x1 - x0) >= (y1 - y0)
+
+
+def lying_head_directions(x0: float, x1: float, y0: float, y1: float) -> np.ndarray:
+    """(2, 2) object-frame unit vectors from the pelvis to the head of the lying poses this module
+    builds on that surface box: twice (-1, 0) along x, else (0, +1) and (0, -1)."""
+    if lies_along_x(x0, x1, y0, y1):
+        return np.array([[-1.0, 0.0], [-1.0, 0.0]])
+    return np.array([[0.0, 1.0], [0.0, -1.0]])
+
+
 def _layout(spec, geometry: FurnitureGeometry) -> dict:
     """Lying axis, pelvis position, leg mode and the seat spot to sit on first."""
     x0, x1, y0, y1 = surface_box(geometry)
     side = 1 if spec.lie_side >= 0 else -1
-    along_x = (x1 - x0) >= (y1 - y0)
+    along_x = lies_along_x(x0, x1, y0, y1)
     if along_x:  # head at -x: "head coordinate" a = -x
         head_dir, a_min, a_max, lateral_dir = np.array([-1.0, 0.0]), -x1, -x0, np.array([0.0, 1.0])
     else:  # head at side·y
