@@ -23,7 +23,7 @@ from interscene_core.motion.synthesis.keyposes import (fit_rise, seat_feet, seat
 from interscene_core.motion.synthesis.seat_fit import RISE_MAX_KNEE, SeatSpot, fit_seated_pose, rise_candidates
 from interscene_core.motion.synthesis.track import transition
 from interscene_core.rotations import quat_rotate
-from interscene_core.scene.furniture import build_chair
+from interscene_core.scene.furniture import build_chair, build_stool
 
 CHAIR_045 = {"seat_height": 0.45, "seat_width": 0.48, "seat_depth": 0.46, "backrest_height": 0.45}
 FOOT_IDS = [BODY_NAMES.index(n) for n in ("right_foot", "left_foot")]
@@ -100,6 +100,34 @@ def test_planted_feet_stay_within_5mm_through_a_stand_up(chair_fit):
     lifted = np.array([lifting.feet[s].toe for s in ("right", "left")])
     assert np.all(lifted[:, 2] > 0.03)
     assert np.allclose(lifted[:, 0], 0.5 * (seated_toes[:, 0] + planted[:, 0]))
+
+
+def test_on_a_high_stool_the_feet_hang_and_the_pelvis_sits_over_the_target():
+    """A 0.6 m stool: feet on the floor would need the pelvis on the front edge (0.2 m from the
+    target); the fit sits over the target with the feet hanging, clear of the floor, and the
+    rise slides forward with them hanging, then puts them down on the floor."""
+    stool = build_stool(seat_height=0.6, seat_width=0.4, seat_depth=0.45)
+    fit = fit_seated_pose(stool, SeatSpot(0.0, 0.0, 0.0), stool.sit_target[0])
+    assert fit.feasible and fit.toe_z > 0.1
+    assert abs(fit.root_x - stool.sit_target[0]) < 0.02
+    pose = seated(fit)
+    soles = _sole_heights(np.concatenate((pose.root_pos, pose.root_quat, pose.dof))[None])[0]
+    assert np.all(soles > 0.05)
+    chair = build_chair(**CHAIR_045)  # a 0.45 m chair keeps its feet on the floor
+    assert fit_seated_pose(chair, SeatSpot(0.0, 0.0, 0.0), chair.sit_target[0]).toe_z == 0.0
+    rise = fit_rise(stool, fit)
+    assert rise.root_x > fit.root_x + 0.1  # slid towards the front edge (0.2 m)
+    lifting, tucked, _, _, stand = stand_up_poses(fit, rise)
+    np.testing.assert_allclose(lifting.root_pos[2], pose.root_pos[2])
+    hanging = np.array([lifting.feet[s].toe for s in ("right", "left")])
+    seated_toes = np.array([p.toe for p in seat_feet(fit).values()])
+    np.testing.assert_allclose(hanging[:, 2], seated_toes[:, 2])  # still hanging, moved with the pelvis
+    np.testing.assert_allclose(hanging[:, 0] - seated_toes[:, 0], rise.root_x - fit.root_x)
+    assert all(tucked.feet[s].toe[2] == 0.0 for s in ("right", "left"))
+    clip = build_clip("high_stool", InteractionSpec("sit", "stool", {"seat_height": 0.6, "seat_width": 0.4,
+                                                                     "seat_depth": 0.45}, walk_distance=1.5))
+    report = check_clip(clip)
+    assert report.passed, report.failures()
 
 
 def test_rise_draws_the_feet_towards_the_hips(chair_fit):
@@ -261,6 +289,25 @@ def test_generation_is_deterministic_for_a_seed():
     np.testing.assert_array_equal(a.qpos, b.qpos)
     assert a.interaction == b.interaction
     assert a.qpos.shape != c.qpos.shape or not np.allclose(a.qpos, c.qpos)
+
+
+def test_furniture_that_fails_every_draw_is_tried_a_seat_step_lower(sit_clip, monkeypatch):
+    """After MAX_ATTEMPTS failing draws the seat is lowered by SEAT_STEP (a failure that no new
+    approach, gait or timing changes belongs to the furniture)."""
+    seats = []
+
+    def build(name, spec):
+        seats.append(spec.dimensions["seat_height"])
+        return sit_clip
+
+    fails = iter([True] * generate.MAX_ATTEMPTS + [False])
+    monkeypatch.setattr(generate, "build_clip", build)
+    monkeypatch.setattr(generate, "check_clip", lambda clip: replace(
+        check_clip(clip), results=[] if not next(fails) else check_clip(_with_seated_height_offset(clip, -0.05)).results))
+    _, _, failures = generate.generate_one("x", "sit", np.random.default_rng(0))
+    assert len(failures) == generate.MAX_ATTEMPTS
+    assert seats[:generate.MAX_ATTEMPTS] == [seats[0]] * generate.MAX_ATTEMPTS
+    assert seats[-1] == pytest.approx(max(seats[0] - generate.SEAT_STEP, 0.3))
 
 
 def test_generated_library_of_each_kind_passes_and_loads(tmp_path):

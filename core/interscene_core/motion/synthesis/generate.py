@@ -8,8 +8,10 @@ Writes `<data-dir>/motions/clips/<name>.npz|.json` (next to the imported clips) 
 "summary"}. Clip i is drawn from its own generator seeded with (seed, i), so a clip depends only
 on the seed and its index. Every clip is checked (`kinematic_checks.check_clip`, with the
 furniture checks of `motion.interaction`); a failing draw is redrawn (a seat fit that does not
-exist lowers the seat by SEAT_STEP) up to MAX_ATTEMPTS times and the failures are recorded with the
-clip; a clip that still fails stops the generation with an error naming the clip and the measures.
+exist lowers the seat by SEAT_STEP) up to MAX_ATTEMPTS times, then the seat is lowered by
+SEAT_STEP for as many more (the furniture itself fails, e.g. a leg swing that clips an armrest);
+the failures are recorded with the clip; a clip that still fails stops the generation with an
+error naming the clip and the measures.
 
 Re-running is cheap: a clip that the list on disk records for the same seed, index and kind, and
 whose files load (written for the current humanoid), is kept with its list entry; a list that
@@ -34,9 +36,10 @@ from ..kinematic_checks import check_clip
 from .interaction_clips import KINDS, InteractionSpec, build_clip
 from .locomotion import GaitParams
 
-LIST_FORMAT = "interscene-interaction-clip-list-4"
-"""-2: centred sofa sit clips; -3: stand-ups balanced over the feet; -4: sit-downs balanced too
-(an older list regenerates)."""
+LIST_FORMAT = "interscene-interaction-clip-list-5"
+"""-2: centred sofa sit clips; -3: stand-ups balanced over the feet; -4: sit-downs balanced too;
+-5: sit and get-up clips sit over the target with the feet hanging from high seats (an older
+list regenerates)."""
 KIND_SHARES = {"sit": 0.3, "getup": 0.3, "lie": 0.2, "getup_lying": 0.2}
 SIT_CATEGORIES = {"chair": 0.4, "stool": 0.3, "sofa": 0.3}
 LIE_CATEGORIES = {"bed": 0.5, "sofa": 0.5}
@@ -99,7 +102,9 @@ def _lower_seat(spec: InteractionSpec) -> InteractionSpec:
 def generate_one(name: str, kind: str, rng: np.random.Generator) -> tuple[MotionClip, dict, list[str]]:
     """A passing clip, its check values and the failures of earlier attempts."""
     spec, failures = draw_spec(kind, rng), []
-    for attempt in range(1, MAX_ATTEMPTS + 1):
+    for attempt in range(1, 2 * MAX_ATTEMPTS + 1):
+        if attempt == MAX_ATTEMPTS + 1:  # no draw passed on this furniture: try it a seat step lower
+            spec = _lower_seat(spec)
         try:
             clip = build_clip(name, spec)
         except ValueError as err:  # no seated / lying pose fits this furniture
@@ -113,7 +118,7 @@ def generate_one(name: str, kind: str, rng: np.random.Generator) -> tuple[Motion
         failures.append(f"attempt {attempt}: " + "; ".join(report.failures()))
         redraw = draw_spec(kind, rng)  # same furniture, new approach, gait and timing
         spec = replace(redraw, category=spec.category, dimensions=spec.dimensions)
-    raise InteractionCheckError(f"{name}: no passing clip in {MAX_ATTEMPTS} attempts: " + " | ".join(failures))
+    raise InteractionCheckError(f"{name}: no passing clip in {2 * MAX_ATTEMPTS} attempts: " + " | ".join(failures))
 
 
 def clip_name(kind: str, index: int) -> str:

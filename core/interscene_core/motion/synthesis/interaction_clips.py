@@ -25,7 +25,7 @@ from .ik import FOOT_BOX_HALF
 from .keyposes import feet_side_by_side, fit_rise, seated, sit_down_poses, stand_up_poses, standing
 from .locomotion import GaitParams, PlanarPath, turn_in_place, walk
 from .lying import lie_down_poses, lying_spot
-from .seat_fit import SeatFit, SeatSpot, boxes_in_spot, fit_seated_pose
+from .seat_fit import TOE_HEIGHTS, SeatFit, SeatSpot, boxes_in_spot, fit_seated_pose
 from .track import FrameTrack, concatenate, hold, transition
 
 KINDS = ("sit", "getup", "lie", "getup_lying")
@@ -125,7 +125,10 @@ def build_object_frame_track(spec: InteractionSpec) -> tuple[FrameTrack, dict[st
         raise ValueError(f"unknown interaction kind {spec.kind!r}; choose one of {KINDS}")
     geometry = spec.geometry()
     spot, target_x = _seat_spot(spec, geometry)
-    fit = fit_seated_pose(geometry, spot, target_x)
+    # Sitting on the edge before lying down (and after sitting up) keeps the feet on the floor; a
+    # sit or get-up clip's feet may hang from a high seat so that the pelvis stays over the target.
+    fit = fit_seated_pose(geometry, spot, target_x,
+                          toe_heights=TOE_HEIGHTS if spec.kind in ("sit", "getup") else np.array([0.0]))
     if not fit.feasible:
         raise ValueError(f"no seated pose fits {spec.category} {spec.dimensions} (best overlap "
                          f"{fit.overlap:.3f} m)")

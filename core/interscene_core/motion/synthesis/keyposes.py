@@ -80,10 +80,10 @@ def standing(feet: dict[str, FootPlacement], yaw: float, arms: str = "relaxed",
 
 
 def seat_feet(fit: SeatFit) -> dict[str, FootPlacement]:
-    """Foot placements (object frame) of a seat fit."""
+    """Foot placements (object frame) of a seat fit (hanging `fit.toe_z` above the floor on high seats)."""
     out = {}
     for side, sign in (("right", -1.0), ("left", 1.0)):
-        toe = fit.spot.to_object(np.array([fit.toe_x, sign * fit.foot_y, 0.0]))
+        toe = fit.spot.to_object(np.array([fit.toe_x, sign * fit.foot_y, fit.toe_z]))
         out[side] = FootPlacement(tuple(float(v) for v in toe), fit.spot.yaw, fit.heel_pitch)
     return out
 
@@ -172,7 +172,9 @@ def _seat_off(fit: SeatFit, rise: RiseFit, lean: KeyPose, stand: KeyPose, deepes
 def stand_up_poses(fit: SeatFit, rise: RiseFit, arms: str = "relaxed") -> tuple[KeyPose, KeyPose, KeyPose, KeyPose,
                                                                                   KeyPose]:
     """(feet lifted halfway back, tucked, leaning forward, seat-off, standing) poses of rising from
-    `fit` with the pelvis and feet of `rise` (see docs/interaction-clips.md, "Standing up").
+    `fit` with the pelvis and feet of `rise` (see docs/interaction-clips.md, "Standing up"). From a
+    high seat with the feet hanging (`fit.toe_z` > 0) the first pose is instead the seated legs
+    slid forward with the pelvis to the rise's spot, the feet still hanging.
 
     Tucked: the pelvis slid forward on the seat, the feet drawn back, the trunk leaning 0.35 rad.
     Leaning: the least trunk lean of TRUNK_LEANS with the CoM at least LEAN_COM_AHEAD ahead of the
@@ -184,10 +186,15 @@ def stand_up_poses(fit: SeatFit, rise: RiseFit, arms: str = "relaxed") -> tuple[
     yaw = fit.spot.yaw
     feet = rise_feet(fit, rise)
     seated_feet = seat_feet(fit)
-    lifted = {side: FootPlacement(tuple(0.5 * (np.asarray(p.toe) + np.asarray(feet[side].toe)) + (0.0, 0.0, 0.04)),
-                                  yaw, 0.5 * (p.pitch + feet[side].pitch))
-              for side, p in seated_feet.items()}
-    mid_root = fit.spot.to_object(np.array([0.5 * (fit.root_x + rise.root_x), 0.0, max(fit.root_z, rise.root_z)]))
+    if fit.toe_z > 0.0:  # hanging feet (a high seat): slide forward with the legs as they hang
+        shift = fit.spot.to_object(np.array([rise.root_x - fit.root_x, 0.0, 0.0])) - fit.spot.to_object(np.zeros(3))
+        lifted = {side: FootPlacement(tuple(np.asarray(p.toe) + shift), yaw, p.pitch) for side, p in seated_feet.items()}
+        mid_root = fit.spot.to_object(np.array([rise.root_x, 0.0, fit.root_z]))
+    else:
+        lifted = {side: FootPlacement(tuple(0.5 * (np.asarray(p.toe) + np.asarray(feet[side].toe)) + (0.0, 0.0, 0.04)),
+                                      yaw, 0.5 * (p.pitch + feet[side].pitch))
+                  for side, p in seated_feet.items()}
+        mid_root = fit.spot.to_object(np.array([0.5 * (fit.root_x + rise.root_x), 0.0, max(fit.root_z, rise.root_z)]))
     lifting = posed(mid_root, yaw_pitch_quat(yaw, 0.1), upper_body("hands_on_thighs", 0.15), lifted)
     tuck_root = fit.spot.to_object(np.array([rise.root_x, 0.0, rise.root_z]))
     tucked = posed(tuck_root, yaw_pitch_quat(yaw, 0.15), upper_body("hands_on_thighs", 0.2), feet)

@@ -4,11 +4,15 @@ Frames and units: metres, radians. The *seat frame* is a floor frame placed in t
 object frame by a `SeatSpot` (x, y, yaw with yaw a multiple of 90°, so the furniture's boxes stay
 axis-aligned in it); the sitter faces its +x. In the sagittal (x, z) plane the search places
 the hips (pelvis upright, its lower sphere's bottom `gap` above the seat surface), the toe point on
-the floor and the heel lift, solves the two-bone leg, and measures the overlap of the thigh and
+the floor (or, on seats too high for the feet to reach the floor from the seat's middle, hanging
+`toe_z` above it) and the heel lift, solves the two-bone leg, and measures the overlap of the thigh and
 shin capsules, the foot box and the pelvis/torso/head spheres with the furniture boxes that cross
 the body's planes (y = 0 for the trunk, the leg band for the legs). Among candidates whose
 overlap is within `max_overlap`, it prefers (weights below) the root near the sit target, a small
-gap, flat feet, shins slightly forward and knees near 90°. The standing pose on the same toe
+gap, feet on the floor (hanging costs `DANGLE_COST` + `DANGLE_COST_PER_M` per metre, so they hang
+only when reaching the floor would put the pelvis more than ~8 cm further from the target, as on
+a bar stool, rather than perching on the front edge), flat feet, shins slightly forward and
+knees near 90°. The standing pose on the same toe
 points (flat feet, vertical shins), where sitting down starts and standing up ends, must be clear too. MuJoCo's 3-D collision check of the
 finished clip (`interaction`) is the final word.
 """
@@ -89,7 +93,8 @@ def _capsule_overlap(start, direction, s0, s1, radius, rects, samples=14) -> np.
 @dataclass(frozen=True)
 class SeatFit:
     """A seated pose in the seat frame: root (x, z), pelvis `gap` above the seat, toe point x and
-    half-width of the feet, heel lift (rad), knee angle (rad), estimated overlap (m)."""
+    half-width of the feet, heel lift (rad), knee angle (rad), estimated overlap (m), toe point
+    height `toe_z` (0: on the floor; > 0: the feet hang)."""
 
     spot: SeatSpot
     seat_height: float
@@ -102,26 +107,35 @@ class SeatFit:
     knee: float
     overlap: float
     feasible: bool
+    toe_z: float = 0.0
+
+
+DANGLE_COST = 0.3
+DANGLE_COST_PER_M = 2.0
+TOE_HEIGHTS = np.arange(0.0, 0.401, 0.05)
+"""m: toe point heights of the seat search (0 = on the floor)."""
 
 
 def fit_seated_pose(geometry: FurnitureGeometry, spot: SeatSpot, target_x: float,
                     foot_y: float = float(HIP_OFFSET["left"][1]), trunk_lean: float = 0.08, max_overlap: float = 0.015,
-                    ) -> SeatFit:
-    """Best seated pose on `geometry` at `spot`; `target_x` = preferred root x (seat frame).
+                    toe_heights: np.ndarray = TOE_HEIGHTS) -> SeatFit:
+    """Best seated pose on `geometry` at `spot`; `target_x` = preferred root x (seat frame);
+    `toe_heights` (m) the toe point heights tried ((0,): feet on the floor).
 
-    Two passes: a coarse grid over root x, gap, heel pitch and toe distance, then a finer grid
-    around the coarse optimum.
+    Two passes: a coarse grid over root x, gap, heel pitch, toe distance and toe height, then a
+    finer grid around the coarse optimum.
     """
     context, front = _context(geometry, spot, foot_y, trunk_lean, target_x, max_overlap)
     coarse = _search(context, np.arange(front - 0.34, front - 0.015, 0.02), GAPS,
-                     np.deg2rad(np.arange(0.0, 49.0, 12.0)), np.arange(0.22, 0.83, 0.04))
-    x0, p0, t0 = coarse["x_h"], coarse["pitch"], coarse["toe_dx"]
+                     np.deg2rad(np.arange(0.0, 49.0, 12.0)), np.arange(0.22, 0.83, 0.04), toe_heights)
+    x0, p0, t0, z0 = coarse["x_h"], coarse["pitch"], coarse["toe_dx"], coarse["toe_z"]
     fine = _search(context, np.clip(np.arange(x0 - 0.02, x0 + 0.021, 0.01), None, front - 0.015), GAPS,
                    np.clip(np.deg2rad(np.arange(-8.0, 8.1, 4.0)) + p0, 0.0, np.deg2rad(48.0)),
-                   np.arange(t0 - 0.04, t0 + 0.041, 0.01))
+                   np.arange(t0 - 0.04, t0 + 0.041, 0.01),
+                   np.array([0.0]) if z0 == 0 else np.clip(np.arange(z0 - 0.02, z0 + 0.021, 0.01), 0.01, None))
     best = fine if (fine["feasible"], -fine["cost"]) >= (coarse["feasible"], -coarse["cost"]) else coarse
     return SeatFit(spot, float(context[0]), best["x_h"], best["root_z"], best["gap"], best["x_h"] + best["toe_dx"],
-                   foot_y, best["pitch"], best["knee"], best["overlap"], best["feasible"])
+                   foot_y, best["pitch"], best["knee"], best["overlap"], best["feasible"], best["toe_z"])
 
 
 GAPS = np.array([0.004, 0.01, 0.016])  # m, pelvis bottom above the seat
@@ -144,28 +158,29 @@ def _context(geometry: FurnitureGeometry, spot: SeatSpot, foot_y: float, trunk_l
     return (h, trunk, legs, trunk_lean, target_x, max_overlap), front
 
 
-def _search(context, xs, gaps, pitches, toe_dxs) -> dict:
+def _search(context, xs, gaps, pitches, toe_dxs, toe_zs=(0.0,)) -> dict:
     """The lowest-cost candidate of the grid (`_candidates`), or the least overlapping one when
     none is feasible."""
-    c = _candidates(context, xs, gaps, pitches, toe_dxs)
+    c = _candidates(context, xs, gaps, pitches, toe_dxs, toe_zs)
     if c["feasible"].any():
         best = int(np.argmin(np.where(c["feasible"], c["cost"], np.inf)))
     else:
         best = int(np.argmin(np.where(c["valid"], c["overlap"], np.inf)))
     return {"x_h": float(c["x_h"][best]), "root_z": float(c["root_z"][best]), "gap": float(c["gap"][best]),
             "pitch": float(c["pitch"][best]), "toe_dx": float(c["toe_dx"][best]), "knee": float(c["knee"][best]),
+            "toe_z": float(c["toe_z"][best]),
             "overlap": float(c["overlap"][best]), "feasible": bool(c["feasible"][best]),
             "cost": float(c["cost"][best]) if c["feasible"][best] else float("inf")}
 
 
-def _candidates(context, xs, gaps, pitches, toe_dxs) -> dict[str, np.ndarray]:
-    """Every grid candidate (hip x, gap, heel pitch, toe distance ahead of the hip) with its leg
-    solution, estimated overlap, validity (reach, joint limits), feasibility and cost."""
+def _candidates(context, xs, gaps, pitches, toe_dxs, toe_zs=(0.0,)) -> dict[str, np.ndarray]:
+    """Every grid candidate (hip x, gap, heel pitch, toe distance ahead of the hip, toe height)
+    with its leg solution, estimated overlap, validity (reach, joint limits), feasibility and cost."""
     h, trunk, legs, trunk_lean, target_x, max_overlap = context
-    x_h, gap, pitch, toe_dx = (a.ravel() for a in np.meshgrid(xs, gaps, np.unique(pitches), toe_dxs,
-                                                             indexing="ij"))
+    x_h, gap, pitch, toe_dx, toe_z = (a.ravel() for a in np.meshgrid(
+        xs, gaps, np.unique(pitches), toe_dxs, np.unique(toe_zs), indexing="ij"))
     hip = np.stack((x_h, h + PELVIS_BOTTOM_BELOW_ROOT + gap), axis=-1)
-    toe = np.stack((x_h + toe_dx, np.zeros_like(x_h)), axis=-1)
+    toe = np.stack((x_h + toe_dx, toe_z), axis=-1)
     c, s = np.cos(pitch), np.sin(pitch)  # foot pitch about y: x → (c, -s), z → (s, c)
     tx, tz = TOE_POINT[0], TOE_POINT[2]
     ankle = toe - np.stack((c * tx + s * tz, -s * tx + c * tz), axis=-1)
@@ -193,8 +208,9 @@ def _candidates(context, xs, gaps, pitches, toe_dxs) -> dict[str, np.ndarray]:
     fz = -s[:, None] * corners[:, 0] + c[:, None] * corners[:, 1]
     foot_pts = ankle[:, None, :] + np.stack((fx, fz), axis=-1)
     overlap = np.maximum(overlap, -np.min(rectangle_sdf(foot_pts, legs), axis=-1))
-    # Standing up ends on the same toe points with flat feet and vertical shins: keep those clear too.
-    flat_ankle = toe - np.array([TOE_POINT[0], TOE_POINT[2]])
+    # Standing up ends on the same toe points (on the floor) with flat feet and vertical shins: keep
+    # those clear too.
+    flat_ankle = np.stack((toe[:, 0], np.zeros_like(toe_z)), axis=-1) - np.array([TOE_POINT[0], TOE_POINT[2]])
     flat_foot = flat_ankle[:, None, :] + corners
     overlap = np.maximum(overlap, -np.min(rectangle_sdf(flat_foot, legs), axis=-1))
     overlap = np.maximum(overlap, _capsule_overlap(flat_ankle, np.array([0.0, 1.0]), 0.06,
@@ -207,10 +223,11 @@ def _candidates(context, xs, gaps, pitches, toe_dxs) -> dict[str, np.ndarray]:
         centre = hip + np.array([0.0, centre_height]) + along * lean
         overlap = np.maximum(overlap, radius - rectangle_sdf(centre, trunk))
     cost = (4.0 * np.abs(x_h - target_x) + 5.0 * gap + 0.6 * pitch + 0.8 * np.abs(shin_pitch + 0.15)
-            + 0.3 * np.abs(knee - 1.6) + 20.0 * np.maximum(overlap, 0.0))
+            + 0.3 * np.abs(knee - 1.6) + 20.0 * np.maximum(overlap, 0.0)
+            + np.where(toe_z > 0.0, DANGLE_COST + DANGLE_COST_PER_M * toe_z, 0.0))
     valid = reachable & limits_ok
     feasible = valid & (overlap <= max_overlap)
-    return {"x_h": x_h, "root_z": hip[:, 1], "gap": gap, "pitch": pitch, "toe_dx": toe_dx, "knee": knee,
+    return {"x_h": x_h, "root_z": hip[:, 1], "gap": gap, "pitch": pitch, "toe_dx": toe_dx, "toe_z": toe_z, "knee": knee,
             "shin_pitch": shin_pitch, "overlap": overlap, "valid": valid, "feasible": feasible, "cost": cost}
 
 
@@ -245,10 +262,15 @@ def rise_candidates(geometry: FurnitureGeometry, fit: SeatFit, max_overlap: floa
     pose on the same toe points included) with the knees at most RISE_MAX_KNEE, the heels lifted
     at most 12° and the toes nearest the hips, no further ahead of them than seated (ties: flatter
     feet, a lower pelvis); on a deep seat slid forward the feet may step forward too. Which slide is
-    needed is the balance's to say (`keyposes.fit_rise`). Just the seated fit when none is clear.
+    needed is the balance's to say (`keyposes.fit_rise`). Just the seated fit when none is clear;
+    when its feet hang, the perch on the front edge that a seat fit with the feet on the floor
+    finds (ValueError if there is none: the feet must come down somewhere).
     """
     context, front = _context(geometry, fit.spot, fit.foot_y, 0.3, fit.root_x, max_overlap)
-    xs = np.arange(fit.root_x, max(fit.root_x, front - RISE_FRONT_MARGIN) + 1e-9, 0.01)
+    # From hanging feet the pelvis may slide as far as the seat fit itself goes (1.5 cm short of
+    # the edge), where the feet reach the floor.
+    margin = 0.015 if fit.toe_z > 0 else RISE_FRONT_MARGIN
+    xs = np.arange(fit.root_x, max(fit.root_x, front - margin) + 1e-9, 0.01)
     c = _candidates(context, xs, np.array([fit.gap, 0.02, 0.03]), np.deg2rad(np.array([0.0, 6.0, 12.0])),
                     np.arange(0.10, fit.toe_x - fit.root_x + 1e-9, 0.01))
     ok = c["feasible"] & (c["knee"] <= RISE_MAX_KNEE)
@@ -261,4 +283,11 @@ def rise_candidates(geometry: FurnitureGeometry, fit: SeatFit, max_overlap: floa
             out.append(RiseFit(float(c["x_h"][best]), float(c["root_z"][best]),
                                float(c["x_h"][best] + c["toe_dx"][best]), float(c["pitch"][best]),
                                float(c["knee"][best]), float(c["overlap"][best])))
+    if not out and fit.toe_z > 0:  # perch on the front edge as a seat fit with the feet down would
+        perch = fit_seated_pose(geometry, fit.spot, front, fit.foot_y, max_overlap=max_overlap,
+                                toe_heights=np.array([0.0]))
+        if not perch.feasible:
+            raise ValueError(f"no clear place to put the hanging feet down before rising from a "
+                             f"{fit.seat_height:.2f} m seat")
+        out = [RiseFit(perch.root_x, perch.root_z, perch.toe_x, perch.heel_pitch, perch.knee, perch.overlap)]
     return out or [RiseFit(fit.root_x, fit.root_z, fit.toe_x, fit.heel_pitch, fit.knee, fit.overlap)]
