@@ -1,4 +1,4 @@
-"""Results by the seated start and by the furniture object (eval_breakdown.py): hand-made trials,
+"""Results by the seated start, by the furniture object and by the seat (eval_breakdown.py): hand-made trials,
 the merge of seeds, the breakdowns in a real get-up evaluation, and the training filter on raised
 feet."""
 
@@ -7,7 +7,7 @@ import pytest
 
 from interscene_training.eval_breakdown import (breakdown_markdown, combine_breakdowns, combine_object_breakdowns,
                                                 object_breakdown, object_breakdown_markdown, object_label,
-                                                start_breakdown)
+                                                seat_breakdown, seat_labels, start_breakdown)
 from interscene_training.evaluate import combine, evaluate, markdown_table
 from interscene_training.tasks.getup import GetupTask
 from test_getup_task import config_on_small_database
@@ -56,6 +56,16 @@ def test_object_breakdown_by_hand():
     assert "| #0 chair | 2 | 50.0% | 50.0% |" in table
 
 
+def test_seat_breakdown_by_hand():
+    assert seat_labels(["chair", "stool", "sofa", "bed"], [0.45, 0.5, 0.62, None]) == [
+        "chair, seat < 0.50 m", "stool, seat 0.50-0.60 m", "sofa, seat >= 0.60 m", "bed"]
+    rows = seat_breakdown(["stool", "chair", "stool"], [0.7, 0.3, 0.65],
+                          {"success_rate": np.array([True, True, False]), "fall_rate": np.array([False] * 3)})
+    assert [(r["object"], r["trials"], r["success_rate"]) for r in rows] == [
+        ("chair, seat < 0.50 m", 1, 1.0), ("stool, seat >= 0.60 m", 2, 0.5)]
+    assert object_breakdown_markdown(rows, header="seat").startswith("| seat | trials |")
+
+
 def test_getup_evaluation_reports_the_breakdown(tmp_path):
     config, _ = config_on_small_database(tmp_path, 4)  # standing states: feet down, root at 0.89 m
     config.task = "getup"
@@ -70,8 +80,9 @@ def test_getup_evaluation_reports_the_breakdown(tmp_path):
     assert sum(r["trials"] for r in result.by_object) == 4
     assert sum(r["trials"] * r["success_rate"] for r in result.by_object) == pytest.approx(4 * result.success_rate)
     assert total["by_object"][0]["trials"] == 2 * result.by_object[0]["trials"]
+    assert sum(r["trials"] for r in result.by_seat) == 4 and total["by_seat"][0]["trials"] == 2 * result.by_seat[0]["trials"]
     table = markdown_table([row], total, "getup")
-    assert "By the seated start" in table and "By the furniture object" in table
+    assert "By the seated start" in table and "By the furniture object" in table and "seat-top height" in table
 
 
 def test_training_can_leave_out_starts_with_raised_feet(tmp_path):

@@ -1,5 +1,5 @@
 """Evaluation results broken down: get-ups by how the character sat when the trial started, and
-object tasks by the furniture object of each trial.
+object tasks by the furniture object of each trial and by its category and seat height.
 
 Why: the seated root of a high stool (~0.75-0.8 m) is close to the standing root height (0.89 m),
 so standing up from it takes hardly more than straightening; from a chair (seated root ~0.6-0.7 m)
@@ -12,6 +12,10 @@ By the start (get-ups from sitting). Rows: first the starts with raised feet (me
 body-origin height above `RAISED_FEET_HEIGHT`), then the others by the start root height (m, world
 frame, the floor at z = 0) in `SEAT_HEIGHT_BANDS`. Each row: label, trials, and the shares of those trials with success, upright
 success, held success and a fall (as `evaluate.EvalResult` defines them).
+
+By the seat (object tasks): rows per category and seat-top height band (`SEAT_TOP_BANDS`, m
+above the floor), e.g. "chair, seat 0.50-0.60 m": the sit clips of list format -4 and older sat
+on the front edge of seats from ~0.5 m up, outside the sit target's radius.
 """
 
 from __future__ import annotations
@@ -117,10 +121,32 @@ def combine_object_breakdowns(breakdowns: list[list[dict]]) -> list[dict]:
     return out
 
 
-def object_breakdown_markdown(rows: list[dict]) -> str:
+SEAT_TOP_BANDS = ((0.0, 0.5), (0.5, 0.6), (0.6, np.inf))
+"""[low, high) seat-top heights (m) of `seat_labels`."""
+
+
+def seat_labels(categories: list[str], seat_heights: list[float | None]) -> list[str]:
+    """Per trial: "<category>, seat <band>" (`SEAT_TOP_BANDS`), or the category alone where the
+    object has no seat height."""
+    out = []
+    for category, height in zip(categories, seat_heights):
+        band = None if height is None else next(b for b in SEAT_TOP_BANDS if b[0] <= height < b[1])
+        out.append(category if band is None else f"{category}, seat " + (
+            f"< {band[1]:.2f} m" if band[0] <= 0 else f">= {band[0]:.2f} m" if not np.isfinite(band[1])
+            else f"{band[0]:.2f}-{band[1]:.2f} m"))
+    return out
+
+
+def seat_breakdown(categories: list[str], seat_heights: list[float | None],
+                   outcomes: dict[str, np.ndarray | None]) -> list[dict]:
+    """`object_breakdown` rows over `seat_labels`, sorted by label."""
+    return sorted(object_breakdown(seat_labels(categories, seat_heights), outcomes), key=lambda r: r["object"])
+
+
+def object_breakdown_markdown(rows: list[dict], header: str = "object") -> str:
     """The rows as a markdown table; rates that no row has are left out."""
     names = [n for n in OBJECT_RATES if any(r.get(n) is not None for r in rows)]
-    lines = ["| object | trials | " + " | ".join(OBJECT_HEADERS[n] for n in names) + " |",
+    lines = [f"| {header} | trials | " + " | ".join(OBJECT_HEADERS[n] for n in names) + " |",
              "|---|---:|" + "---:|" * len(names)]
     for row in rows:
         cells = ["n/a" if row.get(n) is None else f"{row[n]:.1%}" for n in names]

@@ -45,7 +45,7 @@ from . import tasks
 from .config import TrainConfig
 from .dwell import SCHEDULER_ACTION, HeldSuccess
 from .eval_breakdown import (breakdown_markdown, combine_breakdowns, combine_object_breakdowns, object_breakdown,
-                             object_breakdown_markdown, object_label, start_breakdown)
+                             object_breakdown_markdown, object_label, seat_breakdown, start_breakdown)
 from .env import TaskEnv
 from .eval_video import TrialTrack, render_trials
 from .plausibility import PlausibilityMeter
@@ -70,6 +70,7 @@ class EvalResult:
     held_success_rate: float | None = None  # the scheduler's step rule: dwell without a break, in time
     by_start: list | None = None  # get-ups from sitting: the rates by the seated start (eval_breakdown)
     by_object: list | None = None  # object tasks: the rates by the trial's furniture object (eval_breakdown)
+    by_seat: list | None = None  # object tasks: the rates by category and seat height (eval_breakdown)
 
 
 def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trials: int, seed: int,
@@ -143,12 +144,15 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
     if isinstance(task, GetupTask) and task.posture == "sit":
         breakdown = start_breakdown(start_height, start_feet_height, success, upright,
                                     None if held is None else held.held, fell)
-    by_object = None
+    by_object = by_seat = None
     if objects is not None:
-        by_object = object_breakdown(objects, {
-            "success_rate": success, "upright_success_rate": None if upright_head is None else upright,
-            "lying_success_rate": None if lying_limit is None else lying,
-            "held_success_rate": None if held is None else held.held, "fall_rate": fell})
+        outcomes = {"success_rate": success, "upright_success_rate": None if upright_head is None else upright,
+                    "lying_success_rate": None if lying_limit is None else lying,
+                    "held_success_rate": None if held is None else held.held, "fall_rate": fell}
+        by_object = object_breakdown(objects, outcomes)
+        started_on = [task.pool.objects[int(i)] for i in task.object_index]
+        by_seat = seat_breakdown([o.category for o in started_on],
+                                 [getattr(o.geometry, "seat_height", None) for o in started_on], outcomes)
     return EvalResult(trials, float(success.mean()), mean(first_time[success]),
                       mean(min_error[success]) * 1000.0, float(fell.mean()),
                       float(depth.mean() * 1000.0), float(depth.max() * 1000.0),
@@ -156,7 +160,7 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
                       float(closest.mean()), float(fall_time.mean()),
                       None if upright_head is None else float(upright.mean()),
                       None if lying_limit is None else float(lying.mean()),
-                      None if held is None else float(held.held.mean()), breakdown, by_object)
+                      None if held is None else float(held.held.mean()), breakdown, by_object, by_seat)
 
 
 def _trial_objects(task) -> list[str] | None:
@@ -197,6 +201,8 @@ def combine(results: list[dict]) -> dict:
         out["by_start"] = combine_breakdowns([r["by_start"] for r in results])
     if all(r.get("by_object") for r in results):
         out["by_object"] = combine_object_breakdowns([r["by_object"] for r in results])
+    if all(r.get("by_seat") for r in results):
+        out["by_seat"] = sorted(combine_object_breakdowns([r["by_seat"] for r in results]), key=lambda r: r["object"])
     return out
 
 
@@ -214,6 +220,9 @@ def markdown_table(results: list[dict], total: dict, title: str) -> str:
     if total.get("by_start"):
         lines += ["", "By the seated start: feet raised, or by the root height (all seeds):", "",
                   breakdown_markdown(total["by_start"]).rstrip("\n")]
+    if total.get("by_seat"):
+        lines += ["", "By the category and seat-top height (all seeds):", "",
+                  object_breakdown_markdown(total["by_seat"], header="seat").rstrip("\n")]
     if total.get("by_object"):
         lines += ["", "By the furniture object (all seeds):", "",
                   object_breakdown_markdown(total["by_object"]).rstrip("\n")]
