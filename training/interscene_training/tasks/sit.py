@@ -239,6 +239,8 @@ class LieTask(SitTask):
                 config.seated_database if split == "train" else config.seated_test_database)
         self.head_dirs = np.full((num_envs, 2, 2), np.nan)  # world pelvis-to-head directions of lying
         super().__init__(config, num_envs, split, reference, extra_objects=objects)
+        if config.head_goal == "along" and np.isnan(self.pool.lie_head_dirs).any():
+            raise ValueError("lie task: --lie.head-goal along needs a lying axis on every object of the pool")
 
     def _default_starts(self, env_ids, rng) -> EpisodeStarts:
         """Seated-database starts where the task has one (lying down from sitting), else the

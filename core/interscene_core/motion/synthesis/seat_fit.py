@@ -10,7 +10,7 @@ shin capsules, the foot box and the pelvis/torso/head spheres with the furniture
 the body's planes (y = 0 for the trunk, the leg band for the legs). Among candidates whose
 overlap is within `max_overlap`, it prefers (weights below) the root near the sit target, a small
 gap, feet on the floor (hanging costs `DANGLE_COST` + `DANGLE_COST_PER_M` per metre, so they hang
-only when reaching the floor would put the pelvis more than ~8 cm further from the target, as on
+only when reaching the floor would put the pelvis at least ~10 cm further from the target, as on
 a bar stool, rather than perching on the front edge), flat feet, shins slightly forward and
 knees near 90°. The standing pose on the same toe
 points (flat feet, vertical shins), where sitting down starts and standing up ends, must be clear too. MuJoCo's 3-D collision check of the
