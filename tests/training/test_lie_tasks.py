@@ -4,6 +4,7 @@ recovery, train/deploy parity of the goals, two training iterations of each task
 
 import dataclasses
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -159,6 +160,10 @@ def test_lie_head_directions_match_the_lie_clips_and_the_objects(clips):
     beds = [o for o in sample_primitive_objects(("bed", "chair"), 2, "train")]
     np.testing.assert_allclose(lie_head_directions(beds[0].geometry), [[-1.0, 0.0], [-1.0, 0.0]])
     assert np.isnan(lie_head_directions(beds[1].geometry)).all()
+    # a mesh item has no box parts: its footprint decides (2.0 m along y, 0.9 m deep: a sofa's axis)
+    mesh_sofa = SimpleNamespace(parts=(), seat_height=0.45, lie_target=(0.1, 0.0, 0.55),
+                                footprint=lambda: np.array([[-0.45, -1.0], [0.45, -1.0], [0.45, 1.0], [-0.45, 1.0]]))
+    np.testing.assert_allclose(lie_head_directions(mesh_sofa), [[0.0, 1.0], [0.0, -1.0]])
 
 
 def test_stand_up_reward_by_hand():
