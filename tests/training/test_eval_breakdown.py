@@ -81,6 +81,15 @@ def test_getup_evaluation_reports_the_breakdown(tmp_path):
     assert sum(r["trials"] * r["success_rate"] for r in result.by_object) == pytest.approx(4 * result.success_rate)
     assert total["by_object"][0]["trials"] == 2 * result.by_object[0]["trials"]
     assert sum(r["trials"] for r in result.by_seat) == 4 and total["by_seat"][0]["trials"] == 2 * result.by_seat[0]["trials"]
+    per_category = {}  # the seat rows count the objects the trials started on, as the object rows do
+    for r in result.by_object:
+        category = r["object"].split()[1]
+        per_category[category] = per_category.get(category, 0) + r["trials"]
+    seat_counts = {}
+    for r in result.by_seat:
+        category = r["object"].split(",")[0]
+        seat_counts[category] = seat_counts.get(category, 0) + r["trials"]
+    assert seat_counts == per_category
     table = markdown_table([row], total, "getup")
     assert "By the seated start" in table and "By the furniture object" in table and "seat-top height" in table
 
@@ -98,3 +107,23 @@ def test_training_can_leave_out_starts_with_raised_feet(tmp_path):
     config.getup.max_start_feet_height = 0.01
     with pytest.raises(ValueError, match="max-start-feet-height"):
         GetupTask(config.getup, 4, "train")
+
+
+def test_sit_evaluation_counts_each_trial_on_the_object_it_started_on():
+    """Trials that end early (here all fall: the zero action bends the knees) reset onto new
+    objects; the seat and object rows both keep the object each trial started on."""
+    from interscene_training.config import TrainConfig
+
+    config = TrainConfig()
+    config.task, config.motions, config.seed, config.torch_threads = "sit", "", 1, 1
+    config.env.num_threads, config.sit.num_objects = 1, 6
+    result = evaluate(lambda obs: np.zeros((len(obs), 28)), config, trials=12, seed=0, episode_seconds=3.0)
+    assert result.fall_rate == 1.0
+    object_categories, seat_categories = {}, {}
+    for r in result.by_object:
+        category = r["object"].split()[1]
+        object_categories[category] = object_categories.get(category, 0) + r["trials"]
+    for r in result.by_seat:
+        category = r["object"].split(",")[0]
+        seat_categories[category] = seat_categories.get(category, 0) + r["trials"]
+    assert seat_categories == object_categories and sum(seat_categories.values()) == 12

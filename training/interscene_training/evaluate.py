@@ -86,6 +86,7 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
         start_height = env.batch.root_pos[:, 2].copy()
         start_feet_height = env.batch.body_pos[:, FEET, 2].mean(axis=1)
         objects = _trial_objects(task)
+        started_on = None if objects is None else [task.pool.objects[int(i)] for i in task.object_index]
         meter = PlausibilityMeter(env.physics, env.dt)
         for i in range(min(video_trials, trials) if video_path else 0):
             data = env.physics.datas[i]
@@ -150,7 +151,6 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
                     "lying_success_rate": None if lying_limit is None else lying,
                     "held_success_rate": None if held is None else held.held, "fall_rate": fell}
         by_object = object_breakdown(objects, outcomes)
-        started_on = [task.pool.objects[int(i)] for i in task.object_index]
         by_seat = seat_breakdown([o.category for o in started_on],
                                  [getattr(o.geometry, "seat_height", None) for o in started_on], outcomes)
     return EvalResult(trials, float(success.mean()), mean(first_time[success]),
