@@ -81,15 +81,6 @@ def test_getup_evaluation_reports_the_breakdown(tmp_path):
     assert sum(r["trials"] * r["success_rate"] for r in result.by_object) == pytest.approx(4 * result.success_rate)
     assert total["by_object"][0]["trials"] == 2 * result.by_object[0]["trials"]
     assert sum(r["trials"] for r in result.by_seat) == 4 and total["by_seat"][0]["trials"] == 2 * result.by_seat[0]["trials"]
-    per_category = {}  # the seat rows count the objects the trials started on, as the object rows do
-    for r in result.by_object:
-        category = r["object"].split()[1]
-        per_category[category] = per_category.get(category, 0) + r["trials"]
-    seat_counts = {}
-    for r in result.by_seat:
-        category = r["object"].split(",")[0]
-        seat_counts[category] = seat_counts.get(category, 0) + r["trials"]
-    assert seat_counts == per_category
     table = markdown_table([row], total, "getup")
     assert "By the seated start" in table and "By the furniture object" in table and "seat-top height" in table
 

@@ -85,8 +85,7 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
         obs = env.reset()
         start_height = env.batch.root_pos[:, 2].copy()
         start_feet_height = env.batch.body_pos[:, FEET, 2].mean(axis=1)
-        objects = _trial_objects(task)
-        started_on = None if objects is None else [task.pool.objects[int(i)] for i in task.object_index]
+        started_on = _trial_objects(task)  # read now: a trial that ends is reset onto another object
         meter = PlausibilityMeter(env.physics, env.dt)
         for i in range(min(video_trials, trials) if video_path else 0):
             data = env.physics.datas[i]
@@ -146,13 +145,14 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
         breakdown = start_breakdown(start_height, start_feet_height, success, upright,
                                     None if held is None else held.held, fell)
     by_object = by_seat = None
-    if objects is not None:
+    if started_on is not None:
         outcomes = {"success_rate": success, "upright_success_rate": None if upright_head is None else upright,
                     "lying_success_rate": None if lying_limit is None else lying,
                     "held_success_rate": None if held is None else held.held, "fall_rate": fell}
-        by_object = object_breakdown(objects, outcomes)
-        by_seat = seat_breakdown([o.category for o in started_on],
-                                 [getattr(o.geometry, "seat_height", None) for o in started_on], outcomes)
+        by_object = object_breakdown([f"#{i} " + object_label(o.category, o.dimensions) for i, o in started_on],
+                                     outcomes)
+        by_seat = seat_breakdown([o.category for _, o in started_on],
+                                 [getattr(o.geometry, "seat_height", None) for _, o in started_on], outcomes)
     return EvalResult(trials, float(success.mean()), mean(first_time[success]),
                       mean(min_error[success]) * 1000.0, float(fell.mean()),
                       float(depth.mean() * 1000.0), float(depth.max() * 1000.0),
@@ -163,14 +163,13 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
                       None if held is None else float(held.held.mean()), breakdown, by_object, by_seat)
 
 
-def _trial_objects(task) -> list[str] | None:
-    """Per trial (one episode per environment): the label of the furniture object it started with
-    (`eval_breakdown.object_label`), or None for tasks without objects."""
+def _trial_objects(task) -> list[tuple[int, object]] | None:
+    """Per trial (one episode per environment): (pool index, PoolObject) of the furniture object
+    it started with, or None for tasks without objects."""
     pool, index = getattr(task, "pool", None), getattr(task, "object_index", None)
     if pool is None or index is None:
         return None
-    return [f"#{int(i)} " + object_label(pool.objects[int(i)].category, pool.objects[int(i)].dimensions)
-            for i in index]
+    return [(int(i), pool.objects[int(i)]) for i in index]
 
 
 METRICS = (("success_rate", "success", "{:.1%}"), ("upright_success_rate", "upright success", "{:.1%}"),

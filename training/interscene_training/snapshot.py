@@ -17,7 +17,7 @@ critic and the discriminator, which costs a sit policy about half of its approac
 
 which is a run directory itself: ``train --run-dir runs/y --init-from lineages/x <the options>``
 continues the lineage as it would from the source run. The Adam moments (two thirds of a training
-state: 13.7 of 14.8 MB for the sit run's (512, 256) networks) are stored as bfloat16 unless
+state: 10.6 of 15.9 MB for the sit run's (512, 256) networks) are stored as bfloat16 unless
 `exact_moments`; the optimiser casts them back to float32 on loading, so a continuation differs
 from the source run's own only by that rounding (relative 2^-8 on the moments; weights, normalisers,
 RNG states and counters are exact). Nothing is pickled, and the snapshot is written beside its

@@ -259,10 +259,9 @@ class LieTask(SitTask):
 
     def _set_objects(self, env_ids, index, position, yaw) -> None:
         super()._set_objects(env_ids, index, position, yaw)
-        c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
-        local = self._pool.lie_head_dirs[index]  # (n, 2, 2) object frame
-        self.head_dirs[env_ids] = np.stack((c * local[..., 0] - s * local[..., 1],
-                                            s * local[..., 0] + c * local[..., 1]), axis=-1)
+        local = self._pool.lie_head_dirs[index]  # (n, 2, 2) object-frame directions, turned as points at 0
+        flat = np.concatenate((local, np.zeros(local.shape[:2] + (1,))), axis=-1)
+        self.head_dirs[env_ids] = object_to_world(flat, np.zeros((len(index), 3)), yaw)[..., :2]
 
     def lying_head_limit(self) -> np.ndarray:
         return self.target[:, 2] + LYING_HEAD_CLEARANCE

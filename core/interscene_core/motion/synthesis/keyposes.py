@@ -187,7 +187,7 @@ def stand_up_poses(fit: SeatFit, rise: RiseFit, arms: str = "relaxed") -> tuple[
     feet = rise_feet(fit, rise)
     seated_feet = seat_feet(fit)
     if fit.toe_z > 0.0:  # hanging feet (a high seat): slide forward with the legs as they hang
-        shift = fit.spot.to_object(np.array([rise.root_x - fit.root_x, 0.0, 0.0])) - fit.spot.to_object(np.zeros(3))
+        shift = fit.spot.to_object(np.array([rise.root_x, 0.0, 0.0])) - fit.spot.to_object(np.array([fit.root_x, 0.0, 0.0]))
         lifted = {side: FootPlacement(tuple(np.asarray(p.toe) + shift), yaw, p.pitch) for side, p in seated_feet.items()}
         mid_root = fit.spot.to_object(np.array([rise.root_x, 0.0, fit.root_z]))
     else:

@@ -66,10 +66,11 @@ def _layout(spec, geometry: FurnitureGeometry) -> dict:
     x0, x1, y0, y1 = surface_box(geometry)
     side = 1 if spec.lie_side >= 0 else -1
     along_x = lies_along_x(x0, x1, y0, y1)
+    head_dir = lying_head_directions(x0, x1, y0, y1)[0 if side > 0 else 1]
     if along_x:  # head at -x: "head coordinate" a = -x
-        head_dir, a_min, a_max, lateral_dir = np.array([-1.0, 0.0]), -x1, -x0, np.array([0.0, 1.0])
+        a_min, a_max, lateral_dir = -x1, -x0, np.array([0.0, 1.0])
     else:  # head at side·y
-        head_dir, lateral_dir = np.array([0.0, float(side)]), np.array([1.0, 0.0])
+        lateral_dir = np.array([1.0, 0.0])
         a_min, a_max = (y0, y1) if side > 0 else (-y1, -y0)
     target = geometry.lie_target if geometry.lie_target is not None else ((x0 + x1) / 2, (y0 + y1) / 2, 0)
     target_a = float(np.dot(head_dir, target[:2]))
