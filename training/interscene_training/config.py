@@ -108,6 +108,12 @@ class SitTaskConfig(BackplayConfig):
     iet_radius: float = option(0.2, "root-target distance (m) counted by IET and by success")
     target_speed: float = option(1.5, "speed (m/s) towards the object rewarded by the far term")
     near_distance_sq: float = option(0.5, "squared xy distance (m^2) under which the far reward is 1")
+    object_curriculum: float = option(0.0, "share of the standing starts (approach, ring) whose object is drawn "
+                                           "by failure (tasks/object_curriculum.py: weight 1 - the object's "
+                                           "recent success rate + 0.05), the rest uniformly; 0 = uniform; "
+                                           "training only")
+    object_curriculum_decay: float = option(0.9, "object curriculum: factor on an object's counts at each of its "
+                                                 "episodes (a window of ~1 / (1 - decay) episodes)")
 
 
 @dataclass

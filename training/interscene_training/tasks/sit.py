@@ -16,6 +16,8 @@ for the head where the lie clips put it, `lying_head_error`).
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from interscene_core.features import (OBJECT_STATE_LAYOUT, SIT_GOAL_LAYOUT, object_state_features,
@@ -34,6 +36,10 @@ from ..vec_env import CharacterBatch
 from .backplay import ReferenceCurriculum, parse_phase_weights  # noqa: F401 (parse_phase_weights: re-export)
 from .base import (EpisodeStarts, TargetWithIET, Task, draw_rows, register_task, standing_starts,
                    turned_about_origin)
+from .object_curriculum import ObjectCurriculum
+
+log = logging.getLogger(__name__)
+STANDING_KINDS = ("approach", "ring")  # start kinds whose episodes the object curriculum counts
 
 
 def sit_task_reward(root_pos, prev_root_pos, root_quat, target, object_xy, dt: float,
@@ -138,6 +144,12 @@ class SitTask(ReferenceCurriculum, TargetWithIET, Task):
         self._allocate_object_goals(num_envs)
         self.object_for_env: np.ndarray | None = None  # (n,) fixed default-start objects, or random
         self.character_starts = None  # optional (object index, object yaw, rng) -> (qpos, qvel)
+        self.object_curriculum = None
+        if config.object_curriculum > 0:
+            self.object_curriculum = ObjectCurriculum(self._num_procedural, config.object_curriculum,
+                                                      config.object_curriculum_decay)
+        self._reached = np.zeros(num_envs, dtype=bool)  # the episode's root came within the success radius
+        self._counted = np.zeros(num_envs, dtype=bool)  # the episode counts for the object curriculum
 
     @property
     def pool(self) -> ObjectPool:
@@ -159,7 +171,10 @@ class SitTask(ReferenceCurriculum, TargetWithIET, Task):
 
     def _default_starts(self, env_ids, rng) -> EpisodeStarts:
         n = len(env_ids)
-        index = rng.integers(0, self._num_procedural, n)
+        if self.object_curriculum is not None and not self.eval_mode:
+            index = self.object_curriculum.draw(n, rng)
+        else:
+            index = rng.integers(0, self._num_procedural, n)
         if self.object_for_env is not None:
             index = self.object_for_env[env_ids]
         yaw = rng.uniform(-np.pi, np.pi, n)
@@ -205,7 +220,39 @@ class SitTask(ReferenceCurriculum, TargetWithIET, Task):
                              ref.disc_history)
 
     def sample_starts(self, env_ids, rng) -> EpisodeStarts:
-        return self._mixed_starts(np.asarray(env_ids), rng, self.config.rsi_probability, self._default_starts)
+        env_ids = np.asarray(env_ids)
+        if self.object_curriculum is not None:  # the episodes these resets end
+            ended = env_ids[self._counted[env_ids]]
+            self.object_curriculum.record(self.object_index[ended], self._reached[ended])
+        starts = self._mixed_starts(env_ids, rng, self.config.rsi_probability, self._default_starts)
+        self._reached[env_ids] = False
+        self._counted[env_ids] = (np.isin(self.start_kind[env_ids], STANDING_KINDS)
+                                  & (starts.model_index < self._num_procedural) & ~self.eval_mode)
+        return starts
+
+    def finished(self, batch: CharacterBatch) -> np.ndarray:
+        self._reached |= self.target_distance(batch) < self.success_radius
+        return super().finished(batch)
+
+    def observe_episodes(self, summary: dict[str, float]) -> dict[str, float]:
+        out = super().observe_episodes(summary)
+        if self.object_curriculum is not None:
+            out.update(self.object_curriculum.summary())
+        return out
+
+    def curriculum_state(self) -> dict:
+        state = super().curriculum_state()
+        if self.object_curriculum is not None:
+            state["objects"] = self.object_curriculum.state()
+        return state
+
+    def restore_curriculum_state(self, state: dict) -> None:
+        super().restore_curriculum_state(state)
+        if self.object_curriculum is not None and "objects" in state:
+            try:
+                self.object_curriculum.restore(state["objects"])
+            except ValueError as error:  # e.g. --init-from a run on another object count
+                log.warning("%s; the object curriculum starts afresh", error)
 
     def goal_features(self, batch: CharacterBatch, env_ids) -> np.ndarray:
         return sit_goal_features(batch.root_pos, batch.root_quat, self.bbox[env_ids],
