@@ -14,11 +14,11 @@ import pytest
 from interscene_core.humanoid import BODY_NAMES, NUM_BODIES, NUM_DOF
 from interscene_core.planning import time_path
 from interscene_core.scene import load_scene, scene_path
-from interscene_core.scheduling import (ACTION_RULES, CONTINUE, FELL, REPLAN, SUCCEEDED, TIMED_OUT,
-                                        ExecStep, InstructionError, Seat, Step, StepRules, codes, evaluate,
-                                        expand, parse_text_instruction, policy_silence_reason,
-                                        resume_after_fall, seat_after, skill_for, standing_point,
-                                        start_progress)
+from interscene_core.scheduling import (ACTION_RULES, CONTINUE, FELL, REPLAN, RETRY_RETREAT, STALLED, SUCCEEDED,
+                                        TIMED_OUT, ExecStep, InstructionError, Seat, Step, StepRules, codes,
+                                        evaluate, expand, parse_text_instruction, policy_silence_reason,
+                                        resume_after_fall, retry_interaction, seat_after, skill_for,
+                                        standing_point, start_progress)
 from interscene_core.scheduling.skills import (ALL_SKILLS, SKILL_OF_ACTION, checkpoint_dir,
                                                deployable_skills, has_checkpoint)
 from interscene_core.standing_targets import LYING_HEAD_CLEARANCE, UPRIGHT_HEAD_HEIGHT
@@ -262,12 +262,54 @@ def test_leaving_the_radius_restarts_the_dwell(living):
     assert decision.verdict == SUCCEEDED and t == pytest.approx(2.0, abs=1.5 * DT)
 
 
+NO_STALL = StepRules(stall_s=0.0)
+
+
 def test_a_step_that_never_arrives_times_out_with_its_closest_distance(living):
     step = sit_step(living)
-    decision, t = run_rules(step, lambda t: step.target + [0.0, 0.5, 0.0])
+    decision, t = run_rules(step, lambda t: step.target + [0.0, 0.5, 0.0], rules=NO_STALL)
     assert decision.verdict == TIMED_OUT and decision.code == codes.STEP_TIMEOUT
     assert t == pytest.approx(20.0, abs=1.5 * DT)
     assert "closest 0.50 m" in decision.reason and "20.0 s" in decision.reason
+
+
+def test_a_sit_without_progress_stalls(living):
+    step = sit_step(living)
+    # 0.5 m away and still: stalled 6 s after the first state (t = DT), which sets the first mark.
+    decision, t = run_rules(step, lambda t: step.target + [0.0, 0.5, 0.0])
+    assert decision.verdict == STALLED and decision.code == codes.STEP_TIMEOUT
+    assert t == pytest.approx(6.0 + 2 * DT, abs=0.5 * DT)
+    assert "stalled: not 5 cm closer" in decision.reason and "closest 0.50 m" in decision.reason
+    # Creeping 1 cm/s from 1.0 m: the mark moves every 5 s (at 0.95, 0.90, ...): never stalled;
+    # it reaches 0.2 m only after 80 s, so the time limit ends it at 20 s.
+    decision, t = run_rules(step, lambda t: step.target + [0.0, 1.0 - 0.01 * t, 0.0])
+    assert decision.verdict == TIMED_OUT and t == pytest.approx(20.0, abs=1.5 * DT)
+    # 4 cm in 6 s is not progress: the mark set at the start (0.60 m) is never beaten by 5 cm.
+    decision, t = run_rules(step, lambda t: step.target + [0.0, 0.6 - 0.04 * min(t, 6.0) / 6.0, 0.0])
+    assert decision.verdict == STALLED and t == pytest.approx(6.0 + 2 * DT, abs=0.5 * DT)
+    # Inside the radius but not yet for the dwell: not stalled; with stall_s 0 never.
+    decision, t = run_rules(step, lambda t: step.target + [0.0, 0.5 if t < 6.5 else 0.15, 0.0],
+                            rules=StepRules(stall_s=7.0))
+    assert decision.verdict == SUCCEEDED and t == pytest.approx(7.5, abs=1.5 * DT)
+    lie = expand([Step("lie", "sofa_1")], living, Seat("sofa_1", "sit"))[0]
+    decision, t = run_rules(lie, lambda t: lie.target + [0.0, 0.5, 0.0])
+    assert lie.action == "lie" and decision.verdict == TIMED_OUT  # only sits stall
+
+
+def test_a_stalled_sit_is_retried_from_beyond_its_approach_point(living):
+    steps = [Step("sit", "chair_1"), Step("getup")]
+    out = expand(steps, living)
+    retried = retry_interaction(out, 1, living["chair_1"])
+    assert summary(retried) == summary(out)[:2] + [
+        ("follow", "follow", "chair_1", True, 0), ("follow", "follow", "chair_1", True, 0),
+        ("sit", "sit", "chair_1", True, 0)] + summary(out)[2:]
+    # chair_1 faces -y with its approach point at (1.6, 1.57): the retreat is 0.8 m further out.
+    assert RETRY_RETREAT == 0.8
+    np.testing.assert_allclose(retried[2].goal_xy, [1.6, 1.57 - 0.8], atol=0.01)
+    np.testing.assert_allclose(retried[3].goal_xy, [1.6, 1.57], atol=0.01)
+    assert retried[2].skippable and not retried[3].skippable
+    np.testing.assert_allclose(retried[4].target, out[1].target)
+    assert seat_after(retried) == seat_after(out)
 
 
 def test_a_fall_is_detected_except_while_recovering(living):
@@ -339,7 +381,7 @@ def test_follow_arrives_within_its_own_radius(living):
     decision, _ = run_rules(step, lambda t: [min(t, 3.0) - 0.25, 0.0, 0.88], rules=StepRules(arrival_radius=0.2))
     assert decision.verdict == TIMED_OUT
     sit = sit_step(living)
-    decision, _ = run_rules(sit, lambda t: sit.target + [0.0, 0.25, 0.0])
+    decision, _ = run_rules(sit, lambda t: sit.target + [0.0, 0.25, 0.0], rules=NO_STALL)
     assert decision.verdict == TIMED_OUT
 
 

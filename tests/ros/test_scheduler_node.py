@@ -164,6 +164,62 @@ def test_a_fall_inserts_a_recovery_that_fails_without_its_policy(graph, probe):
     assert any(s.state == "recovering" and s.error_code == codes.FELL for s in probe.feedback)
 
 
+class StandingSitter(StandController):
+    """Stands where it is: a 'sit' policy that never sits, so every sit stalls."""
+
+    skill = "sit"
+
+
+def one_stool_scene(folder):
+    """A 6 m x 6 m room with one stool facing -y; the character starts 0.1 m short of its
+    approach point (so the inserted follow step has arrived at once), facing it."""
+    def write(character_y: float):
+        path = folder / "one_stool.yaml"
+        path.write_text("name: one_stool\nroom: {size_x: 6.0, size_y: 6.0, walls: {height: 2.5, thickness: 0.1}}\n"
+                        "objects:\n  - {name: stool_1, category: stool, asset: primitive, "
+                        "pose: {x: 0.0, y: 1.0, yaw_deg: -90}}\n"
+                        f"character: {{x: 0.0, y: {character_y}, yaw_deg: 90}}\n")
+        return path
+    approach = load_scene(write(-1.0)).object_infos["stool_1"].approach_point
+    return write(float(approach[1]) - 0.1), approach
+
+
+def test_a_stalled_sit_backs_off_and_tries_again(monkeypatch, tmp_path):
+    monkeypatch.setitem(controllers._REGISTRY, "follow", lambda checkpoint: StandingFollower())
+    monkeypatch.setitem(controllers._REGISTRY, "sit", lambda checkpoint: StandingSitter())
+    scene, approach = one_stool_scene(tmp_path)
+    graph = InProcessGraph()
+    try:
+        context = graph.context
+        graph.add(SimNode(SimConfig(scene=str(scene), mode="lockstep"), {"scene", "mode"}, context=context))
+        graph.add(PlannerNode(PlannerConfig(scene=str(scene), max_iterations=300), {"scene", "max_iterations"},
+                              context=context))
+        for skill in ("stand", "follow", "sit"):
+            graph.add(PolicyNode(PolicyConfig(skill=skill), {"skill"}, context=context))
+        graph.add(SchedulerNode(SchedulerConfig(discovery_timeout=1.0, stall_seconds=1.5),
+                                {"discovery_timeout", "stall_seconds"}, context=context))
+        probe = graph.add(Probe(context))
+        assert probe.action.wait_for_server(timeout_sec=10.0)
+        handle = probe.send("sit stool_1", instruction_id="stall")
+        retreat_goal = lambda: [g for g in probe.goals if g.instruction_id == "stall" and g.step_index == 2]  # noqa: E731
+        assert wait_until(lambda: retreat_goal(), 60.0), "no retreat after the stalled sit"
+        cancel = in_spin_thread(probe, handle.cancel_goal_async)
+        assert wait_until(cancel.done, 5.0)
+        result = probe.result(handle).result
+    finally:
+        graph.close()
+    assert [r.step.action for r in result.step_results] == ["follow", "sit", "follow", "follow", "sit"]
+    follow, sit = result.step_results[:2]
+    assert follow.success and not sit.success and sit.error_code == codes.STEP_TIMEOUT
+    assert "stalled: not 5 cm closer" in sit.reason and 1.5 < sit.duration < 2.0
+    recovering = [s for s in probe.feedback if s.state == "recovering"]
+    assert recovering and "backing off to try again (retry 1 of 1)" in recovering[0].reason
+    goal = retreat_goal()[0]
+    assert goal.skill == "follow"
+    np.testing.assert_allclose([goal.target.x, goal.target.y], [approach[0], approach[1] - 0.8], atol=1e-6)
+    assert result.error_code == codes.CANCELED
+
+
 def test_cancel_ends_the_instruction(graph, probe):
     handle = probe.send("wait 30", instruction_id="cancel_me")
     assert wait_until(lambda: any(s.state == "executing" for s in probe.feedback), 10.0)

@@ -20,7 +20,9 @@ World frame, metres. Rules, applied in order while tracking where the character 
 * ``wait d``: standing: the stand skill; seated or lying: the skill that holds that posture.
 
 A fall (machine.py) interrupts a step: :func:`resume_after_fall` inserts a recover step and
-re-expands the rest of the instruction from a standing character.
+re-expands the rest of the instruction from a standing character. A sit that stalls in front of
+its seat is tried again: :func:`retry_interaction` inserts a retreat, the walk back to the
+approach point and the sit again.
 """
 
 from __future__ import annotations
@@ -37,6 +39,11 @@ from . import codes
 from .codes import InstructionError
 from .skills import GETUP_SKILL_OF_POSTURE, skill_for
 from .steps import DEFAULT_WAIT_S, USER_ACTIONS, ExecStep, Seat, Step, finite_xy
+
+RETRY_RETREAT = 0.8
+"""m beyond the approach point, along the object's facing, that a retried sit walks back to first,
+so that its walk to the approach point arrives facing the seat, as the sit policy is trained to
+start (``--sit.approach-heading-deg``)."""
 
 SAME_POINT_RADIUS = 0.2
 """m: a follow step that already ends this close to an approach point makes another one unneeded."""
@@ -214,3 +221,19 @@ def resume_after_fall(steps: Sequence[Step], objects: Mapping[str, ObjectInfo],
         source += 1
     resumed = expand(tail, objects, None, source) if tail else []
     return list(exec_steps[:index + 1]) + [recover_step(root_xy, exec_steps[index].source_index)] + resumed
+
+
+def retry_interaction(exec_steps: Sequence[ExecStep], index: int, info: ObjectInfo,
+                      retreat: float = RETRY_RETREAT) -> list[ExecStep]:
+    """The step list after the sit ``exec_steps[index]`` on ``info`` stalled: keeps the steps up
+    to and including it, then a follow step to ``retreat`` m beyond the approach point along the
+    object's facing (skippable: left out where no path there can be planned), a follow step to the
+    approach point and the same sit again, then the rest unchanged."""
+    step = exec_steps[index]
+    approach = np.asarray(info.approach_point, dtype=float)
+    back = approach + retreat * np.asarray(info.facing, dtype=float)[:2]
+    follows = [ExecStep("follow", "follow", step.source_index, inserted=True, object_name=info.name,
+                        goal_xy=goal, target=np.append(goal, 0.0), skippable=skippable)
+               for goal, skippable in ((back, True), (approach, False))]
+    again = dataclasses.replace(step, inserted=True)
+    return list(exec_steps[:index + 1]) + follows + [again] + list(exec_steps[index + 1:])

@@ -12,8 +12,12 @@ being executed, :func:`evaluate` applies, in this order:
    is not a get-up; lie only while it is lying (head at most
    ``standing_targets.LYING_HEAD_CLEARANCE`` above the target), so sitting on the sofa's edge at
    the lie target is not lying down;
-3. **time-out**: the action's time limit passed -> TIMED_OUT;
-4. **drift** (follow): the root is more than ``drift_radius`` from where its timed path says it
+3. **stall** (sit, while ``StepRules.stall_s`` > 0): the root came no ``stall_progress`` closer
+   to the target than its best mark for ``stall_s`` and is not inside -> STALLED (the runner backs
+   off and tries again, expansion.retry_interaction, while it has retries left; with none left it
+   sets ``stall_s`` to 0 and the step runs to its time limit);
+4. **time-out**: the action's time limit passed -> TIMED_OUT;
+5. **drift** (follow): the root is more than ``drift_radius`` from where its timed path says it
    should be now -> REPLAN (closed loop: the caller plans again from the current root position).
 
 How the distance is measured, the dwell and the time limit are per action (:data:`ACTION_RULES`).
@@ -36,7 +40,8 @@ from ..state import CharacterState
 from . import codes
 from .steps import ExecStep
 
-CONTINUE, SUCCEEDED, TIMED_OUT, REPLAN, FELL = "continue", "succeeded", "timed_out", "replan", "fell"
+CONTINUE, SUCCEEDED, TIMED_OUT, REPLAN, FELL, STALLED = ("continue", "succeeded", "timed_out", "replan", "fell",
+                                                     "stalled")
 _HEAD = BODY_NAMES.index("head")
 
 
@@ -53,6 +58,9 @@ class StepRules:
     policy_start_s: float = 8.0        # ... or none at all this long after it was activated (discovery
                                        # of a restarted node's endpoints takes seconds on a loaded machine)
     max_recoveries: int = 2            # falls recovered per instruction; the next one fails it
+    stall_s: float = 6.0               # sit: this long without stall_progress towards the target -> stalled
+    stall_progress: float = 0.05       # (0 s: never stalled, the step runs to its time limit)
+    max_retries: int = 1               # stalled sits backed off from and tried again per instruction
     follow_time_factor: float = 2.0    # follow time limit = factor x path duration + margin
     follow_time_margin_s: float = 10.0
     wait_time_margin_s: float = 5.0
@@ -69,6 +77,8 @@ class StepProgress:
     replans: int = 0
     reached_not_upright: bool = False      # getup / recover: the root was at the target, the head low
     reached_not_lying: bool = False        # lie: the root was at the target, the head high
+    progress_mark: float = math.inf        # stall rule: the distance of the last stall_progress gain
+    progress_mark_at: float | None = None  # ... and when it was reached (None: the step's start)
 
     def replanned(self, now: float) -> "StepProgress":
         return dataclasses.replace(self, path_start_time=now, replans=self.replans + 1)
@@ -76,10 +86,10 @@ class StepProgress:
 
 @dataclass(frozen=True)
 class Decision:
-    verdict: str                 # CONTINUE, SUCCEEDED, TIMED_OUT, REPLAN or FELL
+    verdict: str                 # CONTINUE, SUCCEEDED, STALLED, TIMED_OUT, REPLAN or FELL
     progress: StepProgress
     distance: float              # m from the root to the step's target now (nan: no target)
-    code: int = codes.NONE       # codes.* for TIMED_OUT / FELL
+    code: int = codes.NONE       # codes.* for STALLED / TIMED_OUT (STEP_TIMEOUT), FELL
     reason: str = ""
 
 
@@ -111,6 +121,7 @@ class ActionRule:
     needs_upright: bool = False
     needs_lying: bool = False
     radius: str = "success_radius"  # the StepRules field that bounds "inside"
+    stalls: bool = False            # the stall rule applies
 
 
 def _fixed(seconds: float) -> Callable[[ExecStep, StepRules], float]:
@@ -127,7 +138,7 @@ def _wait_limit(step: ExecStep, rules: StepRules) -> float:
 
 
 ACTION_RULES: dict[str, ActionRule] = {
-    "sit": ActionRule(_distance_xyz, dwell_s=1.0, time_limit_s=_fixed(20.0)),
+    "sit": ActionRule(_distance_xyz, dwell_s=1.0, time_limit_s=_fixed(20.0), stalls=True),
     "lie": ActionRule(_distance_xyz, dwell_s=1.0, time_limit_s=_fixed(20.0), needs_lying=True),
     "getup": ActionRule(_distance_xyz, dwell_s=1.0, time_limit_s=_fixed(15.0), needs_upright=True),
     "follow": ActionRule(_distance_xy, dwell_s=0.3, time_limit_s=_follow_limit, tracks_path=True,
@@ -138,7 +149,7 @@ ACTION_RULES: dict[str, ActionRule] = {
 }
 """Action -> rule. sit / lie / getup: 3D root distance; follow: xy distance to the path end;
 recover: root height vs standing height; wait: no target (done after its duration); getup and
-recover also need the head upright, lie the head down. Inside means within ``StepRules.success_radius`` (follow:
+recover also need the head upright, lie the head down; sit may stall. Inside means within ``StepRules.success_radius`` (follow:
 ``arrival_radius``)."""
 
 
@@ -193,6 +204,13 @@ def evaluate(step: ExecStep, progress: StepProgress, state: CharacterState, now:
         return Decision(SUCCEEDED, progress, distance, reason=f"{step.describe()}: within "
                         f"{radius:g} m of the target for {now - inside_since:.2f} s "
                         f"after {elapsed:.2f} s (error {distance:.3f} m)")
+    if rule.stalls and not math.isnan(distance):
+        progress, stalled = _stall_check(progress, distance, now, inside_since is not None, rules)
+        if stalled:
+            return Decision(STALLED, progress, distance, codes.STEP_TIMEOUT,
+                            f"{step.describe()}: stalled: not {rules.stall_progress * 100:g} cm closer to the "
+                            f"target in {rules.stall_s:g} s (closest {progress.best_distance:.2f} m, now "
+                            f"{distance:.2f} m, after {elapsed:.1f} s)")
     limit = rule.time_limit_s(step, rules)
     if elapsed > limit:
         closest = "" if math.isnan(distance) else f" (closest {progress.best_distance:.2f} m, now {distance:.2f} m)"
@@ -210,6 +228,17 @@ def evaluate(step: ExecStep, progress: StepProgress, state: CharacterState, now:
             return Decision(REPLAN, progress, distance, reason=f"{step.describe()}: root {deviation:.2f} m from "
                             f"its timed path (> {rules.drift_radius:g} m): re-planning")
     return Decision(CONTINUE, progress, distance)
+
+
+def _stall_check(progress: StepProgress, distance: float, now: float, inside: bool,
+                 rules: StepRules) -> tuple[StepProgress, bool]:
+    """(progress with the stall mark moved, stalled?): the mark moves to ``distance`` whenever
+    that is ``stall_progress`` below it; stalled once the mark is older than ``stall_s`` outside
+    the radius."""
+    if distance <= progress.progress_mark - rules.stall_progress:
+        return dataclasses.replace(progress, progress_mark=distance, progress_mark_at=now), False
+    mark_at = progress.started_at if progress.progress_mark_at is None else progress.progress_mark_at
+    return progress, rules.stall_s > 0 and not inside and now - mark_at > rules.stall_s
 
 
 def policy_silence_reason(skill: str, last_target_time: float | None, active_since: float, now: float,

@@ -75,7 +75,8 @@ class ExecStep:
     (sit / lie target, getup standing point, recover standing height; for follow the path end at
     z = 0). ``goal_xy`` (2,): where a follow step's path must end (planned at run time);
     ``waypoints`` (K, 2): a user path (timed, not planned). ``path``: the timed path of a follow
-    step once planned. ``duration_s``: wait.
+    step once planned. ``duration_s``: wait. ``skippable``: a follow step that is left out when its
+    path cannot be planned, instead of failing the instruction (the retreat of a retry).
     """
 
     action: str
@@ -88,6 +89,7 @@ class ExecStep:
     waypoints: np.ndarray | None = None
     duration_s: float | None = None
     path: TimedTrajectory | None = None
+    skippable: bool = False
 
     @property
     def needs_path(self) -> bool:

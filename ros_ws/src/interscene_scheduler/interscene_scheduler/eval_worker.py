@@ -86,7 +86,8 @@ class Worker:
         bag = logs / "bag" if self.args.record else None
         self.spec = GraphSpec(scene_file, self.skills, mode="lockstep", gated=True, seed=self.args.seed,
                               policies_dir=self.args.policies_dir, bag=bag,
-                              scheduler_args=("--discovery-timeout", str(self.args.discovery_timeout)),
+                              scheduler_args=("--discovery-timeout", str(self.args.discovery_timeout),
+                                              "--max-retries", str(self.args.max_retries)),
                               start_on=start_on)
         started = time.monotonic()
         self.group = start_graph(self.spec, logs)
@@ -225,6 +226,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--policies-dir", default="policies")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--discovery-timeout", type=float, default=3.0)
+    parser.add_argument("--max-retries", type=int, default=1)
     parser.add_argument("--record", action="store_true")
     args = parser.parse_args(argv)
     protocol = os.fdopen(os.dup(1), "w", buffering=1)

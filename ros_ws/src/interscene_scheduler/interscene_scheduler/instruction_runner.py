@@ -18,10 +18,15 @@ from the character states; service time-outs are wall time.
 * A fall: a recover step (skill getup_floor) is inserted and the rest of the instruction is
   re-expanded for a standing character (expansion.resume_after_fall), at most ``max_recoveries``
   times per instruction.
+* A sit that stalls (machine.py's stall rule): a retreat, the walk back to the approach point and
+  the sit again are inserted (expansion.retry_interaction), at most ``max_retries`` times per
+  instruction; the last try has no stall rule and runs to its time limit. A skippable step (the
+  retreat) whose path cannot be planned is left out.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import traceback
 from dataclasses import dataclass, field
@@ -33,10 +38,10 @@ from interscene_msgs.srv import PlanPath
 
 from interscene_core.planning import time_path
 from interscene_core.scene import ObjectInfo, Scene
-from interscene_core.scheduling import (ALL_SKILLS, CONTINUE, FELL, REPLAN, SUCCEEDED, ExecStep, InstructionError,
-                                        Seat, Step, StepRules, anchored_to_feet, codes, error_name, evaluate,
-                                        expand, policy_silence_reason, resume_after_fall, seat_after,
-                                        start_progress)
+from interscene_core.scheduling import (ALL_SKILLS, CONTINUE, FELL, REPLAN, STALLED, SUCCEEDED, ExecStep,
+                                        InstructionError, Seat, Step, StepRules, anchored_to_feet, codes,
+                                        error_name, evaluate, expand, policy_silence_reason, resume_after_fall,
+                                        retry_interaction, seat_after, start_progress)
 from interscene_core.state import CharacterState
 
 from .async_tools import call, wait_until
@@ -72,6 +77,7 @@ class StepOutcome:
     duration_s: float = 0.0
     final_error: float = math.nan
     root_xy: np.ndarray | None = None
+    stalled: bool = False
 
 
 _RESTART = StepOutcome(False, reason="restart")
@@ -86,6 +92,11 @@ class Outcome:
     reason: str
     results: list[PlanStepResult] = field(default_factory=list)
     seat: Seat | None = None
+
+
+def _planning_failure(code: int) -> bool:
+    """A planner error (3xx, passed through) or no answer from the planner."""
+    return code == codes.PLANNING_FAILED or 300 <= code < 400
 
 
 class InstructionRun:
@@ -104,6 +115,7 @@ class InstructionRun:
         self.state, self.code, self.reason = SchedulerStatus.STATE_PLANNING, codes.NONE, ""
         self._reported_index = -1
         self.fall_reason = ""
+        self.retries = 0
 
     # --- reporting ------------------------------------------------------------------------------
     def set_status(self, state: str, code: int = codes.NONE, reason: str = "") -> None:
@@ -153,10 +165,21 @@ class InstructionRun:
             step = self.exec_steps[self.index]
             outcome = await self._run_step(step, scene.object_infos)
             step = self.exec_steps[self.index]
+            skipped = step.skippable and not outcome.success and _planning_failure(outcome.code)
             self.results.append(step_result_msg(step, outcome.success, outcome.duration_s, outcome.final_error,
-                                                outcome.code, outcome.reason))
-            if outcome.success:
+                                                outcome.code, ("skipped: " if skipped else "") + outcome.reason))
+            if outcome.success or skipped:
+                if skipped:
+                    self.graph.log(f"{step.describe()}: skipped ({outcome.reason})")
                 self.index += 1
+                continue
+            rules = self.graph.rules
+            if outcome.stalled and self.retries < rules.max_retries and step.object_name in scene.object_infos:
+                self.retries += 1
+                self.exec_steps = retry_interaction(self.exec_steps, self.index, scene.object_infos[step.object_name])
+                self.index += 1
+                self.set_status(SchedulerStatus.STATE_RECOVERING, outcome.code, f"{outcome.reason}: backing off "
+                                f"to try again (retry {self.retries} of {rules.max_retries})")
                 continue
             recoverable = outcome.code == codes.FELL and step.action != "recover"
             if recoverable and recoveries < self.graph.rules.max_recoveries:
@@ -243,6 +266,8 @@ class InstructionRun:
 
     async def _monitor(self, step: ExecStep, start: float) -> StepOutcome:
         rules = self.graph.rules
+        if self.retries >= rules.max_retries:  # the last try runs to its time limit
+            rules = dataclasses.replace(rules, stall_s=0.0)
         progress = start_progress(step, start)
         active_since = start
         silence_seen = False
@@ -287,7 +312,8 @@ class InstructionRun:
                                 f"{progress.replans}x)")
                 continue
             root_xy = np.asarray(state.root_pos[:2], dtype=float) if decision.verdict == FELL else None
-            return StepOutcome(False, decision.code, decision.reason, elapsed, decision.distance, root_xy)
+            return StepOutcome(False, decision.code, decision.reason, elapsed, decision.distance, root_xy,
+                               stalled=decision.verdict == STALLED)
 
     async def _await_policy_return(self, step: ExecStep, silence: str) -> StepOutcome | None:
         """None once the lost policy node answers again (the step restarts), else the failure."""

@@ -68,6 +68,7 @@ class EvalConfig:
     record: bool = option(False, "record a bag of every worker graph (logs/worker<i>/<graph>/bag)")
     discovery_timeout: float = option(2.0, "the scheduler's wall s for a policy node's services to appear (every "
                                            "node the evaluation starts is up before the first trial)")
+    max_retries: int = option(1, "the scheduler's retries of stalled sits per instruction (0: none)")
 
 
 def build_trials(config: EvalConfig) -> tuple[list[TrialSpec], dict]:
@@ -184,7 +185,8 @@ def run(config: EvalConfig, argv: list[str]) -> int:
     print(f"{total} trials ({len(scenes)} scenes, {sum(len(s['plans']) for s in scenes.values())} plans x "
           f"{config.trials}), {workers} workers, policies: {', '.join(skills)} -> {out}", flush=True)
     worker_args = ["--skills", ",".join(skills), "--policies-dir", config.policies_dir,
-                   "--seed", str(config.seed), "--discovery-timeout", str(config.discovery_timeout)]
+                   "--seed", str(config.seed), "--discovery-timeout", str(config.discovery_timeout),
+                   "--max-retries", str(config.max_retries)]
     worker_args += ["--record"] if config.record else []
     started, started_at, code = time.monotonic(), datetime.now(), 0
 

@@ -81,6 +81,9 @@ class SchedulerConfig:
     policy_start: float = option(8.0, "simulation s an activated policy may take to send its first PD target")
     policy_restart_timeout: float = option(20.0, "wall s to wait for a lost policy node to come back")
     max_recoveries: int = option(2, "falls recovered per instruction")
+    max_retries: int = option(1, "stalled sits backed off from and tried again per instruction")
+    stall_seconds: float = option(6.0, "simulation s a sit may go without coming 5 cm closer to its target "
+                                       "before it counts as stalled (and is retried while retries are left)")
     plan_timeout: float = option(10.0, "wall s for a PlanPath answer")
     sim_timeout: float = option(10.0, "wall s without character states (simulator not paused): failure")
     discovery_timeout: float = option(3.0, "wall s for a policy node's services to appear")
@@ -95,7 +98,8 @@ class SchedulerNode(Node):
         self.rules = StepRules(success_radius=self.config.success_radius,
                                arrival_radius=self.config.arrival_radius, drift_radius=self.config.drift_radius,
                                policy_silence_s=self.config.policy_silence, policy_start_s=self.config.policy_start,
-                               max_recoveries=self.config.max_recoveries)
+                               max_recoveries=self.config.max_recoveries, max_retries=self.config.max_retries,
+                               stall_s=self.config.stall_seconds)
         self.switcher = SkillSwitcher(self, SwitchTimeouts(discovery_s=self.config.discovery_timeout))
         self.scene: Scene | None = None
         self.scene_problem = ""
