@@ -14,11 +14,11 @@ import pytest
 from interscene_core.humanoid import BODY_NAMES, NUM_BODIES, NUM_DOF
 from interscene_core.planning import time_path
 from interscene_core.scene import load_scene, scene_path
-from interscene_core.scheduling import (ACTION_RULES, CONTINUE, FELL, REPLAN, RETRY_RETREAT, STALLED, SUCCEEDED,
-                                        TIMED_OUT, ExecStep, InstructionError, Seat, Step, StepRules, codes,
-                                        evaluate, expand, parse_text_instruction, policy_silence_reason,
-                                        resume_after_fall, retry_interaction, seat_after, skill_for,
-                                        standing_point, start_progress)
+from interscene_core.scheduling import (ACTION_RULES, CONTINUE, FELL, REPLAN, RETRY_GETUP_BELOW, RETRY_RETREAT,
+                                        STALLED, SUCCEEDED, TIMED_OUT, ExecStep, InstructionError, Seat, Step,
+                                        StepRules, codes, evaluate, expand, parse_text_instruction,
+                                        policy_silence_reason, resume_after_fall, retry_interaction, seat_after,
+                                        skill_for, standing_point, start_progress)
 from interscene_core.scheduling.skills import (ALL_SKILLS, SKILL_OF_ACTION, checkpoint_dir,
                                                deployable_skills, has_checkpoint)
 from interscene_core.standing_targets import LYING_HEAD_CLEARANCE, UPRIGHT_HEAD_HEIGHT
@@ -299,7 +299,7 @@ def test_a_sit_without_progress_stalls(living):
 def test_a_stalled_sit_is_retried_from_beyond_its_approach_point(living):
     steps = [Step("sit", "chair_1"), Step("getup")]
     out = expand(steps, living)
-    retried = retry_interaction(out, 1, living["chair_1"])
+    retried = retry_interaction(out, 1, living["chair_1"], root_height=0.85)  # standing (crouched a little)
     assert summary(retried) == summary(out)[:2] + [
         ("follow", "follow", "chair_1", True, 0), ("follow", "follow", "chair_1", True, 0),
         ("sit", "sit", "chair_1", True, 0)] + summary(out)[2:]
@@ -310,6 +310,12 @@ def test_a_stalled_sit_is_retried_from_beyond_its_approach_point(living):
     assert retried[2].skippable and not retried[3].skippable
     np.testing.assert_allclose(retried[4].target, out[1].target)
     assert seat_after(retried) == seat_after(out)
+    # Stalled low (root under 0.69 m: on the seat off its target): it gets up before the retreat.
+    assert RETRY_GETUP_BELOW == pytest.approx(0.69)
+    seated = retry_interaction(out, 1, living["chair_1"], root_height=0.6)
+    assert summary(seated)[2] == ("getup", "getup", "chair_1", True, 0)
+    np.testing.assert_allclose(seated[2].target, standing_point(living["chair_1"], living["chair_1"].sit_target))
+    assert summary(seated)[3:] == summary(retried)[2:]
 
 
 def test_a_fall_is_detected_except_while_recovering(living):

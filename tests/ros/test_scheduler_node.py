@@ -170,24 +170,28 @@ class StandingSitter(StandController):
     skill = "sit"
 
 
-def one_stool_scene(folder):
-    """A 6 m x 6 m room with one stool facing -y; the character starts 0.1 m short of its
-    approach point (so the inserted follow step has arrived at once), facing it."""
+def one_stool_scene(folder, stool_y: float):
+    """A 6 m x 6 m room with one stool at (0, stool_y) facing -y; the character starts 0.1 m short
+    of its approach point (so the inserted follow step has arrived at once), facing it."""
     def write(character_y: float):
         path = folder / "one_stool.yaml"
         path.write_text("name: one_stool\nroom: {size_x: 6.0, size_y: 6.0, walls: {height: 2.5, thickness: 0.1}}\n"
                         "objects:\n  - {name: stool_1, category: stool, asset: primitive, "
-                        "pose: {x: 0.0, y: 1.0, yaw_deg: -90}}\n"
+                        f"pose: {{x: 0.0, y: {stool_y}, yaw_deg: -90}}}}\n"
                         f"character: {{x: 0.0, y: {character_y}, yaw_deg: 90}}\n")
         return path
-    approach = load_scene(write(-1.0)).object_infos["stool_1"].approach_point
+    approach = load_scene(write(0.0)).object_infos["stool_1"].approach_point
     return write(float(approach[1]) - 0.1), approach
 
 
-def test_a_stalled_sit_backs_off_and_tries_again(monkeypatch, tmp_path):
+@pytest.mark.parametrize("stool_y, retreat_planned", [(1.0, True), (-1.35, False)])
+def test_a_stalled_sit_backs_off_and_tries_again(monkeypatch, tmp_path, stool_y, retreat_planned):
+    """The retreat 0.8 m beyond the approach point, or, where the wall leaves no room for it (the
+    stool at y = -1.35: approach point y = -2.15, retreat y = -2.95, on the wall of the 6 m room),
+    the walk straight back to the approach point."""
     monkeypatch.setitem(controllers._REGISTRY, "follow", lambda checkpoint: StandingFollower())
     monkeypatch.setitem(controllers._REGISTRY, "sit", lambda checkpoint: StandingSitter())
-    scene, approach = one_stool_scene(tmp_path)
+    scene, approach = one_stool_scene(tmp_path, stool_y)
     graph = InProcessGraph()
     try:
         context = graph.context
@@ -201,8 +205,9 @@ def test_a_stalled_sit_backs_off_and_tries_again(monkeypatch, tmp_path):
         probe = graph.add(Probe(context))
         assert probe.action.wait_for_server(timeout_sec=10.0)
         handle = probe.send("sit stool_1", instruction_id="stall")
-        retreat_goal = lambda: [g for g in probe.goals if g.instruction_id == "stall" and g.step_index == 2]  # noqa: E731
-        assert wait_until(lambda: retreat_goal(), 60.0), "no retreat after the stalled sit"
+        walk_goals = lambda: [g for g in probe.goals  # noqa: E731
+                              if g.instruction_id == "stall" and g.step_index == (2 if retreat_planned else 3)]
+        assert wait_until(lambda: walk_goals(), 60.0), "no walk back after the stalled sit"
         cancel = in_spin_thread(probe, handle.cancel_goal_async)
         assert wait_until(cancel.done, 5.0)
         result = probe.result(handle).result
@@ -214,9 +219,16 @@ def test_a_stalled_sit_backs_off_and_tries_again(monkeypatch, tmp_path):
     assert "stalled: not 5 cm closer" in sit.reason and 1.5 < sit.duration < 2.0
     recovering = [s for s in probe.feedback if s.state == "recovering"]
     assert recovering and "backing off to try again (retry 1 of 1)" in recovering[0].reason
-    goal = retreat_goal()[0]
+    goal = walk_goals()[0]
     assert goal.skill == "follow"
-    np.testing.assert_allclose([goal.target.x, goal.target.y], [approach[0], approach[1] - 0.8], atol=1e-6)
+    retreat = result.step_results[2]
+    if retreat_planned:
+        np.testing.assert_allclose([goal.target.x, goal.target.y], [approach[0], approach[1] - 0.8], atol=1e-6)
+    else:  # left out: reported as not run with the planner's answer; the walk goes to the approach point
+        assert not retreat.success and retreat.error_code == codes.NONE
+        assert retreat.reason.startswith("not run (skipped): planning follow to"), retreat.reason
+        np.testing.assert_allclose([goal.target.x, goal.target.y], approach, atol=1e-6)
+        assert not any(g.instruction_id == "stall" and g.step_index == 2 for g in probe.goals)
     assert result.error_code == codes.CANCELED
 
 

@@ -7,8 +7,8 @@ World frame (origin on the floor at the room centre, +z up), metres, simulation 
 
 from . import codes
 from .codes import InstructionError, error_name
-from .expansion import (GETUP_STEP_OUT, RETRY_RETREAT, STANDING_ROOT_HEIGHT, anchored_to_feet, expand,
-                        recover_step, resume_after_fall, retry_interaction, seat_after, standing_point)
+from .expansion import (GETUP_STEP_OUT, RETRY_GETUP_BELOW, RETRY_RETREAT, STANDING_ROOT_HEIGHT, anchored_to_feet,
+                        expand, recover_step, resume_after_fall, retry_interaction, seat_after, standing_point)
 from .machine import (ACTION_RULES, CONTINUE, FELL, REPLAN, STALLED, SUCCEEDED, TIMED_OUT, ActionRule, Decision,
                       StepProgress, StepRules, evaluate, path_deviation, policy_silence_reason,
                       start_progress, time_limit)
@@ -19,7 +19,7 @@ from .text_instructions import parse_text_instruction
 
 __all__ = [
     "ACTION_RULES", "ALL_SKILLS", "ActionRule", "CONTINUE", "DEFAULT_WAIT_S", "Decision", "ExecStep",
-    "FELL", "GETUP_STEP_OUT", "InstructionError", "RECOVER_SKILL", "REPLAN", "RETRY_RETREAT", "STALLED",
+    "FELL", "GETUP_STEP_OUT", "InstructionError", "RECOVER_SKILL", "REPLAN", "RETRY_GETUP_BELOW", "RETRY_RETREAT", "STALLED",
     "STANDING_ROOT_HEIGHT", "STAND_SKILL", "SUCCEEDED", "Seat", "Step", "StepProgress", "StepRules",
     "TIMED_OUT", "USER_ACTIONS", "anchored_to_feet", "checkpoint_dir", "codes", "deployable_skills",
     "error_name", "evaluate", "expand", "has_checkpoint", "parse_text_instruction", "path_deviation",

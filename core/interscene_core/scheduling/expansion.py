@@ -45,6 +45,10 @@ RETRY_RETREAT = 0.8
 so that its walk to the approach point arrives facing the seat, as the sit policy is trained to
 start (``--sit.approach-heading-deg``)."""
 
+RETRY_GETUP_BELOW = STANDING_ROOT_HEIGHT - 0.2
+"""m: a stalled sit that left the root lower than this (sitting on the edge, off the target, or
+crouching) gets up before its retreat; the follow policy walks only from standing."""
+
 SAME_POINT_RADIUS = 0.2
 """m: a follow step that already ends this close to an approach point makes another one unneeded."""
 
@@ -223,17 +227,23 @@ def resume_after_fall(steps: Sequence[Step], objects: Mapping[str, ObjectInfo],
     return list(exec_steps[:index + 1]) + [recover_step(root_xy, exec_steps[index].source_index)] + resumed
 
 
-def retry_interaction(exec_steps: Sequence[ExecStep], index: int, info: ObjectInfo,
+def retry_interaction(exec_steps: Sequence[ExecStep], index: int, info: ObjectInfo, root_height: float,
                       retreat: float = RETRY_RETREAT) -> list[ExecStep]:
-    """The step list after the sit ``exec_steps[index]`` on ``info`` stalled: keeps the steps up
-    to and including it, then a follow step to ``retreat`` m beyond the approach point along the
-    object's facing (skippable: left out where no path there can be planned), a follow step to the
-    approach point and the same sit again, then the rest unchanged."""
+    """The step list after the sit ``exec_steps[index]`` on ``info`` stalled with the root
+    ``root_height`` m high: keeps the steps up to and including it, then a getup from ``info``
+    where the root is below ``RETRY_GETUP_BELOW``, a follow step to ``retreat`` m beyond the
+    approach point along the object's facing (skippable: left out where no path there can be
+    planned), a follow step to the approach point and the same sit again, then the rest unchanged."""
     step = exec_steps[index]
+    getup = []
+    if root_height < RETRY_GETUP_BELOW:
+        seat = Seat(info.name, "sit")
+        getup = [ExecStep("getup", skill_for("getup", seat), step.source_index, inserted=True, object_name=info.name,
+                          target=standing_point(info, _seat_target(info, "sit")))]
     approach = np.asarray(info.approach_point, dtype=float)
     back = approach + retreat * np.asarray(info.facing, dtype=float)[:2]
     follows = [ExecStep("follow", "follow", step.source_index, inserted=True, object_name=info.name,
                         goal_xy=goal, target=np.append(goal, 0.0), skippable=skippable)
                for goal, skippable in ((back, True), (approach, False))]
     again = dataclasses.replace(step, inserted=True)
-    return list(exec_steps[:index + 1]) + follows + [again] + list(exec_steps[index + 1:])
+    return list(exec_steps[:index + 1]) + getup + follows + [again] + list(exec_steps[index + 1:])

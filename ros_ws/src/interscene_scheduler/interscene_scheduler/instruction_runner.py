@@ -18,8 +18,8 @@ from the character states; service time-outs are wall time.
 * A fall: a recover step (skill getup_floor) is inserted and the rest of the instruction is
   re-expanded for a standing character (expansion.resume_after_fall), at most ``max_recoveries``
   times per instruction.
-* A sit that stalls (machine.py's stall rule): a retreat, the walk back to the approach point and
-  the sit again are inserted (expansion.retry_interaction), at most ``max_retries`` times per
+* A sit that stalls (machine.py's stall rule): a getup where the root is low, a retreat, the walk
+  back to the approach point and the sit again are inserted (expansion.retry_interaction), at most ``max_retries`` times per
   instruction; the last try has no stall rule and runs to its time limit. A skippable step (the
   retreat) whose path cannot be planned is left out.
 """
@@ -166,8 +166,12 @@ class InstructionRun:
             outcome = await self._run_step(step, scene.object_infos)
             step = self.exec_steps[self.index]
             skipped = step.skippable and not outcome.success and _planning_failure(outcome.code)
-            self.results.append(step_result_msg(step, outcome.success, outcome.duration_s, outcome.final_error,
-                                                outcome.code, ("skipped: " if skipped else "") + outcome.reason))
+            if skipped:  # reported as not run (code NONE), with the planner's answer
+                self.results.append(step_result_msg(step, False, 0.0, math.nan, codes.NONE,
+                                                    f"not run (skipped): {outcome.reason}"))
+            else:
+                self.results.append(step_result_msg(step, outcome.success, outcome.duration_s,
+                                                    outcome.final_error, outcome.code, outcome.reason))
             if outcome.success or skipped:
                 if skipped:
                     self.graph.log(f"{step.describe()}: skipped ({outcome.reason})")
@@ -176,7 +180,9 @@ class InstructionRun:
             rules = self.graph.rules
             if outcome.stalled and self.retries < rules.max_retries and step.object_name in scene.object_infos:
                 self.retries += 1
-                self.exec_steps = retry_interaction(self.exec_steps, self.index, scene.object_infos[step.object_name])
+                height = float(self.graph.latest_state().root_pos[2])
+                self.exec_steps = retry_interaction(self.exec_steps, self.index, scene.object_infos[step.object_name],
+                                                    height)
                 self.index += 1
                 self.set_status(SchedulerStatus.STATE_RECOVERING, outcome.code, f"{outcome.reason}: backing off "
                                 f"to try again (retry {self.retries} of {rules.max_retries})")
