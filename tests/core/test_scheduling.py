@@ -275,18 +275,19 @@ def test_a_step_that_never_arrives_times_out_with_its_closest_distance(living):
 
 def test_a_sit_without_progress_stalls(living):
     step = sit_step(living)
-    # 0.5 m away and still: stalled 6 s after the first state (t = DT), which sets the first mark.
+    # 0.5 m away and still: stalled 8 s after the first state (t = DT), which sets the first mark.
     decision, t = run_rules(step, lambda t: step.target + [0.0, 0.5, 0.0])
     assert decision.verdict == STALLED and decision.code == codes.STEP_TIMEOUT
-    assert t == pytest.approx(6.0 + 2 * DT, abs=0.5 * DT)
-    assert "stalled: not 5 cm closer" in decision.reason and "closest 0.50 m" in decision.reason
+    assert t == pytest.approx(8.0 + 2 * DT, abs=0.5 * DT)
+    assert "stalled: not 5 cm closer" in decision.reason and "in 8 s" in decision.reason
+    assert "closest 0.50 m" in decision.reason
     # Creeping 1 cm/s from 1.0 m: the mark moves every 5 s (at 0.95, 0.90, ...): never stalled;
     # it reaches 0.2 m only after 80 s, so the time limit ends it at 20 s.
     decision, t = run_rules(step, lambda t: step.target + [0.0, 1.0 - 0.01 * t, 0.0])
     assert decision.verdict == TIMED_OUT and t == pytest.approx(20.0, abs=1.5 * DT)
     # 4 cm in 6 s is not progress: the mark set at the start (0.60 m) is never beaten by 5 cm.
     decision, t = run_rules(step, lambda t: step.target + [0.0, 0.6 - 0.04 * min(t, 6.0) / 6.0, 0.0])
-    assert decision.verdict == STALLED and t == pytest.approx(6.0 + 2 * DT, abs=0.5 * DT)
+    assert decision.verdict == STALLED and t == pytest.approx(8.0 + 2 * DT, abs=0.5 * DT)
     # Inside the radius but not yet for the dwell: not stalled; with stall_s 0 never.
     decision, t = run_rules(step, lambda t: step.target + [0.0, 0.5 if t < 6.5 else 0.15, 0.0],
                             rules=StepRules(stall_s=7.0))

@@ -58,7 +58,7 @@ class StepRules:
     policy_start_s: float = 8.0        # ... or none at all this long after it was activated (discovery
                                        # of a restarted node's endpoints takes seconds on a loaded machine)
     max_recoveries: int = 2            # falls recovered per instruction; the next one fails it
-    stall_s: float = 6.0               # sit: this long without stall_progress towards the target -> stalled
+    stall_s: float = 8.0               # sit: this long without stall_progress towards the target -> stalled
     stall_progress: float = 0.05       # (0 s: never stalled, the step runs to its time limit)
     max_retries: int = 1               # stalled sits backed off from and tried again per instruction
     follow_time_factor: float = 2.0    # follow time limit = factor x path duration + margin

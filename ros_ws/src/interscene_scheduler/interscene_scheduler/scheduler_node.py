@@ -82,7 +82,7 @@ class SchedulerConfig:
     policy_restart_timeout: float = option(20.0, "wall s to wait for a lost policy node to come back")
     max_recoveries: int = option(2, "falls recovered per instruction")
     max_retries: int = option(1, "stalled sits backed off from and tried again per instruction")
-    stall_seconds: float = option(6.0, "simulation s a sit may go without coming 5 cm closer to its target "
+    stall_seconds: float = option(8.0, "simulation s a sit may go without coming 5 cm closer to its target "
                                        "before it counts as stalled (and is retried while retries are left)")
     plan_timeout: float = option(10.0, "wall s for a PlanPath answer")
     sim_timeout: float = option(10.0, "wall s without character states (simulator not paused): failure")
