@@ -37,7 +37,8 @@ from interscene_training.seated_poses import (LYING_BODIES, SeatContactProbe, Se
 from interscene_training.seated_sampling import SeatedFrameTransplant, sample_from_clips
 from interscene_training.tasks.getup import FEET, GetupTask, stand_up_reward, standing_heights
 from interscene_training.tasks.getup_floor import FloorClipReference, generate_fallen_states
-from interscene_training.tasks.sit import LieTask, far_reward, lie_task_reward, lying_head_error, sit_task_reward
+from interscene_training.tasks.interaction_rewards import far_reward, lie_task_reward, lying_head_error, sit_task_reward
+from interscene_training.tasks.lie import LieTask
 from interscene_training.train import Trainer
 from interscene_training.vec_env import VecPhysics
 

@@ -16,7 +16,8 @@ from interscene_training.config import TrainConfig
 from interscene_training.env import TaskEnv
 from interscene_training.object_pool import object_to_world
 from interscene_training.tasks import make_task
-from interscene_training.tasks.sit import approach_starts, sit_task_reward
+from interscene_training.tasks.interaction_rewards import sit_task_reward
+from interscene_training.tasks.sit import approach_starts
 
 STAND = pd_target_to_action(np.zeros(28))  # the actions holding all hinges at 0
 

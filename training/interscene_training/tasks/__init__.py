@@ -4,7 +4,7 @@ Importing this package registers the built-in tasks: "sit", "lie", "reach", "fol
 "getup_lying" and "getup_floor".
 """
 
-from . import follow, getup, getup_floor, reach, sit  # noqa: F401  (register the built-in tasks)
+from . import follow, getup, getup_floor, lie, reach, sit  # noqa: F401  (register the built-in tasks)
 from .base import EpisodeStarts, Task, available_tasks, has_object_context, make_task, register_task
 
 __all__ = ["EpisodeStarts", "Task", "available_tasks", "has_object_context", "make_task", "register_task"]

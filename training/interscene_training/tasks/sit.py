@@ -1,6 +1,5 @@
-"""The sit task: bring the root onto a target above the centre of a chair, stool or sofa seat;
-and the lie task (`LieTask`, the same machinery for the posture "lie"): bring the root onto the
-lie target of a sofa or bed with the head down at the target's height.
+"""The sit task: bring the root onto a target above the centre of a chair, stool or sofa seat. The
+lie task (`tasks/lie.py`) reuses its machinery for the posture "lie".
 
 World frame per environment: the object stands at the origin with a random yaw; the character
 starts 1-5 m away (uniform over the ring's area) at a random bearing and yaw, clear of the
@@ -8,10 +7,8 @@ object's footprint, in the default pose; with `approach_share`, instead near the
 point (`approach_starts`: where the scheduler's follow step hands over to sit) heading roughly
 towards the target; or, with `rsi_probability`, from a frame of a sit (lie)
 clip with its fitted object (reference state init), the whole frame turned by a random yaw.
-Reward (released sit code, see `sit_task_reward`), interaction early termination (IET) with a step
-parameter, off in evaluation. The lie task's reward differs only in its near term
-(`lie_task_reward`, the paper's Sec. "Learning to Lie Down"; with `head_goal` "along" it also asks
-for the head where the lie clips put it, `lying_head_error`).
+Reward (released sit code, `interaction_rewards.sit_task_reward`), interaction early termination
+(IET) with a step parameter, off in evaluation.
 """
 
 from __future__ import annotations
@@ -22,85 +19,19 @@ import numpy as np
 
 from interscene_core.features import (OBJECT_STATE_LAYOUT, SIT_GOAL_LAYOUT, object_state_features,
                                       sit_goal_features)
-from interscene_core.humanoid import BODY_NAMES
-from interscene_core.motion.synthesis.lying import LYING_HEAD_REACH
-from interscene_core.rotations import heading_angle
 from interscene_core.scene import APPROACH_DISTANCE
-from interscene_core.standing_targets import LYING_HEAD_CLEARANCE
 
-from ..config import LieTaskConfig, SitTaskConfig
+from ..config import SitTaskConfig
 from ..furniture_sets import furniture_objects
 from ..object_pool import ObjectPool, build_pool, object_to_world, yaw_to_quat
-from ..seated_poses import SeatedPoseDatabase, object_from_record
 from ..vec_env import CharacterBatch
 from .backplay import ReferenceCurriculum, parse_phase_weights  # noqa: F401 (parse_phase_weights: re-export)
-from .base import (EpisodeStarts, TargetWithIET, Task, draw_rows, register_task, standing_starts,
-                   turned_about_origin)
+from .base import EpisodeStarts, TargetWithIET, Task, register_task, standing_starts
+from .interaction_rewards import sit_task_reward
 from .object_curriculum import ObjectCurriculum
 
 log = logging.getLogger(__name__)
 STANDING_KINDS = ("approach", "ring")  # start kinds whose episodes the object curriculum counts
-
-
-def sit_task_reward(root_pos, prev_root_pos, root_quat, target, object_xy, dt: float,
-                    target_speed: float = 1.5, near_distance_sq: float = 0.5) -> np.ndarray:
-    """0.7 near + 0.3 far, vectorised over envs (arrays (n, 3), (n, 4), object_xy (n, 2)).
-
-    near = exp(-10 |target - root|^2) (3D); far: `far_reward`.
-    """
-    root_pos = np.asarray(root_pos, dtype=np.float64)
-    near = np.exp(-10.0 * np.sum((np.asarray(target) - root_pos) ** 2, axis=-1))
-    far = far_reward(root_pos, prev_root_pos, root_quat, object_xy, dt, target_speed, near_distance_sq)
-    return 0.7 * near + 0.3 * far
-
-
-def far_reward(root_pos, prev_root_pos, root_quat, object_xy, dt: float, target_speed: float = 1.5,
-               near_distance_sq: float = 0.5) -> np.ndarray:
-    """The far term of the sit and lie rewards (released sit code), per env.
-
-    far = 0.5 exp(-0.5 d^2) + 0.4 exp(-2 e^2) + 0.1 f, d = horizontal root-to-object-origin
-    distance, e = max(0, target_speed - v) with v the root's horizontal speed towards the object
-    over the last control step (the velocity term is 0 when v <= 0), f = max(0, heading .
-    direction to object); far = 1 where d^2 < near_distance_sq.
-    """
-    root_pos = np.asarray(root_pos, dtype=np.float64)
-    delta = np.asarray(object_xy) - root_pos[:, :2]
-    d_sq = np.sum(delta**2, axis=-1)
-    direction = delta / np.maximum(np.sqrt(d_sq), 1e-9)[:, None]
-    speed = np.sum(direction * (root_pos[:, :2] - np.asarray(prev_root_pos)[:, :2]), axis=-1) / dt
-    velocity = np.where(speed <= 0.0, 0.0, np.exp(-2.0 * np.maximum(0.0, target_speed - speed) ** 2))
-    yaw = heading_angle(root_quat)
-    facing = np.maximum(0.0, direction[:, 0] * np.cos(yaw) + direction[:, 1] * np.sin(yaw))
-    far = 0.5 * np.exp(-0.5 * d_sq) + 0.4 * velocity + 0.1 * facing
-    return np.where(d_sq < near_distance_sq, 1.0, far)
-
-
-HEAD = BODY_NAMES.index("head")
-
-
-def lie_task_reward(root_pos, prev_root_pos, root_quat, head_height, target, object_xy, dt: float,
-                    target_speed: float = 1.5, near_distance_sq: float = 0.5,
-                    head_xy_error=0.0) -> np.ndarray:
-    """0.7 near + 0.3 far with the lie-down near term
-    exp(-10 (|target - root|^2 + (target_z - head_z)^2 + head_xy_error)) (paper, "Learning to Lie
-    Down": the head's target height is the target's height; `head_xy_error` (n,) m^2, 0 in the
-    paper, e.g. `lying_head_error`); far: `far_reward`. head_height (n,): the head body's z (m).
-    """
-    root_pos = np.asarray(root_pos, dtype=np.float64)
-    target = np.asarray(target, dtype=np.float64)
-    error = np.sum((target - root_pos) ** 2, axis=-1) + (target[:, 2] - np.asarray(head_height)) ** 2
-    error = error + np.asarray(head_xy_error, dtype=np.float64)
-    far = far_reward(root_pos, prev_root_pos, root_quat, object_xy, dt, target_speed, near_distance_sq)
-    return 0.7 * np.exp(-10.0 * error) + 0.3 * far
-
-
-def lying_head_error(root_xy, head_xy, head_dirs, reach: float = LYING_HEAD_REACH) -> np.ndarray:
-    """(n,) squared horizontal distance (m^2) of the head from the nearer of its lying places:
-    root_xy + reach * head_dirs[:, k] for k = 0, 1. root_xy, head_xy (n, 2) world m; head_dirs
-    (n, 2, 2) world unit vectors (`ObjectPool.lie_head_dirs` turned by the object's yaw)."""
-    places = np.asarray(root_xy, dtype=np.float64)[:, None, :] + reach * np.asarray(head_dirs)
-    squared = np.sum((np.asarray(head_xy, dtype=np.float64)[:, None, :] - places) ** 2, axis=-1)
-    return squared.min(axis=1)
 
 
 def ring_positions(n: int, rng: np.random.Generator, r_min: float, r_max: float) -> np.ndarray:
@@ -269,90 +200,9 @@ class SitTask(ReferenceCurriculum, TargetWithIET, Task):
                                self.config.near_distance_sq)
 
 
-class LieTask(SitTask):
-    """The lie task: the sit task's starts, goal features, IET and success on sofas and beds, with
-    the lie target and the lie-down near reward (`lie_task_reward`). With `iet_lying`, IET counts
-    only the steps with the head down as well (at most `LYING_HEAD_CLEARANCE` above the target),
-    so that sitting on the edge at the lie target does not end an episode as finished; evaluation
-    reports those steps as *lying* success (`lying_head_limit`)."""
-
-    name = "lie"
-    posture = "lie"
-
-    def __init__(self, config: LieTaskConfig, num_envs: int, split: str = "train", reference=None):
-        self.seated, objects = None, []
-        if config.seated_database:
-            self.seated, objects = _seated_on_lie_objects(
-                config.seated_database if split == "train" else config.seated_test_database)
-        self.head_dirs = np.full((num_envs, 2, 2), np.nan)  # world pelvis-to-head directions of lying
-        super().__init__(config, num_envs, split, reference, extra_objects=objects)
-        if config.head_goal == "along" and np.isnan(self.pool.lie_head_dirs).any():
-            raise ValueError("lie task: --lie.head-goal along needs a lying axis on every object of the pool")
-
-    def _default_starts(self, env_ids, rng) -> EpisodeStarts:
-        """Seated-database starts where the task has one (lying down from sitting), else the
-        sit task's standing starts."""
-        if self.seated is None:
-            return super()._default_starts(env_ids, rng)
-        n, (qpos, qvel, rows) = len(env_ids), self.seated
-        pick = draw_rows(len(rows), n, rng, self.eval_mode)
-        yaw = rng.uniform(-np.pi, np.pi, n)
-        start_qpos, start_qvel, turn = turned_about_origin(qpos[pick], qvel[pick], yaw)
-        index = self._num_procedural + rows[pick]  # the database's objects follow the procedural ones
-        position = np.zeros((n, 3))
-        self._set_objects(env_ids, index, position, yaw)
-        self.start_kind[env_ids] = "seated"
-        return EpisodeStarts(index, start_qpos, start_qvel, position, turn)
-
-    def _set_objects(self, env_ids, index, position, yaw) -> None:
-        super()._set_objects(env_ids, index, position, yaw)
-        local = self._pool.lie_head_dirs[index]  # (n, 2, 2) object-frame directions, turned as points at 0
-        flat = np.concatenate((local, np.zeros(local.shape[:2] + (1,))), axis=-1)
-        self.head_dirs[env_ids] = object_to_world(flat, np.zeros((len(index), 3)), yaw)[..., :2]
-
-    def lying_head_limit(self) -> np.ndarray:
-        return self.target[:, 2] + LYING_HEAD_CLEARANCE
-
-    def iet_inside(self, batch: CharacterBatch) -> np.ndarray:
-        inside = super().iet_inside(batch)
-        if self.config.iet_lying:
-            inside &= batch.body_pos[:, HEAD, 2] <= self.lying_head_limit()
-        return inside
-
-    def reward(self, batch: CharacterBatch, prev_root_pos, dt: float) -> np.ndarray:
-        head_xy_error = 0.0
-        if self.config.head_goal == "along":
-            head_xy_error = lying_head_error(batch.root_pos[:, :2], batch.body_pos[:, HEAD, :2], self.head_dirs)
-        return lie_task_reward(batch.root_pos, prev_root_pos, batch.root_quat, batch.body_pos[:, HEAD, 2],
-                               self.target, self.object_pos[:, :2], dt, self.config.target_speed,
-                               self.config.near_distance_sq, head_xy_error)
-
-
-def _seated_on_lie_objects(path: str):
-    """The states of a seated-pose database (object frames, `seated_poses`) on objects with a lie
-    target (sofas, beds): ((qpos (K, 35), qvel (K, 34), object row (K,) into the returned list),
-    [PoolObject]). ValueError naming the database when none is left."""
-    database = SeatedPoseDatabase.load(path, posture="sit")
-    objects = [object_from_record(r) for r in database.objects]
-    usable = [k for k, o in enumerate(objects) if o.geometry.lie_target is not None]
-    renumber = np.full(len(objects), -1)
-    renumber[usable] = np.arange(len(usable))
-    keep = renumber[database.object_index] >= 0
-    if not keep.any():
-        raise ValueError(f"lie task: the seated database {path} has no state on an object with a lie target")
-    states = (database.qpos[keep], database.qvel[keep], renumber[database.object_index[keep]])
-    return states, [objects[k] for k in usable]
-
-
 def _make_sit(config, num_envs: int, split: str, demos) -> SitTask:
     reference = None if demos is None else demos.sit_reference
     return SitTask(config.sit, num_envs, split, reference)
 
 
-def _make_lie(config, num_envs: int, split: str, demos) -> LieTask:
-    reference = None if demos is None else demos.lie_reference
-    return LieTask(config.lie, num_envs, split, reference)
-
-
 register_task("sit", _make_sit)
-register_task("lie", _make_lie)
