@@ -352,7 +352,8 @@ class TrainConfig:
     device: str = option("cpu", "learner device (cpu or cuda); environments always run on CPU")
     torch_threads: int = option(2, "torch intra-op threads")
     bf16: bool = option(False, "bfloat16 autocast for the critic and discriminator (the actor stays "
-                               "float32); fast on CPUs with AMX/AVX512-BF16")
+                               "float32); fast on CPUs with AMX/AVX512-BF16, ignored with a warning where "
+                               "a probe finds bfloat16 emulated (precision.py)")
     max_env_steps: int = option(0, "stop after this many env steps (0 = no limit)")
     max_minutes: float = option(0.0, "stop after this much wall time (0 = no limit)")
     checkpoint_minutes: float = option(5.0, "wall time between checkpoints")

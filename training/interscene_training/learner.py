@@ -13,6 +13,7 @@ Order within an iteration (so PPO's probability ratios start at exactly 1):
 from __future__ import annotations
 
 import contextlib
+import logging
 from collections import defaultdict
 
 import numpy as np
@@ -21,8 +22,10 @@ import torch
 from . import amp, ppo
 from .config import TrainConfig
 from .networks import ActorCritic, Discriminator
+from .precision import MAX_BF16_SLOWDOWN, bf16_slowdown
 from .rollout import Rollout
 
+log = logging.getLogger(__name__)
 NORMALIZER_DEMO_SAMPLES = 4096
 """Demo samples mixed into the discriminator normalisers' statistics per iteration."""
 
@@ -40,9 +43,16 @@ class Learner:
             self.disc_optimizer = torch.optim.Adam(disc.parameters(), lr=config.amp.learning_rate)
             self.replay = amp.ReplayBuffer(config.amp.replay_size, disc.input_size)
         self.minibatch_count = 0
+        self.bf16 = config.bf16
+        if self.bf16:
+            slowdown = bf16_slowdown(device)
+            if slowdown > MAX_BF16_SLOWDOWN:
+                log.warning("--bf16 ignored: a bfloat16 matrix product ran %.0f times slower than float32 on "
+                            "this %s (no native bfloat16); the learner runs in float32", slowdown, device.type)
+                self.bf16 = False
 
     def autocast(self):
-        if not self.config.bf16:
+        if not self.bf16:
             return contextlib.nullcontext()
         return torch.autocast(device_type=self.device.type, dtype=torch.bfloat16)
 
