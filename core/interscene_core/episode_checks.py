@@ -8,31 +8,29 @@ from __future__ import annotations
 
 import numpy as np
 
-from .humanoid import BODY_NAMES
+from .humanoid import BODY_NAMES, FOOT_BODIES, HEAD_BODY_ID
 from .rotations import quat_rotate
 from .state import CharacterState
 
 FALL_BODY_HEIGHT = 0.20
 FALL_HEAD_HEIGHT = 0.30
-_FEET = {"right_foot", "left_foot"}
-_HEAD_INDEX = BODY_NAMES.index("head")
-_NON_FOOT = np.array([name not in _FEET for name in BODY_NAMES])
-_NON_FOOT_NON_HEAD = _NON_FOOT & (np.arange(len(BODY_NAMES)) != _HEAD_INDEX)
+_NON_FOOT = np.array([name not in FOOT_BODIES for name in BODY_NAMES])
+_NON_FOOT_NON_HEAD = _NON_FOOT & (np.arange(len(BODY_NAMES)) != HEAD_BODY_ID)
 
 
 def fallen_mask(body_heights: np.ndarray) -> np.ndarray:
     """(..., 15) body heights → (...) bool: the fall rule, vectorised over leading dimensions."""
     heights = np.asarray(body_heights)
     low_body = np.any(heights[..., _NON_FOOT_NON_HEAD] < FALL_BODY_HEIGHT, axis=-1)
-    low_head = heights[..., _HEAD_INDEX] < FALL_HEAD_HEIGHT
+    low_head = heights[..., HEAD_BODY_ID] < FALL_HEAD_HEIGHT
     return low_body | low_head
 
 
 def fall_reason(state: CharacterState) -> str:
     """"" when the character has not fallen, else which body broke the rule and how low it was."""
     heights = np.asarray(state.body_pos)[:, 2]
-    if heights[_HEAD_INDEX] < FALL_HEAD_HEIGHT:
-        return f"fell: head at {heights[_HEAD_INDEX]:.2f} m (< {FALL_HEAD_HEIGHT:.2f} m)"
+    if heights[HEAD_BODY_ID] < FALL_HEAD_HEIGHT:
+        return f"fell: head at {heights[HEAD_BODY_ID]:.2f} m (< {FALL_HEAD_HEIGHT:.2f} m)"
     for i in np.flatnonzero(_NON_FOOT_NON_HEAD):
         if heights[i] < FALL_BODY_HEIGHT:
             return f"fell: {BODY_NAMES[i]} at {heights[i]:.2f} m (< {FALL_BODY_HEIGHT:.2f} m)"

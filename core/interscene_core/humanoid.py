@@ -148,6 +148,10 @@ DOF_OFFSETS: tuple[int, ...] = tuple(int(x) for x in np.cumsum((0,) + JOINT_NUM_
 NUM_DOF = len(DOF_NAMES)
 NUM_BODIES = len(BODY_NAMES)
 KEY_BODY_NAMES: tuple[str, ...] = ("right_hand", "left_hand", "right_foot", "left_foot")
+FOOT_BODIES: tuple[str, ...] = ("right_foot", "left_foot")
+ROOT_BODY_ID = BODY_NAMES.index("pelvis")  # rows of body arrays in BODY_NAMES order
+HEAD_BODY_ID = BODY_NAMES.index("head")
+FOOT_BODY_IDS = np.array([BODY_NAMES.index(n) for n in FOOT_BODIES])  # FOOT_BODIES order
 
 
 def _per_dof(values) -> np.ndarray:

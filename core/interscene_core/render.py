@@ -152,7 +152,6 @@ def render_topdown_png(compiled_scene: CompiledScene, root_xy_track, out_png: st
     as a line from a circle (first state) to a square (last state).
     """
     scene = compiled_scene.scene
-    model = compiled_scene.model
     data = compiled_scene.make_data()
     track = np.asarray(root_xy_track, dtype=float).reshape(-1, 2)
     half_x, half_y = scene.room.size_x / 2, scene.room.size_y / 2

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .humanoid import BODY_NAMES, SPAWN_HEIGHT
+from .humanoid import FOOT_BODY_IDS, ROOT_BODY_ID, SPAWN_HEIGHT
 
 STANDING_ROOT_HEIGHT = SPAWN_HEIGHT
 """m: root height of the standing targets (the stand controller settles ~1 cm lower)."""
@@ -74,8 +74,6 @@ def standing_points(bbox_corners, facing, origin, seat_xy) -> np.ndarray:
     return np.concatenate((xy, np.full((len(xy), 1), STANDING_ROOT_HEIGHT)), axis=1)
 
 
-_ROOT = BODY_NAMES.index("pelvis")
-_FEET = [BODY_NAMES.index("right_foot"), BODY_NAMES.index("left_foot")]
 
 
 def feet_standing_points(body_pos, bbox_corners, facing, origin) -> np.ndarray:
@@ -87,10 +85,10 @@ def feet_standing_points(body_pos, bbox_corners, facing, origin) -> np.ndarray:
     body_xy = np.asarray(body_pos, dtype=float)[..., :2]
     facing = np.asarray(facing, dtype=float)
     origin = np.asarray(origin, dtype=float)[..., :2]
-    middle = body_xy[:, _FEET].mean(axis=1)
+    middle = body_xy[:, FOOT_BODY_IDS].mean(axis=1)
     front = _front_extent(np.asarray(bbox_corners, dtype=float)[..., :2], facing, origin)
     along = np.einsum("nj,nj->n", middle - origin, facing)
-    root_along = np.einsum("nj,nj->n", body_xy[:, _ROOT] - origin, facing)
+    root_along = np.einsum("nj,nj->n", body_xy[:, ROOT_BODY_ID] - origin, facing)
     moved = np.maximum.reduce([along, root_along + FEET_TARGET_MIN_AHEAD, front + FEET_TARGET_MIN_OUT])
     moved = np.minimum(moved, front + FEET_TARGET_MAX_OUT)
     xy = middle + facing * (moved - along)[:, None]

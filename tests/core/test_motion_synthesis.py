@@ -20,7 +20,7 @@ from interscene_core.motion.synthesis.ik import TOE_POINT, FootPlacement, foot_t
 from interscene_core.motion.synthesis.interaction_clips import InteractionSpec, build_clip
 from interscene_core.motion.synthesis.keyposes import (fit_rise, seat_feet, seated,
                                                        sit_down_poses, stand_up_poses, standing)
-from interscene_core.motion.synthesis.seat_fit import RISE_MAX_KNEE, SeatSpot, fit_seated_pose, rise_candidates
+from interscene_core.motion.synthesis.seat_fit import RISE_MAX_KNEE, SeatSpot, fit_seated_pose
 from interscene_core.motion.synthesis.track import transition
 from interscene_core.rotations import quat_rotate
 from interscene_core.scene.furniture import build_chair, build_stool

@@ -208,7 +208,7 @@ def test_losing_the_path_ends_the_episode_like_a_fall():
                            acceleration=100.0, straight_probability=1.0)
     task, env = make_env(config, n=2)
     try:
-        obs = env.reset()
+        env.reset()
         np.testing.assert_allclose(task.paths[:, 0], env.batch.root_pos[:, :2])  # starts at the root
         for step in range(40):
             result = env.step(np.tile(STAND, (2, 1)))

@@ -20,15 +20,13 @@ from interscene_core.actions import action_to_pd_target
 from interscene_core.features import (DISCRIMINATOR_FRAME_SIZE, POLICY_CHARACTER_SIZE,
                                       discriminator_frame, key_body_positions, layout_size,
                                       policy_character_features)
-from interscene_core.humanoid import BODY_NAMES, PhysicsConfig
+from interscene_core.humanoid import BODY_NAMES, FOOT_BODY_IDS, HEAD_BODY_ID, PhysicsConfig
 
 from .config import EnvConfig
 from .tasks.base import Task
 from .dwell import DwellStreak
 from .vec_env import CharacterBatch, VecPhysics
 
-_FEET = [BODY_NAMES.index("right_foot"), BODY_NAMES.index("left_foot")]
-_HEAD = BODY_NAMES.index("head")
 
 
 @dataclass
@@ -55,8 +53,8 @@ def fall_heights(config: EnvConfig) -> np.ndarray:
     """(15,) height (m) under which each body counts as fallen: -inf for the feet, the head's
     own threshold, `fall_height` for the rest."""
     heights = np.full(len(BODY_NAMES), config.fall_height)
-    heights[_FEET] = -np.inf
-    heights[_HEAD] = config.head_fall_height
+    heights[FOOT_BODY_IDS] = -np.inf
+    heights[HEAD_BODY_ID] = config.head_fall_height
     return heights
 
 

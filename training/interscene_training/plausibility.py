@@ -17,12 +17,11 @@ import mujoco
 import numpy as np
 
 from interscene_core.furniture_contact import CONTACT_MARGIN, FurnitureContact
-from interscene_core.humanoid import BODY_NAMES
+from interscene_core.humanoid import FOOT_BODIES, FOOT_BODY_IDS
 
 from .object_pool import OBJECT_BODY
 from .vec_env import VecPhysics
 
-FOOT_BODIES = ("right_foot", "left_foot")
 
 
 class ContactProbe(FurnitureContact):
@@ -55,7 +54,7 @@ class PlausibilityMeter:
     def __init__(self, physics: VecPhysics, dt: float):
         self.physics, self.dt = physics, dt
         self._probe = ContactProbe(physics.models[0])
-        self._foot_rows = [BODY_NAMES.index(n) for n in FOOT_BODIES]
+        self._foot_rows = list(FOOT_BODY_IDS)
         n = physics.num_envs
         self.penetration = np.zeros(n)
         self.slide_distance = np.zeros(n)

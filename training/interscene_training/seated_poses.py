@@ -39,7 +39,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from interscene_core.humanoid import BODY_NAMES, humanoid_fingerprint
+from interscene_core.humanoid import HEAD_BODY_ID, humanoid_fingerprint
 from interscene_core.rotations import quat_mul, quat_rotate
 from interscene_core.furniture_contact import LYING_SUPPORT, SEAT_SUPPORT
 from interscene_core.standing_targets import LYING_HEAD_CLEARANCE
@@ -186,7 +186,6 @@ class SeatContactProbe(ContactProbe):
         return depth, seated
 
 
-_HEAD = BODY_NAMES.index("head")
 
 
 def seated_checks(env, probe: SeatContactProbe, criteria: SeatedCriteria) -> np.ndarray:
@@ -198,7 +197,7 @@ def seated_checks(env, probe: SeatContactProbe, criteria: SeatedCriteria) -> np.
         np.abs(batch.dof_vel).max(axis=1) < criteria.max_dof_speed)
     good = near & slow
     if criteria.max_head_height is not None:
-        good &= batch.body_pos[:, _HEAD, 2] - task.target[:, 2] <= criteria.max_head_height
+        good &= batch.body_pos[:, HEAD_BODY_ID, 2] - task.target[:, 2] <= criteria.max_head_height
     for i in np.flatnonzero(good):
         depth, on_seat = probe(env.physics.datas[i])
         good[i] = on_seat and depth <= criteria.max_penetration

@@ -32,7 +32,7 @@ from dataclasses import asdict
 import numpy as np
 
 from interscene_core.actions import pd_target_to_action
-from interscene_core.humanoid import BODY_NAMES
+from interscene_core.humanoid import HEAD_BODY_ID
 from interscene_core.rotations import quat_mul, quat_rotate
 
 from . import tasks
@@ -149,7 +149,6 @@ class SeatedFrameTransplant:
         self.posture = posture
         clip_target = np.array([getattr(o.geometry, f"{posture}_target") for o in reference.objects], dtype=float)
         clip_seat = np.array([o.geometry.seat_height for o in reference.objects], dtype=float)
-        head = BODY_NAMES.index("head")
         qpos, qvel, seats = [], [], []
         for _ in range(20):
             ref = reference.sample(4096, rng)
@@ -158,7 +157,7 @@ class SeatedFrameTransplant:
             local[:, :3] -= target  # root offset from the target
             ok = np.linalg.norm(local[:, :3], axis=1) < near
             if posture == "lie":
-                ok &= ref.body_height[:, head] - target[:, 2] <= max_head_height
+                ok &= ref.body_height[:, HEAD_BODY_ID] - target[:, 2] <= max_head_height
             qpos.append(local[ok]), qvel.append(local_vel[ok]), seats.append(clip_seat[ref.object_index[ok]])
             if sum(len(q) for q in qpos) >= bank_size:
                 break

@@ -20,11 +20,10 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ..humanoid import BODIES, BODY_NAMES, DOF_NAMES, DOF_RANGE_HIGH, DOF_RANGE_LOW
+from ..humanoid import BODIES, DOF_NAMES, FOOT_BODIES, FOOT_BODY_IDS, DOF_RANGE_HIGH, DOF_RANGE_LOW
 from ..rotations import quat_rotate
 from .clip import MotionClip, forward_kinematics
 
-FOOT_BODIES = ("right_foot", "left_foot")
 PLANTED_MAX_HEIGHT = 0.02  # m
 PIVOT_BAND = 0.005  # m
 PLANTED_MAX_SPEED = 0.2  # m/s, foot origin, horizontal
@@ -46,14 +45,13 @@ def _foot_box_corners() -> np.ndarray:
     return np.asarray(box.pos) + signs * np.asarray(box.size)
 
 
-_FOOT_IDS = [BODY_NAMES.index(n) for n in FOOT_BODIES]
 _FOOT_CORNERS = _foot_box_corners()
 
 
 def foot_corners(body_pos: np.ndarray, body_quat: np.ndarray) -> np.ndarray:
     """World corners (T, 2, 8, 3) of both foot boxes (FOOT_BODIES order)."""
-    pos = body_pos[:, _FOOT_IDS, None, :]
-    quat = body_quat[:, _FOOT_IDS, None, :]
+    pos = body_pos[:, FOOT_BODY_IDS, None, :]
+    quat = body_quat[:, FOOT_BODY_IDS, None, :]
     return pos + quat_rotate(quat, np.broadcast_to(_FOOT_CORNERS, pos.shape[:2] + _FOOT_CORNERS.shape))
 
 
@@ -64,7 +62,7 @@ def sole_heights(body_pos: np.ndarray, body_quat: np.ndarray) -> np.ndarray:
 
 def foot_origin_speed(body_pos: np.ndarray, fps: float) -> np.ndarray:
     """(T, 2) horizontal speed of the foot body origins, m/s (forward differences, last repeated)."""
-    xy = body_pos[:, _FOOT_IDS, :2]
+    xy = body_pos[:, FOOT_BODY_IDS, :2]
     if len(xy) < 2:
         return np.zeros(xy.shape[:2])
     speed = np.linalg.norm(np.diff(xy, axis=0), axis=-1) * fps

@@ -34,7 +34,7 @@ from typing import Callable
 import numpy as np
 
 from ..episode_checks import fall_reason
-from ..humanoid import BODY_NAMES
+from ..humanoid import HEAD_BODY_ID
 from ..standing_targets import LYING_HEAD_CLEARANCE, UPRIGHT_HEAD_HEIGHT
 from ..state import CharacterState
 from . import codes
@@ -42,7 +42,6 @@ from .steps import ExecStep
 
 CONTINUE, SUCCEEDED, TIMED_OUT, REPLAN, FELL, STALLED = ("continue", "succeeded", "timed_out", "replan", "fell",
                                                      "stalled")
-_HEAD = BODY_NAMES.index("head")
 
 
 @dataclass(frozen=True)
@@ -154,7 +153,7 @@ recover also need the head upright, lie the head down; sit may stall. Inside mea
 
 
 def head_height(state: CharacterState) -> float:
-    return float(np.asarray(state.body_pos)[_HEAD, 2])
+    return float(np.asarray(state.body_pos)[HEAD_BODY_ID, 2])
 
 
 def start_progress(step: ExecStep, now: float) -> StepProgress:

@@ -32,12 +32,11 @@ import logging
 
 import numpy as np
 
-from interscene_core.humanoid import BODY_NAMES
+from interscene_core.humanoid import HEAD_BODY_ID
 from interscene_core.standing_targets import UPRIGHT_HEAD_HEIGHT
 
 from ..dwell import DwellStreak
 
-_HEAD = BODY_NAMES.index("head")
 log = logging.getLogger(__name__)
 
 
@@ -159,7 +158,7 @@ class AssistedRising:
         `target_distance`: the scheduler's getup and recover rules, whose 1 s without a break is a
         held episode (`Task.holding`) and, for the assist, the stand held."""
         return ((self.target_distance(batch) < self.config.iet_radius)
-                & (batch.body_pos[:, _HEAD, 2] >= UPRIGHT_HEAD_HEIGHT))
+                & (batch.body_pos[:, HEAD_BODY_ID, 2] >= UPRIGHT_HEAD_HEIGHT))
 
     def _track_hold(self, batch) -> None:
         if self.assist is not None:

@@ -37,11 +37,11 @@ import numpy as np
 
 from interscene_core.features import FOLLOW_GOAL_LAYOUT, FOLLOW_TARGET_DT, FOLLOW_TARGETS, follow_goal_features
 from interscene_core.planning.trajectory import time_path
-from interscene_core.rotations import heading_angle, quat_mul, quat_rotate
+from interscene_core.rotations import heading_angle
 
 from ..config import FollowTaskConfig
 from ..demos import ClipStates
-from ..object_pool import ObjectPool, empty_pool, yaw_to_quat
+from ..object_pool import ObjectPool, empty_pool
 from ..vec_env import CharacterBatch
 from .base import EpisodeStarts, Task, register_task, standing_starts
 from .reach import FAR_AWAY

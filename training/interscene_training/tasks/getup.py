@@ -61,11 +61,13 @@ import mujoco
 import numpy as np
 
 from interscene_core.features import OBJECT_STATE_LAYOUT, SIT_GOAL_LAYOUT, object_state_features, sit_goal_features
+from interscene_core.humanoid import FOOT_BODY_IDS as FEET
+from interscene_core.humanoid import HEAD_BODY_ID as HEAD
 from interscene_core.humanoid import BODY_NAMES, SPAWN_HEIGHT, build_humanoid_model
 from interscene_core.motion.clip import forward_kinematics
 from interscene_core.standing_targets import UPRIGHT_HEAD_HEIGHT, feet_standing_points, standing_points
 
-from ..config import GetupLyingTaskConfig, GetupTaskConfig
+from ..config import GetupTaskConfig
 from ..object_pool import ObjectPool, build_pool, object_to_world, yaw_to_quat
 from ..seated_poses import SeatedPoseDatabase, object_from_record
 from ..vec_env import CharacterBatch
@@ -74,8 +76,6 @@ from .backplay import ReferenceCurriculum
 from .base import EpisodeStarts, TargetWithIET, Task, draw_rows, register_task, turned_about_origin
 
 
-HEAD = BODY_NAMES.index("head")
-FEET = np.array([BODY_NAMES.index("right_foot"), BODY_NAMES.index("left_foot")])
 
 
 @lru_cache(maxsize=1)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from interscene_core.humanoid import BODY_NAMES
+from interscene_core.humanoid import HEAD_BODY_ID as HEAD
 from interscene_core.standing_targets import LYING_HEAD_CLEARANCE
 
 from ..config import LieTaskConfig
@@ -21,7 +21,6 @@ from .base import EpisodeStarts, draw_rows, register_task, turned_about_origin
 from .interaction_rewards import lie_task_reward, lying_head_error
 from .sit import SitTask
 
-HEAD = BODY_NAMES.index("head")
 
 
 class LieTask(SitTask):

@@ -137,7 +137,6 @@ class SkillSwitcher:
                                stop: Callable[[], bool] = lambda: False) -> str | None:
         """After the skill's node stopped answering: poll get_state until a node answers (its state
         label) or ``timeout_s`` passes (None)."""
-        import time
 
         deadline = time.monotonic() + timeout_s
         self.states.pop(skill, None)
