@@ -7,8 +7,9 @@ World frame (origin on the floor at the room centre, +z up), metres, simulation 
 
 from . import codes
 from .codes import InstructionError, error_name
-from .expansion import (GETUP_STEP_OUT, RETRY_GETUP_BELOW, RETRY_RETREAT, STANDING_ROOT_HEIGHT, anchored_to_feet,
-                        expand, recover_step, resume_after_fall, retry_interaction, seat_after, standing_point)
+from ..standing_targets import GETUP_STEP_OUT, STANDING_ROOT_HEIGHT
+from .expansion import (RETRY_GETUP_BELOW, RETRY_RETREAT, anchored_to_feet, expand, recover_step, resume_after_fall,
+                        retry_interaction, seat_after, standing_point)
 from .machine import (ACTION_RULES, CONTINUE, FELL, REPLAN, STALLED, SUCCEEDED, TIMED_OUT, ActionRule, Decision,
                       StepProgress, StepRules, evaluate, path_deviation, policy_silence_reason,
                       start_progress, time_limit)

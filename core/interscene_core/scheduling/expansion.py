@@ -34,7 +34,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from ..scene import ObjectInfo
-from ..standing_targets import GETUP_STEP_OUT, STANDING_ROOT_HEIGHT, feet_standing_points, standing_points
+from ..standing_targets import STANDING_ROOT_HEIGHT, feet_standing_points, standing_points
 from . import codes
 from .codes import InstructionError
 from .skills import GETUP_SKILL_OF_POSTURE, skill_for
