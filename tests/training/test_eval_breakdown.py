@@ -1,4 +1,4 @@
-"""Results by the seated start, by the furniture object and by the seat (eval_breakdown.py): hand-made trials,
+"""Results by the seated start, by the furniture object, by the seat and by the start heading (eval_breakdown.py): hand-made trials,
 the merge of seeds, the breakdowns in a real get-up evaluation, and the training filter on raised
 feet."""
 
@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from interscene_training.eval_breakdown import (breakdown_markdown, combine_breakdowns, combine_object_breakdowns,
-                                                object_breakdown, object_breakdown_markdown, object_label,
-                                                seat_breakdown, seat_labels, start_breakdown)
+                                                heading_breakdown, heading_errors, heading_labels, object_breakdown,
+                                                object_breakdown_markdown, object_label, seat_breakdown, seat_labels,
+                                                start_breakdown)
 from interscene_training.evaluate import combine, evaluate, markdown_table
 from interscene_training.tasks.getup import GetupTask
 from test_getup_task import config_on_small_database
@@ -100,6 +101,25 @@ def test_training_can_leave_out_starts_with_raised_feet(tmp_path):
         GetupTask(config.getup, 4, "train")
 
 
+def test_heading_breakdown_by_hand():
+    # root at the origin, target 1 m along +x: heading 0 faces it, pi/2 is side-on, -3pi/4 and pi face away
+    root = np.zeros((5, 2))
+    target = np.tile([1.0, 0.0], (5, 1))
+    heading = np.array([0.0, np.pi / 2, -3 * np.pi / 4, np.pi, 2 * np.pi - 0.1])
+    errors = heading_errors(root, heading, target)
+    np.testing.assert_allclose(errors, [0.0, 90.0, 135.0, 180.0, np.degrees(0.1)], atol=1e-9)
+    # the target behind the root turns the same headings around
+    np.testing.assert_allclose(heading_errors(np.array([[2.0, 0.0]]), np.array([np.pi]), np.array([[1.0, 0.0]])), [0.0])
+    assert heading_labels(errors) == ["heading error 000-045 deg", "heading error 090-135 deg",
+                                      "heading error 135-180 deg", "heading error 135-180 deg",
+                                      "heading error 000-045 deg"]
+    rows = heading_breakdown(errors, {"success_rate": np.array([True, False, False, False, False]),
+                                      "fall_rate": np.array([False, False, True, False, True])})
+    assert [(r["object"], r["trials"], r["success_rate"], r["fall_rate"]) for r in rows] == [
+        ("heading error 000-045 deg", 2, 0.5, 0.5), ("heading error 090-135 deg", 1, 0.0, 0.0),
+        ("heading error 135-180 deg", 2, 0.0, 0.5)]
+
+
 def test_sit_evaluation_counts_each_trial_on_the_object_it_started_on():
     """Trials that end early (here all fall: the zero action bends the knees) reset onto new
     objects; the seat and object rows both keep the object each trial started on."""
@@ -118,3 +138,5 @@ def test_sit_evaluation_counts_each_trial_on_the_object_it_started_on():
         category = r["object"].split(",")[0]
         seat_categories[category] = seat_categories.get(category, 0) + r["trials"]
     assert seat_categories == object_categories and sum(seat_categories.values()) == 12
+    assert sum(r["trials"] for r in result.by_heading) == 12  # ring starts: every trial in one heading band
+    assert all(r["object"].startswith("heading error") for r in result.by_heading)

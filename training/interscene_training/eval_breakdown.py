@@ -16,6 +16,12 @@ success, held success and a fall (as `evaluate.EvalResult` defines them).
 By the seat (object tasks): rows per category and seat-top height band (`SEAT_TOP_BANDS`, m
 above the floor), e.g. "chair, seat 0.50-0.60 m": the sit clips of list format -4 and older sat
 on the front edge of seats from ~0.5 m up, outside the sit target's radius.
+
+By the start heading (object tasks from standing: the ring and approach starts): rows per band
+of the angle between the character's heading at the start (the yaw of the root's local x axis)
+and the horizontal direction from its root to the target (`HEADING_BANDS`, degrees in [0, 180]).
+From the paper's ring the character starts facing any way; a policy that has to turn around
+before it walks can fall in the turn, which a single success rate does not show.
 """
 
 from __future__ import annotations
@@ -152,3 +158,30 @@ def object_breakdown_markdown(rows: list[dict], header: str = "object") -> str:
         cells = ["n/a" if row.get(n) is None else f"{row[n]:.1%}" for n in names]
         lines.append(f"| {row['object']} | {row['trials']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+HEADING_BANDS = ((0.0, 45.0), (45.0, 90.0), (90.0, 135.0), (135.0, 180.0))
+"""[low, high) start heading errors (deg) of `heading_labels`; 180 itself falls in the last band."""
+
+
+def heading_errors(root_xy: np.ndarray, heading: np.ndarray, target_xy: np.ndarray) -> np.ndarray:
+    """Per trial (n,): the absolute angle (deg, in [0, 180]) between the heading `heading` (n,)
+    (rad, world yaw) and the direction from `root_xy` (n, 2) to `target_xy` (n, 2), world frame."""
+    to_target = np.asarray(target_xy, dtype=float) - np.asarray(root_xy, dtype=float)
+    bearing = np.arctan2(to_target[:, 1], to_target[:, 0])
+    wrapped = np.angle(np.exp(1j * (np.asarray(heading, dtype=float) - bearing)))
+    return np.degrees(np.abs(wrapped))
+
+
+def heading_labels(errors_deg: np.ndarray) -> list[str]:
+    """Per trial: "heading error <low>-<high> deg" of its `HEADING_BANDS` band."""
+    out = []
+    for e in np.asarray(errors_deg, dtype=float):
+        low, high = next((b for b in HEADING_BANDS if b[0] <= e < b[1]), HEADING_BANDS[-1])
+        out.append(f"heading error {low:03.0f}-{high:03.0f} deg")
+    return out
+
+
+def heading_breakdown(errors_deg: np.ndarray, outcomes: dict[str, np.ndarray | None]) -> list[dict]:
+    """`object_breakdown` rows over `heading_labels`, sorted by band; bands without trials are left out."""
+    return sorted(object_breakdown(heading_labels(errors_deg), outcomes), key=lambda r: r["object"])

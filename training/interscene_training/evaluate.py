@@ -26,7 +26,8 @@ sliding). ``--furniture`` evaluates on any furniture list (`furniture_sets.py`: 
 files, the library's test split); ``--database`` gives the get-up tasks another start database
 (default: the task's test database); ``--video`` renders the first trials to an MP4. Get-ups from
 sitting also break success, upright, held and falls down by the seated start (`eval_breakdown.py`:
-legs stretched out with the feet raised; feet down on low seats, chairs, high stools).
+legs stretched out with the feet raised; feet down on low seats, chairs, high stools); sit and lie
+from standing (ring, approach) also by the start heading's angle to the target (`by_heading`).
 """
 
 from __future__ import annotations
@@ -40,12 +41,14 @@ from typing import Callable
 import numpy as np
 
 from interscene_core.checkpoint import load_policy
+from interscene_core.rotations import heading_angle
 
 from . import tasks
 from .config import TrainConfig
 from .dwell import SCHEDULER_ACTION, HeldSuccess
-from .eval_breakdown import (breakdown_markdown, combine_breakdowns, combine_object_breakdowns, object_breakdown,
-                             object_breakdown_markdown, object_label, seat_breakdown, start_breakdown)
+from .eval_breakdown import (breakdown_markdown, combine_breakdowns, combine_object_breakdowns, heading_breakdown,
+                             heading_errors, object_breakdown, object_breakdown_markdown, object_label,
+                             seat_breakdown, start_breakdown)
 from .env import TaskEnv
 from .eval_video import TrialTrack, render_trials
 from .plausibility import PlausibilityMeter
@@ -71,6 +74,7 @@ class EvalResult:
     by_start: list | None = None  # get-ups from sitting: the rates by the seated start (eval_breakdown)
     by_object: list | None = None  # object tasks: the rates by the trial's furniture object (eval_breakdown)
     by_seat: list | None = None  # object tasks: the rates by category and seat height (eval_breakdown)
+    by_heading: list | None = None  # sit / lie from standing: the rates by the start heading error (eval_breakdown)
 
 
 def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trials: int, seed: int,
@@ -86,6 +90,7 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
         start_height = env.batch.root_pos[:, 2].copy()
         start_feet_height = env.batch.body_pos[:, FEET, 2].mean(axis=1)
         started_on = _trial_objects(task)  # read now: a trial that ends is reset onto another object
+        start_heading_error = _start_heading_errors(task, env)
         meter = PlausibilityMeter(env.physics, env.dt)
         for i in range(min(video_trials, trials) if video_path else 0):
             data = env.physics.datas[i]
@@ -144,7 +149,7 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
     if isinstance(task, GetupTask) and task.posture == "sit":
         breakdown = start_breakdown(start_height, start_feet_height, success, upright,
                                     None if held is None else held.held, fell)
-    by_object = by_seat = None
+    by_object = by_seat = by_heading = None
     if started_on is not None:
         outcomes = {"success_rate": success, "upright_success_rate": None if upright_head is None else upright,
                     "lying_success_rate": None if lying_limit is None else lying,
@@ -153,6 +158,8 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
                                      outcomes)
         by_seat = seat_breakdown([o.category for _, o in started_on],
                                  [getattr(o.geometry, "seat_height", None) for _, o in started_on], outcomes)
+        if start_heading_error is not None:
+            by_heading = heading_breakdown(start_heading_error, outcomes)
     return EvalResult(trials, float(success.mean()), mean(first_time[success]),
                       mean(min_error[success]) * 1000.0, float(fell.mean()),
                       float(depth.mean() * 1000.0), float(depth.max() * 1000.0),
@@ -160,7 +167,17 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
                       float(closest.mean()), float(fall_time.mean()),
                       None if upright_head is None else float(upright.mean()),
                       None if lying_limit is None else float(lying.mean()),
-                      None if held is None else float(held.held.mean()), breakdown, by_object, by_seat)
+                      None if held is None else float(held.held.mean()), breakdown, by_object, by_seat, by_heading)
+
+
+def _start_heading_errors(task, env: TaskEnv) -> np.ndarray | None:
+    """Per trial (n,): the start heading's angle (deg) to the target (`eval_breakdown.heading_errors`),
+    where every trial started standing on the ring or at the approach point; None otherwise."""
+    kinds = getattr(task, "start_kind", None)
+    if kinds is None or not hasattr(task, "target") or not np.isin(kinds, ("ring", "approach")).all():
+        return None
+    batch = env.batch
+    return heading_errors(batch.root_pos[:, :2], heading_angle(batch.root_quat), task.target[:, :2])
 
 
 def _trial_objects(task) -> list[tuple[int, object]] | None:
@@ -202,6 +219,9 @@ def combine(results: list[dict]) -> dict:
         out["by_object"] = combine_object_breakdowns([r["by_object"] for r in results])
     if all(r.get("by_seat") for r in results):
         out["by_seat"] = sorted(combine_object_breakdowns([r["by_seat"] for r in results]), key=lambda r: r["object"])
+    if all(r.get("by_heading") for r in results):
+        out["by_heading"] = sorted(combine_object_breakdowns([r["by_heading"] for r in results]),
+                                   key=lambda r: r["object"])
     return out
 
 
@@ -222,6 +242,9 @@ def markdown_table(results: list[dict], total: dict, title: str) -> str:
     if total.get("by_seat"):
         lines += ["", "By the category and seat-top height (all seeds):", "",
                   object_breakdown_markdown(total["by_seat"], header="seat").rstrip("\n")]
+    if total.get("by_heading"):
+        lines += ["", "By the start heading's angle to the target (all seeds):", "",
+                  object_breakdown_markdown(total["by_heading"], header="start").rstrip("\n")]
     if total.get("by_object"):
         lines += ["", "By the furniture object (all seeds):", "",
                   object_breakdown_markdown(total["by_object"]).rstrip("\n")]
