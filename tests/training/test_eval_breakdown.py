@@ -82,8 +82,10 @@ def test_getup_evaluation_reports_the_breakdown(tmp_path):
     assert sum(r["trials"] * r["success_rate"] for r in result.by_object) == pytest.approx(4 * result.success_rate)
     assert total["by_object"][0]["trials"] == 2 * result.by_object[0]["trials"]
     assert sum(r["trials"] for r in result.by_seat) == 4 and total["by_seat"][0]["trials"] == 2 * result.by_seat[0]["trials"]
+    assert result.by_heading is None  # seated starts: no walk, no heading to judge
     table = markdown_table([row], total, "getup")
     assert "By the seated start" in table and "By the furniture object" in table and "seat-top height" in table
+    assert "start heading" not in table
 
 
 def test_training_can_leave_out_starts_with_raised_feet(tmp_path):
@@ -140,3 +142,7 @@ def test_sit_evaluation_counts_each_trial_on_the_object_it_started_on():
     assert seat_categories == object_categories and sum(seat_categories.values()) == 12
     assert sum(r["trials"] for r in result.by_heading) == 12  # ring starts: every trial in one heading band
     assert all(r["object"].startswith("heading error") for r in result.by_heading)
+    row = vars(result) | {"seed": 0}
+    total = combine([row, row])
+    assert sum(r["trials"] for r in total["by_heading"]) == 24
+    assert "By the start heading's angle to the target" in markdown_table([row], total, "sit")
