@@ -38,11 +38,9 @@ def combine(results: list[dict]) -> dict:
         out["by_start"] = combine_breakdowns([r["by_start"] for r in results])
     if all(r.get("by_object") for r in results):
         out["by_object"] = combine_object_breakdowns([r["by_object"] for r in results])
-    if all(r.get("by_seat") for r in results):
-        out["by_seat"] = sorted(combine_object_breakdowns([r["by_seat"] for r in results]), key=lambda r: r["object"])
-    if all(r.get("by_heading") for r in results):
-        out["by_heading"] = sorted(combine_object_breakdowns([r["by_heading"] for r in results]),
-                                   key=lambda r: r["object"])
+    for key in ("by_seat", "by_heading"):  # banded rows: kept in band order
+        if all(r.get(key) for r in results):
+            out[key] = sorted(combine_object_breakdowns([r[key] for r in results]), key=lambda r: r["object"])
     return out
 
 
