@@ -142,6 +142,11 @@ def quat_to_tan_norm(q: np.ndarray) -> np.ndarray:
     return np.concatenate((x_axis, z_axis), axis=-1)
 
 
+def wrap_angle(angle):
+    """`angle` (rad, any shape) wrapped into [-pi, pi): the one angle-wrap of the code base."""
+    return (np.asarray(angle, dtype=np.float64) + np.pi) % (2.0 * np.pi) - np.pi
+
+
 def heading_angle(q: np.ndarray) -> np.ndarray:
     """Yaw (rad, about world +z, 0 = facing +x) of the rotated local x axis projected on the ground."""
     q = np.asarray(q, dtype=np.float64)

@@ -117,3 +117,11 @@ def test_heading_vectorised():
 def test_normalise_leaves_zero_vector_alone():
     np.testing.assert_allclose(rot.normalise([3.0, 0, 4.0]), [0.6, 0, 0.8])
     np.testing.assert_array_equal(rot.normalise(np.zeros(4)), np.zeros(4))
+
+
+def test_wrap_angle_into_half_open_interval():
+    angles = np.array([0.0, 0.5, np.pi / 2 + 2 * np.pi, -np.pi / 2 - 4 * np.pi, 3.5, -3.5, np.pi, -np.pi])
+    expected = np.array([0.0, 0.5, np.pi / 2, -np.pi / 2, 3.5 - 2 * np.pi, 2 * np.pi - 3.5, -np.pi, -np.pi])
+    np.testing.assert_allclose(rot.wrap_angle(angles), expected, atol=1e-12)
+    assert rot.wrap_angle(2.0).shape == ()
+    assert rot.wrap_angle(np.zeros((2, 3))).shape == (2, 3)

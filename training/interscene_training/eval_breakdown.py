@@ -28,6 +28,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from interscene_core.rotations import wrap_angle
+
 SEAT_HEIGHT_BANDS = ((0.0, 0.6), (0.6, 0.7), (0.7, np.inf))
 """[low, high) start root heights (m) of the feet-down starts: low seats, chairs, high stools."""
 
@@ -169,7 +171,7 @@ def heading_errors(root_xy: np.ndarray, heading: np.ndarray, target_xy: np.ndarr
     (rad, world yaw) and the direction from `root_xy` (n, 2) to `target_xy` (n, 2), world frame."""
     to_target = np.asarray(target_xy, dtype=float) - np.asarray(root_xy, dtype=float)
     bearing = np.arctan2(to_target[:, 1], to_target[:, 0])
-    wrapped = np.angle(np.exp(1j * (np.asarray(heading, dtype=float) - bearing)))
+    wrapped = wrap_angle(np.asarray(heading, dtype=float) - bearing)
     return np.degrees(np.abs(wrapped))
 
 

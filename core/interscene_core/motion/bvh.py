@@ -24,7 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from ..humanoid import BODIES, JOINT_BODY_NAMES
-from ..rotations import normalise, quat_conj, quat_from_axis_angle, quat_from_matrix, quat_mul, quat_rotate
+from ..rotations import (normalise, quat_conj, quat_from_axis_angle, quat_from_matrix, quat_mul, quat_rotate,
+                         wrap_angle)
 from .clip import MotionClip
 from .conversion import (DEFAULT_DOF_CONVENTION, PoseTrack, euler_xyz_to_quat, rotation_between,
                          track_to_clip)
@@ -231,7 +232,7 @@ def fold_into_hinges(global_rot: dict[str, np.ndarray]) -> None:
         bone = quat_rotate(local, np.broadcast_to(down, local.shape[:-1] + (3,)))
         azimuth = np.arctan2(bone[:, 1], bone[:, 0])
         wanted = np.pi if sign > 0 else 0.0  # bent side: -x for knees, +x for elbows
-        twist = np.angle(np.exp(1j * (azimuth - wanted)))
+        twist = wrap_angle(azimuth - wanted)
         twist *= np.clip(np.hypot(bone[:, 0], bone[:, 1]) / _STRAIGHT, 0.0, 1.0)
         z_axis = np.array([0.0, 0.0, 1.0])
         parent_rot = quat_mul(global_rot[parent], quat_from_axis_angle(z_axis, twist))

@@ -29,7 +29,7 @@ import numpy as np
 from ..humanoid import (DOF_NAMES, DOF_OFFSETS, DOF_RANGE_HIGH, DOF_RANGE_LOW, JOINT_NAMES,
                         JOINT_NUM_DOF, NUM_DOF)
 from ..rotations import (cross, exp_map_to_quat, normalise, quat_from_axis_angle, quat_mul,
-                         quat_to_exp_map, quat_to_matrix)
+                         quat_to_exp_map, quat_to_matrix, wrap_angle)
 from .clip import MotionClip, clip_from_qpos, forward_kinematics
 from .library import quat_slerp
 
@@ -82,10 +82,6 @@ def _range_violation(angles: np.ndarray, low: np.ndarray, high: np.ndarray) -> n
     return np.sum(np.maximum(low - angles, 0.0) + np.maximum(angles - high, 0.0), axis=-1)
 
 
-def _wrap(angles: np.ndarray) -> np.ndarray:
-    return (angles + np.pi) % _TWO_PI - np.pi
-
-
 def quat_to_euler_xyz(q: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
     """Angles (T, 3) with Rx(a)·Ry(b)·Rz(c) = q (T, 4), the solution suiting [low, high] best."""
     m = quat_to_matrix(q)
@@ -97,7 +93,7 @@ def quat_to_euler_xyz(q: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.nd
     a = np.where(locked, 0.0, a)
     c = np.where(locked, np.arctan2(m[:, 1, 0], m[:, 1, 1]), c)
     first = np.stack((a, b, c), axis=-1)
-    second = _wrap(np.stack((a + np.pi, np.pi - b, c + np.pi), axis=-1))
+    second = wrap_angle(np.stack((a + np.pi, np.pi - b, c + np.pi), axis=-1))
     candidates = np.stack((first, second), axis=1)  # (T, 2, 3)
     return np.unwrap(_smoothest_path(candidates, _range_violation(candidates, low, high)), axis=0)
 
@@ -108,7 +104,7 @@ def _smoothest_path(candidates: np.ndarray, violation: np.ndarray) -> np.ndarray
     total = RANGE_WEIGHT * violation[0]
     back = np.zeros(violation.shape, dtype=np.int64)
     for t in range(1, len(candidates)):
-        change = np.linalg.norm(_wrap(candidates[t][:, None] - candidates[t - 1][None]), axis=-1)
+        change = np.linalg.norm(wrap_angle(candidates[t][:, None] - candidates[t - 1][None]), axis=-1)
         step = total[None, :] + change  # (current, previous)
         back[t] = np.argmin(step, axis=1)
         total = step[np.arange(2), back[t]] + RANGE_WEIGHT * violation[t]

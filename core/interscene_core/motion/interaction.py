@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..humanoid import BODIES, BODY_NAMES
-from ..rotations import heading_angle, quat_rotate
+from ..rotations import heading_angle, quat_rotate, wrap_angle
 from ..scene.furniture import FurnitureGeometry, resolve_asset
 from .clip import MotionClip
 from .kinematic_checks import CheckResult
@@ -49,7 +49,7 @@ def object_world_pose(clip: MotionClip) -> tuple[float, float, float]:
     obj = clip.interaction
     x = clip.root_pos[0, 0] + c * obj.x - s * obj.y
     y = clip.root_pos[0, 1] + s * obj.x + c * obj.y
-    yaw = (yaw0 + obj.yaw + np.pi) % (2.0 * np.pi) - np.pi
+    yaw = wrap_angle(yaw0 + obj.yaw)
     return float(x), float(y), float(yaw)
 
 

@@ -30,6 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..rotations import wrap_angle
+
 ARC_STEP = 0.01
 """m: arc-length step of the numerical time integration."""
 
@@ -68,7 +70,7 @@ def _vertex_turns(points: np.ndarray) -> np.ndarray:
     """Absolute heading change (rad) at each interior vertex, (K-2,)."""
     d = np.diff(points, axis=0)
     heading = np.arctan2(d[:, 1], d[:, 0])
-    return np.abs((np.diff(heading) + math.pi) % (2 * math.pi) - math.pi)
+    return np.abs(wrap_angle(np.diff(heading)))
 
 
 def _point_at(points: np.ndarray, arc: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

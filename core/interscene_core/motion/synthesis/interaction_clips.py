@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ...rotations import heading_angle, quat_mul
+from ...rotations import heading_angle, quat_mul, wrap_angle
 from ...scene.furniture import FurnitureGeometry, resolve_asset
 from ..clip import InteractionObject, MotionClip, clip_from_qpos
 from .ik import FOOT_BOX_HALF
@@ -196,7 +196,7 @@ def build_clip(name: str, spec: InteractionSpec) -> MotionClip:
     obj = InteractionObject(
         category=spec.category, dimensions=interaction_dimensions(spec, spec.geometry()),
         x=float(c * -origin[0] - s * -origin[1]), y=float(s * -origin[0] + c * -origin[1]),
-        yaw=float((-yaw0 + np.pi) % (2 * np.pi) - np.pi))
+        yaw=float(wrap_angle(-yaw0)))
     spec_info = {k: v for k, v in asdict(spec).items() if k not in ("dimensions", "gait", "asset", "category")}
     info = {"furniture": {"asset": spec.asset, "dimensions": dict(spec.dimensions)},
             "spec": spec_info, "gait": asdict(spec.gait), **facts}

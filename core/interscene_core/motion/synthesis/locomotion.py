@@ -16,7 +16,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d, minimum_filter1d
 
 from ...humanoid import DOF_NAMES
-from ...rotations import normalise
+from ...rotations import normalise, wrap_angle
 from .ik import FOOT_BOX_HALF, SIDES, FootPlacement, max_root_height, rot_z
 from .track import FrameTrack, KeyPose, rest_to_rest_spline, sample_times
 
@@ -34,10 +34,6 @@ class GaitParams:
     walk_height: float = 0.855  # m nominal root height while walking
     arm_swing: float = 0.35  # rad shoulder swing at a full step
     turn_step_max: float = np.deg2rad(48.0)  # rad of turn per step when turning on the spot
-
-
-def wrap(angle):
-    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 class PlanarPath:
@@ -116,7 +112,7 @@ def _feet_tracks(start: KeyPose, steps: list[Step], t: np.ndarray, gait: GaitPar
             a, b = np.asarray(current.toe), np.asarray(step.target.toe)
             toe[side][swing, :2] = (1 - blend) * a[:2] + blend * b[:2]
             toe[side][swing, 2] = gait.swing_height * np.sin(np.pi * tau) ** 2
-            dyaw = float(wrap(step.target.yaw - current.yaw))
+            dyaw = float(wrap_angle(step.target.yaw - current.yaw))
             yaw[side][swing] = current.yaw + blend[:, 0] * dyaw
             pitch[side][swing] = gait.toe_off_pitch * (1 - _minimum_jerk(np.clip(tau / 0.6, 0, 1)))
             toe[side][after] = step.target.toe
@@ -198,7 +194,7 @@ def turn_in_place(start: KeyPose, final_feet: dict[str, FootPlacement], final_ro
                   gait: GaitParams = GaitParams()) -> FrameTrack:
     """Step around on the spot from `start` to the given final foot placements and root pose."""
     start_yaw = float(np.arctan2(*_heading_vector(start.root_quat)[::-1]))
-    delta = float(wrap(final_yaw - start_yaw))
+    delta = float(wrap_angle(final_yaw - start_yaw))
     turning_steps = max(int(np.ceil(abs(delta) / gait.turn_step_max)), 1)
     lead = "left" if delta >= 0 else "right"
     other = {"left": "right", "right": "left"}
