@@ -1,4 +1,5 @@
-"""Results by the seated start, by the furniture object, by the seat and by the start heading (eval_breakdown.py): hand-made trials,
+"""Results by the seated start, by the furniture object, by the seat, by the start heading and by the
+start distance (eval_breakdown.py): hand-made trials,
 the merge of seeds, the breakdowns in a real get-up evaluation, and the training filter on raised
 feet."""
 
@@ -6,9 +7,9 @@ import numpy as np
 import pytest
 
 from interscene_training.eval_breakdown import (breakdown_markdown, combine_breakdowns, combine_object_breakdowns,
-                                                heading_breakdown, heading_errors, heading_labels, object_breakdown,
+                                                distance_breakdown, distance_labels, heading_breakdown, heading_errors, heading_labels, object_breakdown,
                                                 object_breakdown_markdown, object_label, seat_breakdown, seat_labels,
-                                                start_breakdown)
+                                                start_breakdown, start_distances)
 from interscene_training.evaluate import combine, evaluate, markdown_table
 from interscene_training.tasks.getup import GetupTask
 from test_getup_task import config_on_small_database
@@ -82,7 +83,7 @@ def test_getup_evaluation_reports_the_breakdown(tmp_path):
     assert sum(r["trials"] * r["success_rate"] for r in result.by_object) == pytest.approx(4 * result.success_rate)
     assert total["by_object"][0]["trials"] == 2 * result.by_object[0]["trials"]
     assert sum(r["trials"] for r in result.by_seat) == 4 and total["by_seat"][0]["trials"] == 2 * result.by_seat[0]["trials"]
-    assert result.by_heading is None  # seated starts: no walk, no heading to judge
+    assert result.by_heading is None and result.by_distance is None  # seated starts: no walk to judge
     table = markdown_table([row], total, "getup")
     assert "By the seated start" in table and "By the furniture object" in table and "seat-top height" in table
     assert "start heading" not in table
@@ -122,6 +123,20 @@ def test_heading_breakdown_by_hand():
         ("heading error 135-180 deg", 2, 0.0, 0.5)]
 
 
+def test_distance_breakdown_by_hand():
+    root = np.zeros((5, 2))
+    target = np.array([[0.5, 0.0], [0.0, 1.0], [3.0, 4.0], [-2.9, 0.0], [0.0, -7.0]])
+    distances = start_distances(root, target)
+    np.testing.assert_allclose(distances, [0.5, 1.0, 5.0, 2.9, 7.0])
+    assert distance_labels(distances) == ["start distance 0-1 m", "start distance 1-2 m", "start distance 4+ m",
+                                          "start distance 2-3 m", "start distance 4+ m"]
+    rows = distance_breakdown(distances, {"success_rate": np.array([True, True, False, True, False]),
+                                          "fall_rate": np.array([False, False, True, False, False])})
+    assert [(r["object"], r["trials"], r["success_rate"], r["fall_rate"]) for r in rows] == [
+        ("start distance 0-1 m", 1, 1.0, 0.0), ("start distance 1-2 m", 1, 1.0, 0.0),
+        ("start distance 2-3 m", 1, 1.0, 0.0), ("start distance 4+ m", 2, 0.0, 0.5)]
+
+
 def test_sit_evaluation_counts_each_trial_on_the_object_it_started_on():
     """Trials that end early (here all fall: the zero action bends the knees) reset onto new
     objects; the seat and object rows both keep the object each trial started on."""
@@ -142,7 +157,11 @@ def test_sit_evaluation_counts_each_trial_on_the_object_it_started_on():
     assert seat_categories == object_categories and sum(seat_categories.values()) == 12
     assert sum(r["trials"] for r in result.by_heading) == 12  # ring starts: every trial in one heading band
     assert all(r["object"].startswith("heading error") for r in result.by_heading)
+    assert sum(r["trials"] for r in result.by_distance) == 12  # the ring: 1-5 m from the object
+    assert all(r["object"].startswith("start distance") for r in result.by_distance)
     row = vars(result) | {"seed": 0}
     total = combine([row, row])
     assert sum(r["trials"] for r in total["by_heading"]) == 24
     assert "By the start heading's angle to the target" in markdown_table([row], total, "sit")
+    assert sum(r["trials"] for r in total["by_distance"]) == 24
+    assert "By the start distance to the target" in markdown_table([row], total, "sit")

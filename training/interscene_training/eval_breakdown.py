@@ -22,6 +22,10 @@ of the angle between the character's heading at the start (the yaw of the root's
 and the horizontal direction from its root to the target (`HEADING_BANDS`, degrees in [0, 180]).
 From the paper's ring the character starts facing any way; a policy that has to turn around
 before it walks can fall in the turn, which a single success rate does not show.
+
+By the start distance (the same starts): rows per band of the horizontal distance from the root
+to the target at the start (`DISTANCE_BANDS`, m); the paper's ring spans 1-5 m, and a policy that
+sits from close by may still lose its way over a few metres.
 """
 
 from __future__ import annotations
@@ -175,15 +179,37 @@ def heading_errors(root_xy: np.ndarray, heading: np.ndarray, target_xy: np.ndarr
     return np.degrees(np.abs(wrapped))
 
 
+def _band_labels(values: np.ndarray, bands, label) -> list[str]:
+    """Per value: `label(low, high)` of the first [low, high) band holding it, else of the last band."""
+    return [label(*next((b for b in bands if b[0] <= v < b[1]), bands[-1])) for v in np.asarray(values, dtype=float)]
+
+
 def heading_labels(errors_deg: np.ndarray) -> list[str]:
     """Per trial: "heading error <low>-<high> deg" of its `HEADING_BANDS` band."""
-    out = []
-    for e in np.asarray(errors_deg, dtype=float):
-        low, high = next((b for b in HEADING_BANDS if b[0] <= e < b[1]), HEADING_BANDS[-1])
-        out.append(f"heading error {low:03.0f}-{high:03.0f} deg")
-    return out
+    return _band_labels(errors_deg, HEADING_BANDS, lambda low, high: f"heading error {low:03.0f}-{high:03.0f} deg")
 
 
 def heading_breakdown(errors_deg: np.ndarray, outcomes: dict[str, np.ndarray | None]) -> list[dict]:
     """`object_breakdown` rows over `heading_labels`, sorted by band; bands without trials are left out."""
     return sorted(object_breakdown(heading_labels(errors_deg), outcomes), key=lambda r: r["object"])
+
+
+DISTANCE_BANDS = ((0.0, 1.0), (1.0, 2.0), (2.0, 3.0), (3.0, 4.0), (4.0, np.inf))
+"""[low, high) horizontal start distances (m) from the root to the target of `distance_labels`."""
+
+
+def start_distances(root_xy: np.ndarray, target_xy: np.ndarray) -> np.ndarray:
+    """Per trial (n,): the horizontal distance (m) from `root_xy` (n, 2) to `target_xy` (n, 2)."""
+    return np.linalg.norm(np.asarray(target_xy, dtype=float) - np.asarray(root_xy, dtype=float), axis=1)
+
+
+def distance_labels(distances_m: np.ndarray) -> list[str]:
+    """Per trial: "start distance <low>-<high> m" of its `DISTANCE_BANDS` band ("<low>+ m" for the last)."""
+    def label(low, high):
+        return f"start distance {low:.0f}+ m" if np.isinf(high) else f"start distance {low:.0f}-{high:.0f} m"
+    return _band_labels(distances_m, DISTANCE_BANDS, label)
+
+
+def distance_breakdown(distances_m: np.ndarray, outcomes: dict[str, np.ndarray | None]) -> list[dict]:
+    """`object_breakdown` rows over `distance_labels`, sorted by band; bands without trials are left out."""
+    return sorted(object_breakdown(distance_labels(distances_m), outcomes), key=lambda r: r["object"])

@@ -38,7 +38,7 @@ def combine(results: list[dict]) -> dict:
         out["by_start"] = combine_breakdowns([r["by_start"] for r in results])
     if all(r.get("by_object") for r in results):
         out["by_object"] = combine_object_breakdowns([r["by_object"] for r in results])
-    for key in ("by_seat", "by_heading"):  # banded rows: kept in band order
+    for key in ("by_seat", "by_heading", "by_distance"):  # banded rows: kept in band order
         if all(r.get(key) for r in results):
             out[key] = sorted(combine_object_breakdowns([r[key] for r in results]), key=lambda r: r["object"])
     return out
@@ -64,6 +64,9 @@ def markdown_table(results: list[dict], total: dict, title: str) -> str:
     if total.get("by_heading"):
         lines += ["", "By the start heading's angle to the target (all seeds):", "",
                   object_breakdown_markdown(total["by_heading"], header="start").rstrip("\n")]
+    if total.get("by_distance"):
+        lines += ["", "By the start distance to the target (all seeds):", "",
+                  object_breakdown_markdown(total["by_distance"], header="start").rstrip("\n")]
     if total.get("by_object"):
         lines += ["", "By the furniture object (all seeds):", "",
                   object_breakdown_markdown(total["by_object"]).rstrip("\n")]

@@ -27,7 +27,8 @@ files, the library's test split); ``--database`` gives the get-up tasks another 
 (default: the task's test database); ``--video`` renders the first trials to an MP4. Get-ups from
 sitting also break success, upright, held and falls down by the seated start (`eval_breakdown.py`:
 legs stretched out with the feet raised; feet down on low seats, chairs, high stools); sit and lie
-from standing (ring, approach) also by the start heading's angle to the target (`by_heading`).
+from standing (ring, approach) also by the start heading's angle to the target (`by_heading`) and
+by the start distance to it (`by_distance`).
 """
 
 from __future__ import annotations
@@ -46,8 +47,8 @@ from interscene_core.rotations import heading_angle
 from . import tasks
 from .config import TrainConfig
 from .dwell import SCHEDULER_ACTION, HeldSuccess
-from .eval_breakdown import (heading_breakdown, heading_errors, object_breakdown, object_label, seat_breakdown,
-                             start_breakdown)
+from .eval_breakdown import (distance_breakdown, heading_breakdown, heading_errors, object_breakdown, object_label,
+                             seat_breakdown, start_breakdown, start_distances)
 from .eval_report import combine, markdown_table
 from .env import TaskEnv
 from .eval_video import TrialTrack, render_trials
@@ -75,6 +76,7 @@ class EvalResult:
     by_object: list | None = None  # object tasks: the rates by the trial's furniture object (eval_breakdown)
     by_seat: list | None = None  # object tasks: the rates by category and seat height (eval_breakdown)
     by_heading: list | None = None  # sit / lie from standing: the rates by the start heading error (eval_breakdown)
+    by_distance: list | None = None  # sit / lie from standing: the rates by the start distance (eval_breakdown)
 
 
 def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trials: int, seed: int,
@@ -91,6 +93,8 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
         start_feet_height = env.batch.body_pos[:, FEET, 2].mean(axis=1)
         started_on = _trial_objects(task)  # read now: a trial that ends is reset onto another object
         start_heading_error = _start_heading_errors(task, env)
+        start_distance = None if start_heading_error is None else start_distances(env.batch.root_pos[:, :2],
+                                                                                   task.target[:, :2])
         meter = PlausibilityMeter(env.physics, env.dt)
         for i in range(min(video_trials, trials) if video_path else 0):
             data = env.physics.datas[i]
@@ -149,7 +153,7 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
     if isinstance(task, GetupTask) and task.posture == "sit":
         breakdown = start_breakdown(start_height, start_feet_height, success, upright,
                                     None if held is None else held.held, fell)
-    by_object = by_seat = by_heading = None
+    by_object = by_seat = by_heading = by_distance = None
     if started_on is not None:
         outcomes = {"success_rate": success, "upright_success_rate": None if upright_head is None else upright,
                     "lying_success_rate": None if lying_limit is None else lying,
@@ -160,6 +164,7 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
                                  [getattr(o.geometry, "seat_height", None) for _, o in started_on], outcomes)
         if start_heading_error is not None:
             by_heading = heading_breakdown(start_heading_error, outcomes)
+            by_distance = distance_breakdown(start_distance, outcomes)
     return EvalResult(trials, float(success.mean()), mean(first_time[success]),
                       mean(min_error[success]) * 1000.0, float(fell.mean()),
                       float(depth.mean() * 1000.0), float(depth.max() * 1000.0),
@@ -167,7 +172,8 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
                       float(closest.mean()), float(fall_time.mean()),
                       None if upright_head is None else float(upright.mean()),
                       None if lying_limit is None else float(lying.mean()),
-                      None if held is None else float(held.held.mean()), breakdown, by_object, by_seat, by_heading)
+                      None if held is None else float(held.held.mean()), breakdown, by_object, by_seat, by_heading,
+                      by_distance)
 
 
 def _start_heading_errors(task, env: TaskEnv) -> np.ndarray | None:
