@@ -76,7 +76,7 @@ def test_getup_evaluation_reports_the_breakdown(tmp_path):
     rows = result.by_start
     assert [r["trials"] for r in rows] == [0, 0, 0, 4]
     assert rows[3]["success_rate"] == result.success_rate and rows[3]["fall_rate"] == result.fall_rate
-    row = vars(result) | {"seed": 0}
+    row = {k: v for k, v in vars(result).items() if k != "trial_records"} | {"seed": 0}
     total = combine([row, row])
     assert total["by_start"][3]["trials"] == 8
     assert sum(r["trials"] for r in result.by_object) == 4
@@ -159,9 +159,37 @@ def test_sit_evaluation_counts_each_trial_on_the_object_it_started_on():
     assert all(r["object"].startswith("heading error") for r in result.by_heading)
     assert sum(r["trials"] for r in result.by_distance) == 12  # the ring: 1-5 m from the object
     assert all(r["object"].startswith("start distance") for r in result.by_distance)
-    row = vars(result) | {"seed": 0}
+    row = {k: v for k, v in vars(result).items() if k != "trial_records"} | {"seed": 0}
     total = combine([row, row])
     assert sum(r["trials"] for r in total["by_heading"]) == 24
     assert "By the start heading's angle to the target" in markdown_table([row], total, "sit")
     assert sum(r["trials"] for r in total["by_distance"]) == 24
     assert "By the start distance to the target" in markdown_table([row], total, "sit")
+    assert len(result.trial_records) == 12 and all(r["fell"] for r in result.trial_records)
+    assert all(1.0 <= r["start_distance_m"] <= 5.0 + 1e-6 for r in result.trial_records)
+
+
+def test_trial_records_and_csv(tmp_path):
+    """Per-trial rows: hand-made arrays of two trials, missing figures empty, booleans as 0/1."""
+    import csv
+
+    from interscene_training.eval_report import TRIAL_COLUMNS, trial_records, write_trials_csv
+
+    class Obj:
+        category, dimensions = "chair", {"seat_height": 0.45}
+
+    records = trial_records([(3, Obj()), (5, Obj())], np.array([1.5, 4.2]), np.array([10.0, 170.0]),
+                            np.array([0.9, 0.9]), np.array([0.06, 0.06]), np.array([True, False]), None, None,
+                            np.array([True, False]), np.array([False, True]), np.array([2.5, np.nan]),
+                            np.array([0.05, 1.7]), np.array([0.031, np.inf]), np.array([20.0, 3.2]),
+                            np.array([0.004, 0.0]))
+    assert records[0]["object"] == "#3 " + object_label("chair", {"seat_height": 0.45})
+    assert records[0]["error_mm"] == 31.0 and records[1]["error_mm"] is None  # no success: no error
+    assert records[1]["first_success_s"] is None and records[1]["upright"] is None
+    path = tmp_path / "trials.csv"
+    write_trials_csv([r | {"seed": 7} for r in records], path)
+    rows = list(csv.DictReader(path.open()))
+    assert tuple(rows[0]) == TRIAL_COLUMNS and len(rows) == 2
+    assert (rows[0]["seed"], rows[0]["success"], rows[0]["held"], rows[0]["fell"]) == ("7", "1", "1", "0")
+    assert (rows[1]["success"], rows[1]["fell"], rows[1]["upright"], rows[1]["time_to_fall_s"]) == ("0", "1", "", "3.2")
+    assert rows[0]["max_penetration_mm"] == "4.0" and rows[1]["start_heading_error_deg"] == "170.0"

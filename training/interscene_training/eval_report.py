@@ -1,5 +1,5 @@
 """The evaluation report: the seeds' results combined (trial-weighted) and written as a markdown
-table with the breakdowns (`eval_breakdown.py`). Rates are shares in [0, 1], times in s, errors
+table with the breakdowns (`eval_breakdown.py`), and the per-trial records as CSV. Rates are shares in [0, 1], times in s, errors
 and penetrations in mm, distances in m; None where the task does not judge a metric or no trial
 succeeded."""
 
@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from .eval_breakdown import (breakdown_markdown, combine_breakdowns, combine_object_breakdowns,
-                             object_breakdown_markdown)
+                             object_breakdown_markdown, object_label)
 
 METRICS = (("success_rate", "success", "{:.1%}"), ("upright_success_rate", "upright success", "{:.1%}"),
            ("lying_success_rate", "lying success", "{:.1%}"),
@@ -71,3 +71,48 @@ def markdown_table(results: list[dict], total: dict, title: str) -> str:
         lines += ["", "By the furniture object (all seeds):", "",
                   object_breakdown_markdown(total["by_object"]).rstrip("\n")]
     return "\n".join(lines) + "\n"
+
+
+TRIAL_COLUMNS = ("seed", "trial", "object", "start_distance_m", "start_heading_error_deg", "start_root_height_m",
+                 "start_feet_height_m", "success", "upright", "lying", "held", "fell", "first_success_s",
+                 "closest_m", "error_mm", "time_to_fall_s", "max_penetration_mm")
+"""Per-trial CSV (`write_trials_csv`): the seed and trial index; the furniture object the trial
+started on (pool index, category, dimensions in m); the start's horizontal root-target distance (m)
+and heading error (deg; trials that start standing), root height and mean foot body-origin height
+(m, world frame, floor at z = 0); the outcomes as `evaluate.EvalResult` defines them (empty where
+the task has none); the first success time (s), closest root-target distance (m), error while
+inside the radius (mm), first fall time (s; the episode length if none) and deepest overlap with
+the furniture (mm)."""
+
+
+def trial_records(started_on, start_distance, start_heading_error, start_height, start_feet_height, success,
+                  upright, lying, held, fell, first_time, closest, min_error, fall_time, depth) -> list[dict]:
+    """One dict per trial with the `eval_report.TRIAL_COLUMNS` (None where the task has no such figure)."""
+    def at(values, i, scale=1.0):
+        if values is None or not np.isfinite(values[i]):
+            return None
+        return round(float(values[i]) * scale, 4)
+
+    def flag(values, i):
+        return None if values is None else bool(values[i])
+
+    return [{"trial": i, "object": None if started_on is None else f"#{started_on[i][0]} "
+             + object_label(started_on[i][1].category, started_on[i][1].dimensions),
+             "start_distance_m": at(start_distance, i), "start_heading_error_deg": at(start_heading_error, i),
+             "start_root_height_m": at(start_height, i), "start_feet_height_m": at(start_feet_height, i),
+             "success": bool(success[i]), "upright": flag(upright, i), "lying": flag(lying, i), "held": flag(held, i),
+             "fell": bool(fell[i]), "first_success_s": at(first_time, i), "closest_m": at(closest, i),
+             "error_mm": at(min_error, i, 1000.0), "time_to_fall_s": at(fall_time, i),
+             "max_penetration_mm": at(depth, i, 1000.0)} for i in range(len(success))]
+
+
+def write_trials_csv(records: list[dict], path) -> None:
+    """`records` (dicts with the `TRIAL_COLUMNS`) as CSV, booleans as 0/1 and missing values empty."""
+    import csv
+
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(TRIAL_COLUMNS)
+        for record in records:
+            writer.writerow(["" if record.get(c) is None else int(record[c]) if isinstance(record[c], bool)
+                             else record[c] for c in TRIAL_COLUMNS])

@@ -28,14 +28,15 @@ files, the library's test split); ``--database`` gives the get-up tasks another 
 sitting also break success, upright, held and falls down by the seated start (`eval_breakdown.py`:
 legs stretched out with the feet raised; feet down on low seats, chairs, high stools); sit and lie
 from standing (ring, approach) also by the start heading's angle to the target (`by_heading`) and
-by the start distance to it (`by_distance`).
+by the start distance to it (`by_distance`). ``--trials-csv`` writes one row per trial
+(`eval_report.TRIAL_COLUMNS`) for finding the failing trials behind a rate.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable
 
@@ -49,7 +50,7 @@ from .config import TrainConfig
 from .dwell import SCHEDULER_ACTION, HeldSuccess
 from .eval_breakdown import (distance_breakdown, heading_breakdown, heading_errors, object_breakdown, object_label,
                              seat_breakdown, start_breakdown, start_distances)
-from .eval_report import combine, markdown_table
+from .eval_report import combine, markdown_table, trial_records, write_trials_csv
 from .env import TaskEnv
 from .eval_video import TrialTrack, render_trials
 from .plausibility import PlausibilityMeter
@@ -77,6 +78,7 @@ class EvalResult:
     by_seat: list | None = None  # object tasks: the rates by category and seat height (eval_breakdown)
     by_heading: list | None = None  # sit / lie from standing: the rates by the start heading error (eval_breakdown)
     by_distance: list | None = None  # sit / lie from standing: the rates by the start distance (eval_breakdown)
+    trial_records: list | None = field(default=None, repr=False)  # per trial (eval_report.TRIAL_COLUMNS); not in the JSON
 
 
 def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trials: int, seed: int,
@@ -165,6 +167,10 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
         if start_heading_error is not None:
             by_heading = heading_breakdown(start_heading_error, outcomes)
             by_distance = distance_breakdown(start_distance, outcomes)
+    records = trial_records(started_on, start_distance, start_heading_error, start_height, start_feet_height,
+                            success, upright if upright_head is not None else None,
+                            lying if lying_limit is not None else None, None if held is None else held.held,
+                            fell, first_time, closest, min_error, fall_time, depth)
     return EvalResult(trials, float(success.mean()), mean(first_time[success]),
                       mean(min_error[success]) * 1000.0, float(fell.mean()),
                       float(depth.mean() * 1000.0), float(depth.max() * 1000.0),
@@ -173,7 +179,7 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
                       None if upright_head is None else float(upright.mean()),
                       None if lying_limit is None else float(lying.mean()),
                       None if held is None else float(held.held.mean()), breakdown, by_object, by_seat, by_heading,
-                      by_distance)
+                      by_distance, records)
 
 
 def _start_heading_errors(task, env: TaskEnv) -> np.ndarray | None:
@@ -217,6 +223,7 @@ def eval_command(argv) -> None:
                              "the scheduler's lie step after its sit step)")
     parser.add_argument("--json", default="", help="also write the results to this file")
     parser.add_argument("--md", default="", help="also write a markdown table to this file")
+    parser.add_argument("--trials-csv", default="", help="also write one row per trial (all seeds) to this CSV")
     parser.add_argument("--video", default="", help="render the first trials of the first seed to this MP4")
     parser.add_argument("--video-trials", type=int, default=4, help="trials in the video")
     args = parser.parse_args(argv)
@@ -247,12 +254,14 @@ def eval_command(argv) -> None:
                 else getattr(section, "test_database", None))  # the get-up tasks start from one
     starts = ("seated" if args.starts == "seated" else "database" if database is not None else
               args.starts if hasattr(section, "approach_share") else "default")
-    results = []
+    results, records = [], []
     for k, seed in enumerate(int(s) for s in args.seeds.split(",")):
         video = args.video if (args.video and k == 0) else None
         result = evaluate(policy.action_mean, config, args.trials, seed, args.episode_seconds, args.split,
                           video_trials=args.video_trials, video_path=video)
-        row = {k: (None if isinstance(v, float) and np.isnan(v) else v) for k, v in asdict(result).items()}
+        records += [r | {"seed": seed} for r in result.trial_records or []]
+        row = {k: (None if isinstance(v, float) and np.isnan(v) else v) for k, v in asdict(result).items()
+               if k != "trial_records"}
         results.append(row | {"seed": seed})
         print(json.dumps(results[-1]))  # no successes: time and error are null
     total = combine(results)
@@ -267,6 +276,8 @@ def eval_command(argv) -> None:
     print(json.dumps({"summary": total}))
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=1))
+    if args.trials_csv:
+        write_trials_csv(records, args.trials_csv)
     if args.md:
         where = f"{database} starts" if database is not None else f"{starts} starts"
         title = f"{policy.skill}: {args.furniture} furniture, {args.split} split, {where}, {total['trials']} trials"
