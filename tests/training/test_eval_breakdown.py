@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from interscene_training.eval_breakdown import (breakdown_markdown, combine_breakdowns, combine_object_breakdowns,
-                                                distance_breakdown, distance_labels, heading_breakdown, heading_errors, heading_labels, object_breakdown,
-                                                object_breakdown_markdown, object_label, seat_breakdown, seat_labels,
-                                                start_breakdown, start_distances)
+                                                distance_breakdown, distance_labels, heading_breakdown, heading_errors,
+                                                heading_labels, object_breakdown, object_breakdown_markdown,
+                                                object_label, seat_breakdown, seat_labels, start_breakdown,
+                                                start_distances)
 from interscene_training.evaluate import combine, evaluate, markdown_table
 from interscene_training.tasks.getup import GetupTask
 from test_getup_task import config_on_small_database
@@ -83,7 +84,7 @@ def test_getup_evaluation_reports_the_breakdown(tmp_path):
     assert sum(r["trials"] * r["success_rate"] for r in result.by_object) == pytest.approx(4 * result.success_rate)
     assert total["by_object"][0]["trials"] == 2 * result.by_object[0]["trials"]
     assert sum(r["trials"] for r in result.by_seat) == 4 and total["by_seat"][0]["trials"] == 2 * result.by_seat[0]["trials"]
-    assert result.by_heading is None and result.by_distance is None  # seated starts: no walk to judge
+    assert result.by_heading is None and result.by_distance is None  # seated starts: no walk
     table = markdown_table([row], total, "getup")
     assert "By the seated start" in table and "By the furniture object" in table and "seat-top height" in table
     assert "start heading" not in table
@@ -175,15 +176,13 @@ def test_trial_records_and_csv(tmp_path):
 
     from interscene_training.eval_report import TRIAL_COLUMNS, trial_records, write_trials_csv
 
-    class Obj:
-        category, dimensions = "chair", {"seat_height": 0.45}
-
-    records = trial_records([(3, Obj()), (5, Obj())], np.array([1.5, 4.2]), np.array([10.0, 170.0]),
+    label = "#3 " + object_label("chair", {"seat_height": 0.45})
+    records = trial_records([label, "#5 chair"], np.array([1.5, 4.2]), np.array([10.0, 170.0]),
                             np.array([0.9, 0.9]), np.array([0.06, 0.06]), np.array([True, False]), None, None,
                             np.array([True, False]), np.array([False, True]), np.array([2.5, np.nan]),
                             np.array([0.05, 1.7]), np.array([0.031, np.inf]), np.array([20.0, 3.2]),
                             np.array([0.004, 0.0]))
-    assert records[0]["object"] == "#3 " + object_label("chair", {"seat_height": 0.45})
+    assert records[0]["object"] == label and records[1]["object"] == "#5 chair"
     assert records[0]["error_mm"] == 31.0 and records[1]["error_mm"] is None  # no success: no error
     assert records[1]["first_success_s"] is None and records[1]["upright"] is None
     path = tmp_path / "trials.csv"

@@ -1,14 +1,14 @@
 """The evaluation report: the seeds' results combined (trial-weighted) and written as a markdown
-table with the breakdowns (`eval_breakdown.py`), and the per-trial records as CSV. Rates are shares in [0, 1], times in s, errors
-and penetrations in mm, distances in m; None where the task does not judge a metric or no trial
-succeeded."""
+table with the breakdowns (`eval_breakdown.py`), and the per-trial records as CSV. Rates are
+shares in [0, 1], times in s, errors and penetrations in mm, distances in m; None where the task
+does not judge a metric or no trial succeeded."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from .eval_breakdown import (breakdown_markdown, combine_breakdowns, combine_object_breakdowns,
-                             object_breakdown_markdown, object_label)
+                             object_breakdown_markdown)
 
 METRICS = (("success_rate", "success", "{:.1%}"), ("upright_success_rate", "upright success", "{:.1%}"),
            ("lying_success_rate", "lying success", "{:.1%}"),
@@ -85,9 +85,10 @@ inside the radius (mm), first fall time (s; the episode length if none) and deep
 the furniture (mm)."""
 
 
-def trial_records(started_on, start_distance, start_heading_error, start_height, start_feet_height, success,
+def trial_records(object_labels, start_distance, start_heading_error, start_height, start_feet_height, success,
                   upright, lying, held, fell, first_time, closest, min_error, fall_time, depth) -> list[dict]:
-    """One dict per trial with the `eval_report.TRIAL_COLUMNS` (None where the task has no such figure)."""
+    """One dict per trial with the `eval_report.TRIAL_COLUMNS` (None where the task has no such figure);
+    `object_labels`: per trial the label of the object it started on, or None without objects."""
     def at(values, i, scale=1.0):
         if values is None or not np.isfinite(values[i]):
             return None
@@ -96,8 +97,7 @@ def trial_records(started_on, start_distance, start_heading_error, start_height,
     def flag(values, i):
         return None if values is None else bool(values[i])
 
-    return [{"trial": i, "object": None if started_on is None else f"#{started_on[i][0]} "
-             + object_label(started_on[i][1].category, started_on[i][1].dimensions),
+    return [{"trial": i, "object": None if object_labels is None else object_labels[i],
              "start_distance_m": at(start_distance, i), "start_heading_error_deg": at(start_heading_error, i),
              "start_root_height_m": at(start_height, i), "start_feet_height_m": at(start_feet_height, i),
              "success": bool(success[i]), "upright": flag(upright, i), "lying": flag(lying, i), "held": flag(held, i),

@@ -78,7 +78,7 @@ class EvalResult:
     by_seat: list | None = None  # object tasks: the rates by category and seat height (eval_breakdown)
     by_heading: list | None = None  # sit / lie from standing: the rates by the start heading error (eval_breakdown)
     by_distance: list | None = None  # sit / lie from standing: the rates by the start distance (eval_breakdown)
-    trial_records: list | None = field(default=None, repr=False)  # per trial (eval_report.TRIAL_COLUMNS); not in the JSON
+    trial_records: list | None = field(default=None, repr=False)  # eval_report.TRIAL_COLUMNS per trial; not in JSON
 
 
 def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trials: int, seed: int,
@@ -94,9 +94,7 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
         start_height = env.batch.root_pos[:, 2].copy()
         start_feet_height = env.batch.body_pos[:, FEET, 2].mean(axis=1)
         started_on = _trial_objects(task)  # read now: a trial that ends is reset onto another object
-        start_heading_error = _start_heading_errors(task, env)
-        start_distance = None if start_heading_error is None else start_distances(env.batch.root_pos[:, :2],
-                                                                                   task.target[:, :2])
+        start_heading_error, start_distance = _standing_start_geometry(task, env)
         meter = PlausibilityMeter(env.physics, env.dt)
         for i in range(min(video_trials, trials) if video_path else 0):
             data = env.physics.datas[i]
@@ -156,18 +154,19 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
         breakdown = start_breakdown(start_height, start_feet_height, success, upright,
                                     None if held is None else held.held, fell)
     by_object = by_seat = by_heading = by_distance = None
+    object_labels = None if started_on is None else [f"#{i} " + object_label(o.category, o.dimensions)
+                                                     for i, o in started_on]
     if started_on is not None:
         outcomes = {"success_rate": success, "upright_success_rate": None if upright_head is None else upright,
                     "lying_success_rate": None if lying_limit is None else lying,
                     "held_success_rate": None if held is None else held.held, "fall_rate": fell}
-        by_object = object_breakdown([f"#{i} " + object_label(o.category, o.dimensions) for i, o in started_on],
-                                     outcomes)
+        by_object = object_breakdown(object_labels, outcomes)
         by_seat = seat_breakdown([o.category for _, o in started_on],
                                  [getattr(o.geometry, "seat_height", None) for _, o in started_on], outcomes)
         if start_heading_error is not None:
             by_heading = heading_breakdown(start_heading_error, outcomes)
             by_distance = distance_breakdown(start_distance, outcomes)
-    records = trial_records(started_on, start_distance, start_heading_error, start_height, start_feet_height,
+    records = trial_records(object_labels, start_distance, start_heading_error, start_height, start_feet_height,
                             success, upright if upright_head is not None else None,
                             lying if lying_limit is not None else None, None if held is None else held.held,
                             fell, first_time, closest, min_error, fall_time, depth)
@@ -182,14 +181,16 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trial
                       by_distance, records)
 
 
-def _start_heading_errors(task, env: TaskEnv) -> np.ndarray | None:
-    """Per trial (n,): the start heading's angle (deg) to the target (`eval_breakdown.heading_errors`),
-    where every trial started standing on the ring or at the approach point; None otherwise."""
+def _standing_start_geometry(task, env: TaskEnv) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Per trial (n,): the start heading's angle (deg) to the target (`eval_breakdown.heading_errors`)
+    and the horizontal start distance (m) to it (`eval_breakdown.start_distances`), where every trial
+    started standing on the ring or at the approach point; (None, None) otherwise."""
     kinds = getattr(task, "start_kind", None)
     if kinds is None or not hasattr(task, "target") or not np.isin(kinds, ("ring", "approach")).all():
-        return None
-    batch = env.batch
-    return heading_errors(batch.root_pos[:, :2], heading_angle(batch.root_quat), task.target[:, :2])
+        return None, None
+    root_xy, target_xy = env.batch.root_pos[:, :2], task.target[:, :2]
+    return (heading_errors(root_xy, heading_angle(env.batch.root_quat), target_xy),
+            start_distances(root_xy, target_xy))
 
 
 def _trial_objects(task) -> list[tuple[int, object]] | None:

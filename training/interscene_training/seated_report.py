@@ -24,13 +24,12 @@ from pathlib import Path
 
 import numpy as np
 
-from interscene_core.humanoid import BODY_NAMES, DOF_NAMES
+from interscene_core.humanoid import DOF_NAMES, FOOT_BODY_IDS
 from interscene_core.motion.clip import forward_kinematics
 from interscene_core.rotations import heading_angle
 
 from .seated_poses import SeatedPoseDatabase
 
-FEET = [BODY_NAMES.index("right_foot"), BODY_NAMES.index("left_foot")]
 KNEES = [i for i, name in enumerate(DOF_NAMES) if "knee" in name]
 COLUMNS = ("root_height", "feet_ahead", "feet_height", "knee_flexion")
 
@@ -41,7 +40,7 @@ def posture_figures(qpos: np.ndarray) -> dict[str, np.ndarray]:
     body_pos, _ = forward_kinematics(qpos)
     yaw = heading_angle(qpos[:, 3:7])
     forward = np.stack((np.cos(yaw), np.sin(yaw)), axis=-1)
-    feet = body_pos[:, FEET]
+    feet = body_pos[:, FOOT_BODY_IDS]
     ahead = np.sum((feet[:, :, :2].mean(axis=1) - qpos[:, :2]) * forward, axis=-1)
     return {"root_height": qpos[:, 2], "feet_ahead": ahead, "feet_height": feet[:, :, 2].mean(axis=1),
             "knee_flexion": np.degrees(qpos[:, 7 + np.array(KNEES)].mean(axis=1))}
