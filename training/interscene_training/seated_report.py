@@ -1,10 +1,11 @@
 """``python -m interscene_training seated-report``: how the character sits, per object of a seated-pose
 database and per get-up clip.
 
-Why: a get-up starts from where the sit policy left the character. The get-up clips' seated
-frames (what the get-up policy is shown rising from) have the knees bent ~85-98 degrees with the
-feet on the floor ~0.48 m ahead of the root; a sit policy that sits with its legs stretched out
-on low seats leaves states that no clip starts from. This report puts the two side by side.
+Why: a get-up starts from where the sit policy left the character. The get-up clips' first seated
+frames (what the get-up policy is shown rising from) have, on seats below 0.46 m, the knees bent
+86-96 degrees with the feet on the floor 0.47-0.48 m ahead of the root (higher seats: the feet
+hang); a sit policy that sits with its legs stretched out on low seats leaves states that no clip
+starts from. This report puts the two side by side.
 
 Per state (metres, degrees; world or object frame with the floor at z = 0):
 * ``root_height``: the root (pelvis) height;
