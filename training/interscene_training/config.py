@@ -224,6 +224,9 @@ class GetupTaskConfig(BackplayConfig, AssistConfig):
                                  "carries); front: a fixed point 0.25 m in front of the front face "
                                  "(standing_targets.standing_points, the first get-up checkpoints)",
                          choices=("feet", "front"))
+    rise_shaping: float = option(0.0, "weight (1/m) of the potential-based shaping towards a balanced rise "
+                                      "(tasks/rise_shaping.py): pays for moving the CoM over the feet and "
+                                      "the root up to the target height; 0 = off")
     max_start_feet_height: float = option(0.0, "training starts only from database states whose feet (mean "
                                                "body-origin height, m) are at most this high, leaving out sitting "
                                                "with the legs stretched out on a deep seat; 0 = every state "

@@ -25,8 +25,8 @@ from functools import lru_cache
 import mujoco
 import numpy as np
 
-from ..humanoid import build_humanoid_model
-from ..rotations import heading_angle
+from ..humanoid import BODY_NAMES, FOOT_BODY_IDS, build_humanoid_model
+from ..rotations import heading_angle, quat_rotate
 
 GRAVITY = 9.81
 HEEL_BEHIND_FOOT_CENTRE = 0.0885  # m, half the foot box's length
@@ -54,6 +54,29 @@ def com_and_feet(qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         com[i] = data.subtree_com[0]
         foot[i] = data.geom_xpos[feet, :2].mean(axis=0)
     return com, foot
+
+
+@lru_cache(maxsize=1)
+def _mass_layout() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(15,) body masses (kg), (15, 3) body CoM offsets in the body frames (m), BODY_NAMES order,
+    and the (3,) foot-box centre offset in the foot body's frame (m)."""
+    model = build_humanoid_model()
+    ids = [model.body(n).id for n in BODY_NAMES]
+    foot_geom = model.body_geomadr[model.body("right_foot").id]
+    return model.body_mass[ids].copy(), model.body_ipos[ids].copy(), model.geom_pos[foot_geom].copy()
+
+
+def com_and_feet_of_bodies(body_pos: np.ndarray, body_quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Batched `com_and_feet` from body frames instead of qpos: body_pos (n, 15, 3) body-frame
+    origins and body_quat (n, 15, 4) orientations (w, x, y, z), BODY_NAMES order, any one frame;
+    returns ((n, 3) whole-body CoM, (n, 2) mean foot-box centre xy) in that frame (m)."""
+    mass, ipos, foot_offset = _mass_layout()
+    body_pos, body_quat = np.asarray(body_pos, dtype=np.float64), np.asarray(body_quat, dtype=np.float64)
+    centres = body_pos + quat_rotate(body_quat, np.broadcast_to(ipos, body_pos.shape))
+    com = np.einsum("nbk,b->nk", centres, mass) / mass.sum()
+    feet_pos, feet_quat = body_pos[:, FOOT_BODY_IDS], body_quat[:, FOOT_BODY_IDS]
+    feet = feet_pos + quat_rotate(feet_quat, np.broadcast_to(foot_offset, feet_pos.shape))
+    return com, feet[..., :2].mean(axis=1)
 
 
 def _ahead_of_feet(qpos: np.ndarray, fps: float | None) -> np.ndarray:

@@ -43,6 +43,10 @@ grows, so that standing up from low seats is seen before the policy can do it al
 `assist_probability` of the episodes (with `assist_below_height`, of those starting lower) are
 helped, drawn per episode and not observed, for their first `assist_seconds`.
 
+Rise shaping (training only, `rise_shaping` > 0; `rise_shaping.py`): a potential-based term that
+pays for moving the centre of mass over the feet and the root up to the target's height, the
+preparation a rise from a low seat needs before the gated rewards pay anything.
+
 The getup_lying task (`GetupLyingTask`, paper Sec. "Learning to Lie Down") is the same from the
 lying states of a database sampled with ``--posture lie`` (sofas and beds). Its target is the
 standing point of the object with the object's *lie target* as the seat point: what the
@@ -74,6 +78,7 @@ from ..vec_env import CharacterBatch
 from .assist import AssistedRising
 from .backplay import ReferenceCurriculum
 from .base import EpisodeStarts, TargetWithIET, Task, draw_rows, register_task, turned_about_origin
+from .rise_shaping import RiseShaping
 
 
 
@@ -130,7 +135,7 @@ def stand_up_reward(root_pos, head_height, foot_height, target, head_target: flo
     return 0.5 * root_gate * np.exp(-10.0 * root_error) + 0.3 * feet + 0.2 * head
 
 
-class GetupTask(AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
+class GetupTask(RiseShaping, AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
     name = "getup"
     posture = "sit"  # of the database states
     goal_layout = SIT_GOAL_LAYOUT
@@ -162,6 +167,7 @@ class GetupTask(AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
             raise ValueError(f"{self.name} task: {path} has objects without a {self.posture} target")
         self._allocate_object_goals(num_envs)
         self._init_assist(num_envs)
+        self._init_shaping(num_envs, config.rise_shaping)
 
     @property
     def pool(self) -> ObjectPool:
@@ -171,6 +177,7 @@ class GetupTask(AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
         env_ids = np.asarray(env_ids)
         starts = self._mixed_starts(env_ids, rng, self.config.rsi_probability, self._database_starts)
         self._start_assisted_episodes(env_ids, rng, starts.qpos[:, 2])
+        self._start_shaped_episodes(env_ids)
         return starts
 
     def _set_object(self, env_ids, index, position, yaw, seat_points, qpos) -> None:
@@ -227,9 +234,13 @@ class GetupTask(AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
                                      self.facing[env_ids])
 
     def reward(self, batch: CharacterBatch, prev_root_pos, dt: float) -> np.ndarray:
-        """The task reward (`config.reward`); with an assist, also its per-step hold tracking."""
-        head_height = batch.body_pos[:, HEAD, 2]
+        """The task reward (`config.reward`) plus the rise shaping (`config.rise_shaping`,
+        `rise_shaping.py`); with an assist, also its per-step hold tracking."""
         self._track_hold(batch)
+        return self._base_reward(batch) + self._shaping(batch)
+
+    def _base_reward(self, batch: CharacterBatch) -> np.ndarray:
+        head_height = batch.body_pos[:, HEAD, 2]
         if self.config.reward == "near":
             return getup_task_reward(batch.root_pos, self.target)
         if self.config.reward == "near_upright":
