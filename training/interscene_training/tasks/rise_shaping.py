@@ -10,7 +10,8 @@ a potential (Ng, Harada and Russell 1999, "Policy invariance under reward transf
     phi(s) = -( |com_xy - feet_xy| + max(0, stand_height - root_z) )    (m)
     F = weight * (phi(s') - phi(s))
 
-so over an episode the shaping sums to weight * (phi(last) - phi(first)): it cannot be farmed by
+so over an episode the shaping sums to weight * (phi(last) - phi(after the first step)), the
+first step being unshaped (the start's potential is not known before it): it cannot be farmed by
 holding a posture, only earned by moving towards standing balanced over the feet (CoM over the
 mean foot-box centre, root at the standing height). `stand_height` is the height of the episode's
 target (0.89 m for the get-up targets). A fall ends the episode in a state of low potential, so
