@@ -1,7 +1,8 @@
 """Controllers: character state (+ goal) in, PD targets out. ROS-free; the policy nodes wrap them.
 
 A controller is looked up by skill name in a registry, so nodes, the scheduler and evaluation share one
-list of skills. Learned skills register a factory that loads a checkpoint; `stand` needs none.
+list of skills. Learned skills register a factory that loads a checkpoint; `stand` and `tuck`
+(seated_tuck.py) need none.
 PD targets are 28 hinge angles in rad, DOF_NAMES order (see humanoid.py).
 """
 
@@ -13,6 +14,7 @@ from typing import Any, Callable, Protocol
 import numpy as np
 
 from .actions import STANDING_POSE_TARGETS
+from .seated_tuck import TuckController
 from .state import CharacterState
 
 
@@ -79,6 +81,15 @@ def _make_stand(checkpoint: str | None) -> Controller:
 
 
 register_controller("stand", _make_stand)
+
+
+def _make_tuck(checkpoint: str | None) -> Controller:
+    if checkpoint:
+        raise ValueError("skill 'tuck' takes no checkpoint")
+    return TuckController()
+
+
+register_controller("tuck", _make_tuck)
 
 
 from . import learned_controllers  # noqa: E402,F401  (registers the learned skills, e.g. "sit")

@@ -188,8 +188,9 @@ def test_evaluate_runs_trials_in_two_workers_and_writes_results_and_table(child_
     assert result.returncode == 0, result.stdout + result.stderr
     results = json.loads((out / "results.json").read_text())
     trials = results["trials"]
-    assert len(trials) == 4 and results["skills"] == {"stand": {"checkpoint": None,
-                                                                "controller": "standing pose under PD (no checkpoint)"}}
+    assert len(trials) == 4 and results["skills"] == {
+        "stand": {"checkpoint": None, "controller": "standing pose under PD (no checkpoint)"},
+        "tuck": {"checkpoint": None, "controller": "scripted knee bend under PD (no checkpoint)"}}
     assert sorted((t["plan"], t["trial_index"]) for t in trials) == [
         ("plan_0", 0), ("plan_0", 1), ("stand_still", 0), ("stand_still", 1)]
     assert len(results["git"]["commit"] or "0" * 40) == 40 and results["config"]["trials"] == 2

@@ -12,9 +12,11 @@ World frame, metres. Rules, applied in order while tracking where the character 
   (``--lie.seated-database``).
 * ``getup [X]``: the character must be on X (or on anything, when X is omitted). Its root target is
   a standing point in front of the seat (:func:`standing_point`); the skill depends on the posture
-  (skills.GETUP_SKILL_OF_POSTURE). Getting up from sitting, the runner moves that target above the
-  character's feet when the step starts (:func:`anchored_to_feet`), where the get-up policy is
-  trained to stand.
+  (skills.GETUP_SKILL_OF_POSTURE). A get-up from sitting comes after a tuck step (skill "tuck",
+  TUCK_SECONDS; ``seated_tuck.py``: the knees bend to draw the feet back on a low seat), the state
+  the get-up policy trains to start from (``tuck-seated``); the runner then moves the getup target
+  above the character's feet when the step starts (:func:`anchored_to_feet`), where the get-up
+  policy is trained to stand.
 * ``walk_to p``: [getup] + a follow step whose path to ``p`` is planned at run time.
 * ``follow waypoints``: [getup] + a follow step along the user's path (timed, not planned).
 * ``wait d``: standing: the stand skill; seated or lying: the skill that holds that posture.
@@ -34,6 +36,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from ..scene import ObjectInfo
+from ..seated_tuck import TUCK_SECONDS
 from ..standing_targets import STANDING_ROOT_HEIGHT, feet_standing_points, standing_points
 from . import codes
 from .codes import InstructionError
@@ -71,6 +74,13 @@ def anchored_to_feet(step: ExecStep, info: ObjectInfo, body_pos) -> ExecStep:
     return dataclasses.replace(step, target=target)
 
 
+def tuck_step(object_name: str, source_index: int) -> ExecStep:
+    """The tuck before a get-up from sitting on ``object_name`` (seated_tuck.py; no target, done
+    after TUCK_SECONDS)."""
+    return ExecStep("tuck", skill_for("tuck", None), source_index, inserted=True, object_name=object_name,
+                    duration_s=TUCK_SECONDS)
+
+
 def recover_step(root_xy, source_index: int = -1) -> ExecStep:
     """Get up after a fall where the character lies: target = standing height above ``root_xy``."""
     x, y = (float(v) for v in np.asarray(root_xy)[:2])
@@ -97,6 +107,8 @@ class _Expander:
     def getup(self, index: int, inserted: bool) -> None:
         info = self.objects[self.seat.object_name]
         target = standing_point(info, _seat_target(info, self.seat.posture))
+        if self.seat.posture == "sit":
+            self.out.append(tuck_step(info.name, index))
         self.out.append(ExecStep("getup", skill_for("getup", self.seat), index, inserted,
                                  object_name=info.name, target=target))
         self.seat = None
@@ -230,15 +242,16 @@ def resume_after_fall(steps: Sequence[Step], objects: Mapping[str, ObjectInfo],
 def retry_interaction(exec_steps: Sequence[ExecStep], index: int, info: ObjectInfo, root_height: float,
                       retreat: float = RETRY_RETREAT) -> list[ExecStep]:
     """The step list after the sit ``exec_steps[index]`` on ``info`` stalled with the root
-    ``root_height`` m high: keeps the steps up to and including it, then a getup from ``info``
-    where the root is below ``RETRY_GETUP_BELOW``, a follow step to ``retreat`` m beyond the
+    ``root_height`` m high: keeps the steps up to and including it, then a tuck and a getup from
+    ``info`` where the root is below ``RETRY_GETUP_BELOW``, a follow step to ``retreat`` m beyond the
     approach point along the object's facing (skippable: left out where no path there can be
     planned), a follow step to the approach point and the same sit again, then the rest unchanged."""
     step = exec_steps[index]
     getup = []
     if root_height < RETRY_GETUP_BELOW:
         seat = Seat(info.name, "sit")
-        getup = [ExecStep("getup", skill_for("getup", seat), step.source_index, inserted=True, object_name=info.name,
+        getup = [tuck_step(info.name, step.source_index),
+                 ExecStep("getup", skill_for("getup", seat), step.source_index, inserted=True, object_name=info.name,
                           target=standing_point(info, _seat_target(info, "sit")))]
     approach = np.asarray(info.approach_point, dtype=float)
     back = approach + retreat * np.asarray(info.facing, dtype=float)[:2]

@@ -6,7 +6,7 @@ being executed, :func:`evaluate` applies, in this order:
 1. **fall** (every action but ``recover``): the fall rule of episode_checks -> FELL;
 2. **completion**: the root stays within ``success_radius`` (0.2 m, the paper's threshold; follow:
    ``arrival_radius``, 0.3 m) of the step's target for the action's dwell time (the paper: "an action ends when the overlap time of
-   root and target exceeds a fixed time") -> SUCCEEDED; a wait succeeds after its duration; getup
+   root and target exceeds a fixed time") -> SUCCEEDED; a wait (or tuck) succeeds after its duration; getup
    and recover count a step as inside only while the character is upright as well (head at least
    ``standing_targets.UPRIGHT_HEAD_HEIGHT`` high), so an arched pose with the root at the target
    is not a get-up; lie only while it is lying (head at most
@@ -143,11 +143,12 @@ ACTION_RULES: dict[str, ActionRule] = {
     "follow": ActionRule(_distance_xy, dwell_s=0.3, time_limit_s=_follow_limit, tracks_path=True,
                          radius="arrival_radius"),
     "wait": ActionRule(_distance_none, dwell_s=0.0, time_limit_s=_wait_limit),
+    "tuck": ActionRule(_distance_none, dwell_s=0.0, time_limit_s=_wait_limit),
     "recover": ActionRule(_distance_height, dwell_s=1.0, time_limit_s=_fixed(15.0), checks_fall=False,
                           needs_upright=True),
 }
 """Action -> rule. sit / lie / getup: 3D root distance; follow: xy distance to the path end;
-recover: root height vs standing height; wait: no target (done after its duration); getup and
+recover: root height vs standing height; wait and tuck: no target (done after their duration); getup and
 recover also need the head upright, lie the head down; sit may stall. Inside means within ``StepRules.success_radius`` (follow:
 ``arrival_radius``)."""
 

@@ -1,6 +1,7 @@
 """Which policy skill runs which executable step, and where learned skills keep their checkpoints.
 
 Skill names follow the motion-clip kinds (motion/clip.py): "stand" (hold the standing pose, no
+checkpoint), "tuck" (draw the feet back before a get-up from sitting, scripted: seated_tuck.py, no
 checkpoint), "sit", "lie", "getup" (seated -> standing), "getup_lying" (lying on furniture ->
 standing), "follow" (trajectory following, the paper's NavCon) and "getup_floor" (get up after a
 fall). Every policy node is named ``interscene_policy_<skill>`` (graph_names.policy_node_name).
@@ -18,11 +19,12 @@ from typing import Callable
 from .steps import Seat
 
 STAND_SKILL = "stand"
+TUCK_SKILL = "tuck"
 RECOVER_SKILL = "getup_floor"
-ALL_SKILLS = ("stand", "sit", "lie", "getup", "getup_lying", "follow", "getup_floor")
+ALL_SKILLS = ("stand", "tuck", "sit", "lie", "getup", "getup_lying", "follow", "getup_floor")
 """Every skill the scheduler may ask for, in the order `plan` starts their nodes."""
 
-CHECKPOINT_FREE_SKILLS = frozenset({STAND_SKILL})
+CHECKPOINT_FREE_SKILLS = frozenset({STAND_SKILL, TUCK_SKILL})
 DEFAULT_POLICIES_ROOT = "policies"
 
 GETUP_SKILL_OF_POSTURE = {"sit": "getup", "lie": "getup_lying"}
@@ -46,6 +48,7 @@ SKILL_OF_ACTION: dict[str, Callable[[Seat | None], str]] = {
     "sit": lambda seat: "sit",
     "lie": lambda seat: "lie",
     "getup": _getup_skill,
+    "tuck": lambda seat: TUCK_SKILL,
     "follow": lambda seat: "follow",
     "wait": _wait_skill,
     "recover": lambda seat: RECOVER_SKILL,
@@ -72,5 +75,5 @@ def has_checkpoint(skill: str, policies_root: str | pathlib.Path = DEFAULT_POLIC
 
 
 def deployable_skills(policies_root: str | pathlib.Path = DEFAULT_POLICIES_ROOT) -> tuple[str, ...]:
-    """Skills a policy node can be started for: stand always, learned skills with a checkpoint."""
+    """Skills a policy node can be started for: stand and tuck always, learned skills with a checkpoint."""
     return tuple(s for s in ALL_SKILLS if s in CHECKPOINT_FREE_SKILLS or has_checkpoint(s, policies_root))

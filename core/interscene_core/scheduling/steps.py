@@ -69,13 +69,13 @@ class Seat:
 class ExecStep:
     """One executable step.
 
-    ``action``: sit, lie, getup, follow, wait or recover. ``skill``: the policy that runs it
+    ``action``: sit, lie, getup, follow, wait, tuck or recover. ``skill``: the policy that runs it
     (skills.py). ``source_index``: the instruction step it serves (-1 for a recovery);
     ``inserted``: added by expansion, not written by the user. ``target`` (3,): the root target
     (sit / lie target, getup standing point, recover standing height; for follow the path end at
     z = 0). ``goal_xy`` (2,): where a follow step's path must end (planned at run time);
     ``waypoints`` (K, 2): a user path (timed, not planned). ``path``: the timed path of a follow
-    step once planned. ``duration_s``: wait. ``skippable``: a follow step that is left out when its
+    step once planned. ``duration_s``: wait, tuck. ``skippable``: a follow step that is left out when its
     path cannot be planned, instead of failing the instruction (the retreat of a retry).
     """
 

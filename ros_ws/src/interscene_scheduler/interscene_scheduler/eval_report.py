@@ -19,7 +19,7 @@ import collections
 import re
 from dataclasses import dataclass, field
 
-STEP_TYPES = ("follow", "sit", "lie", "getup", "wait", "recover")
+STEP_TYPES = ("follow", "sit", "lie", "tuck", "getup", "wait", "recover")
 """Column order of the step types (the executable actions of the scheduler)."""
 _DECIMAL = re.compile(r"-?\d+\.\d+")
 MAX_REASON_CHARS = 240

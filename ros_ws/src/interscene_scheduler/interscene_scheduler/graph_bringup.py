@@ -12,6 +12,7 @@ from pathlib import Path
 
 from interscene_core.graph_names import policy_node_name
 from interscene_core.scheduling import checkpoint_dir
+from interscene_core.scheduling.skills import CHECKPOINT_FREE_SKILLS
 
 from .episode_monitor import EpisodeMonitor
 from .processes import ManagedProcess, ProcessGroup, ros2_run
@@ -22,7 +23,7 @@ STARTUP_TIMEOUT_S = 30.0
 
 @dataclass(frozen=True)
 class GraphSpec:
-    """What to start: ``skills`` get one policy node each (stand needs no checkpoint; a learned
+    """What to start: ``skills`` get one policy node each (stand and tuck need no checkpoint; a learned
     skill loads ``<policies_dir>/<skill>``); ``bag``: record every topic there (None: no recorder);
     ``scheduler_args``: extra options of the scheduler node."""
 
@@ -59,7 +60,7 @@ def start_graph(spec: GraphSpec, logs: Path) -> ProcessGroup:
         start("record", "interscene_sim", "record", "--output", str(spec.bag))
     start("planner", "interscene_scheduler", "planner", "--scene", spec.scene_file, "--seed", str(spec.seed))
     for skill in spec.skills:
-        checkpoint = () if skill == "stand" else ("--checkpoint", str(checkpoint_dir(skill, spec.policies_dir)))
+        checkpoint = () if skill in CHECKPOINT_FREE_SKILLS else ("--checkpoint", str(checkpoint_dir(skill, spec.policies_dir)))
         start(f"policy_{skill}", "interscene_policies", "policy", "--skill", skill, *checkpoint)
     start_on = ("--start-on", spec.start_on) if spec.start_on else ()
     start("scheduler", "interscene_scheduler", "scheduler", "--scene", spec.scene_file, *start_on,

@@ -39,6 +39,7 @@ from pathlib import Path
 from interscene_core.config import option, parse_config
 from interscene_core.scene import SceneError, compile_scene
 from interscene_core.scheduling import checkpoint_dir, deployable_skills
+from interscene_core.scheduling.skills import STAND_SKILL, TUCK_SKILL
 
 from .eval_pool import WorkerPool
 from .eval_report import aggregate, overall, render_table
@@ -123,11 +124,14 @@ def git_commit() -> dict:
 
 
 def policies_used(skills: tuple[str, ...], policies_dir: str) -> dict:
-    """Skill -> its checkpoint folder and the sha256 of its files (stand: none)."""
+    """Skill -> its checkpoint folder and the sha256 of its files (stand, tuck: none)."""
     used = {}
     for skill in skills:
-        if skill == "stand":
+        if skill == STAND_SKILL:
             used[skill] = {"checkpoint": None, "controller": "standing pose under PD (no checkpoint)"}
+            continue
+        if skill == TUCK_SKILL:
+            used[skill] = {"checkpoint": None, "controller": "scripted knee bend under PD (no checkpoint)"}
             continue
         folder = checkpoint_dir(skill, policies_dir)
         contract = json.loads((folder / "policy.json").read_text())

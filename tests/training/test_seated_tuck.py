@@ -1,0 +1,64 @@
+"""tuck-seated: the tuck run in physics on seated states draws the feet back and keeps the seat."""
+
+import numpy as np
+
+from interscene_core.humanoid import FOOT_BODY_IDS
+from interscene_core.motion.clip import forward_kinematics
+from interscene_core import seated_tuck
+from interscene_core.seated_tuck import KNEE_DOFS, TUCK_KNEE
+from interscene_training.config import TrainConfig
+from interscene_training.seated_poses import SeatedCriteria, SeatedPoseDatabase
+from interscene_training.seated_tuck import tuck_database
+
+
+def seated_database(tmp_path) -> SeatedPoseDatabase:
+    """Seated states of a synthesised sit clip settled on two procedural chairs (seats 0.56 m high,
+    seated roots 0.61-0.67 m), their knees then straightened to 1.2 rad (the clip sits with them at
+    ~1.7 rad already; the sit policy leaves them at ~1.2-1.35 rad on low seats)."""
+    from interscene_core.motion import save_clip
+    from interscene_core.motion.synthesis.interaction_clips import InteractionSpec, build_clip
+    from interscene_training.demos import load_demos
+    from interscene_training.seated_sampling import sample_from_clips
+
+    chair = {"seat_height": 0.45, "seat_width": 0.48, "seat_depth": 0.46, "backrest_height": 0.45}
+    clip = build_clip("test_sit", InteractionSpec("sit", "chair", chair, walk_distance=1.2, seated_time=1.0))
+    save_clip(clip, tmp_path / "clips")
+    demos = load_demos(tmp_path / "clips", ("sit",), 10, 1 / 30, object_conditioning=True)
+    config = TrainConfig()
+    config.env.num_envs, config.env.num_threads = 16, 1
+    config.sit.categories, config.sit.num_objects = "chair", 2
+    collector, objects, stats = sample_from_clips(config, demos, per_object=4, split="train", seed=0,
+                                                  criteria=SeatedCriteria(), max_minutes=1.0, settle_seconds=1.0,
+                                                  pose_noise=0.05)
+    qpos = np.array(collector.qpos)
+    qpos[:, 7 + np.array(KNEE_DOFS)] = 1.2
+    return SeatedPoseDatabase(qpos, np.array(collector.qvel), np.array(collector.index), objects,
+                              stats | {"posture": "sit"})
+
+
+def feet_ahead(qpos: np.ndarray) -> np.ndarray:
+    """(n,) horizontal distance (m) from the root to the feet's midpoint, object frame."""
+    body_pos = forward_kinematics(qpos)[0]
+    return np.linalg.norm(body_pos[:, FOOT_BODY_IDS, :2].mean(axis=1) - qpos[:, :2], axis=-1)
+
+
+def test_the_tuck_bends_the_knees_and_draws_the_feet_back_on_the_seat(tmp_path, monkeypatch):
+    source = seated_database(tmp_path)
+    source.save(tmp_path / "seated")
+    assert (source.qpos[:, 2] >= seated_tuck.TUCK_BELOW_ROOT_HEIGHT).all()
+    held = tuck_database(str(tmp_path / "seated"), num_threads=1)  # too high to tuck: the pose is held
+    knee_rows = 7 + np.array(KNEE_DOFS)
+    assert held.report["tuck"]["tucked"] == 0 and len(held) > 0
+    assert (np.abs(held.qpos[:, knee_rows] - 1.2) < 0.15).all(), held.qpos[:, knee_rows]
+    monkeypatch.setattr(seated_tuck, "TUCK_BELOW_ROOT_HEIGHT", 0.7)  # these chairs count as low now
+    tucked = tuck_database(str(tmp_path / "seated"), num_threads=1, batch=5)  # two batches
+    info = tucked.report["tuck"]
+    assert info["source_states"] == len(source) and info["kept"] == len(tucked) >= len(source) // 2
+    assert info["tucked"] == len(tucked)
+    assert tucked.objects == source.objects and tucked.report["counts"] == tucked.counts()
+    knees = tucked.qpos[:, knee_rows]
+    assert (np.abs(knees - TUCK_KNEE) < 0.3).all(), knees
+    assert np.median(feet_ahead(tucked.qpos)) < np.median(feet_ahead(source.qpos)) - 0.03
+    assert (tucked.qpos[:, 2] < 0.7).all() and (np.abs(tucked.qvel[:, :3]) < 0.3).all()  # still seated
+    round_trip = SeatedPoseDatabase.load(tucked.save(tmp_path / "tucked"), posture="sit")
+    np.testing.assert_allclose(round_trip.qpos, tucked.qpos)
