@@ -132,13 +132,13 @@ def test_paper_instruction_gets_follow_steps_and_getup_targets(living):
     steps = [Step("sit", "chair_1"), Step("getup", "chair_1"), Step("sit", "sofa_1")]
     out = expand(steps, living)
     assert summary(out) == [("follow", "follow", "chair_1", True, 0), ("sit", "sit", "chair_1", False, 0),
-                            ("tuck", "tuck", "chair_1", True, 1), ("getup", "getup", "chair_1", False, 1),
-                            ("follow", "follow", "sofa_1", True, 2), ("sit", "sit", "sofa_1", False, 2)]
+                            ("getup", "getup", "chair_1", False, 1), ("follow", "follow", "sofa_1", True, 2),
+                            ("sit", "sit", "sofa_1", False, 2)]
     np.testing.assert_allclose(out[0].goal_xy, [1.6, 1.57], atol=1e-9)
     np.testing.assert_allclose(out[1].target, [1.6, 2.38, 0.55], atol=1e-9)
     # Standing point: 0.25 m in front of the front face (y = 2.17), at the standing root height.
-    np.testing.assert_allclose(out[3].target, [1.6, 2.17 - 0.25, 0.89], atol=1e-9)
-    np.testing.assert_allclose(out[4].goal_xy, living["sofa_1"].approach_point)
+    np.testing.assert_allclose(out[2].target, [1.6, 2.17 - 0.25, 0.89], atol=1e-9)
+    np.testing.assert_allclose(out[3].goal_xy, living["sofa_1"].approach_point)
     assert all(s.path is None for s in out)
 
 
@@ -151,13 +151,12 @@ def test_getup_point_keeps_the_side_of_the_seat(living):
 def test_sitting_elsewhere_first_gets_up_and_lying_uses_its_own_getup(living):
     out = expand([Step("sit", "chair_1"), Step("lie", "sofa_2"), Step("getup")], living)
     assert summary(out) == [("follow", "follow", "chair_1", True, 0), ("sit", "sit", "chair_1", False, 0),
-                            ("tuck", "tuck", "chair_1", True, 1),  # only a get-up from sitting tucks
                             ("getup", "getup", "chair_1", True, 1), ("follow", "follow", "sofa_2", True, 1),
                             ("sit", "sit", "sofa_2", True, 1),  # lying down starts from sitting
                             ("lie", "lie", "sofa_2", False, 1), ("getup", "getup_lying", "sofa_2", False, 2)]
-    assert seat_after(out) is None and seat_after(out[:3]) == Seat("chair_1", "sit")
-    assert seat_after(out[:6]) == Seat("sofa_2", "sit") and seat_after(out[:7]) == Seat("sofa_2", "lie")
-    np.testing.assert_allclose(out[5].target, living["sofa_2"].sit_target)
+    assert seat_after(out) is None and seat_after(out[:5]) == Seat("sofa_2", "sit")
+    assert seat_after(out[:6]) == Seat("sofa_2", "lie")
+    np.testing.assert_allclose(out[4].target, living["sofa_2"].sit_target)
     # already sitting on the sofa: no getup, no follow, no second sit
     out = expand([Step("sit", "sofa_2"), Step("lie", "sofa_2")], living)
     assert summary(out) == [("follow", "follow", "sofa_2", True, 0), ("sit", "sit", "sofa_2", False, 0),
@@ -177,8 +176,8 @@ def test_a_walk_to_the_approach_point_makes_the_inserted_follow_unneeded(living)
     out = expand([Step("walk_to", point=approach), Step("sit", "chair_1")], living)
     assert [(s.action, s.inserted) for s in out] == [("follow", False), ("sit", False)]
     user_path = expand([Step("follow", waypoints=((0.0, 0.0), (1.0, 0.5)))], living, Seat("chair_1", "sit"))
-    assert [(s.action, s.inserted) for s in user_path] == [("tuck", True), ("getup", True), ("follow", False)]
-    np.testing.assert_allclose(user_path[2].waypoints, [[0.0, 0.0], [1.0, 0.5]])
+    assert [(s.action, s.inserted) for s in user_path] == [("getup", True), ("follow", False)]
+    np.testing.assert_allclose(user_path[1].waypoints, [[0.0, 0.0], [1.0, 0.5]])
 
 
 @pytest.mark.parametrize("steps, seat, code, index, words", [
@@ -212,11 +211,10 @@ def test_a_fall_inserts_a_recovery_and_resumes_from_a_standing_character(living)
     np.testing.assert_allclose(fell_while_sitting[2].target, [1.5, 2.0, 0.89])
     assert summary(fell_while_sitting)[3:] == [
         ("follow", "follow", "chair_1", True, 0), ("sit", "sit", "chair_1", False, 0),
-        ("tuck", "tuck", "chair_1", True, 1), ("getup", "getup", "chair_1", False, 1),
-        ("follow", "follow", "stool_1", True, 2), ("sit", "sit", "stool_1", False, 2)]
-    for fell_at in (2, 3):  # while tucking or getting up: the recovery stands the character up
-        resumed = resume_after_fall(steps, living, out, fell_at, (1.6, 2.0))
-        assert summary(resumed)[fell_at + 1:] == [("recover", "getup_floor", None, True, 1),
+        ("getup", "getup", "chair_1", False, 1), ("follow", "follow", "stool_1", True, 2),
+        ("sit", "sit", "stool_1", False, 2)]
+    fell_while_getting_up = resume_after_fall(steps, living, out, 2, (1.6, 2.0))
+    assert summary(fell_while_getting_up)[3:] == [("recover", "getup_floor", None, True, 1),
                                                   ("follow", "follow", "stool_1", True, 2),
                                                   ("sit", "sit", "stool_1", False, 2)]
 
@@ -316,9 +314,9 @@ def test_a_stalled_sit_is_retried_from_beyond_its_approach_point(living):
     # Stalled low (root under 0.69 m: on the seat off its target): it gets up before the retreat.
     assert RETRY_GETUP_BELOW == pytest.approx(0.69)
     seated = retry_interaction(out, 1, living["chair_1"], root_height=0.6)
-    assert summary(seated)[2:4] == [("tuck", "tuck", "chair_1", True, 0), ("getup", "getup", "chair_1", True, 0)]
-    np.testing.assert_allclose(seated[3].target, standing_point(living["chair_1"], living["chair_1"].sit_target))
-    assert summary(seated)[4:] == summary(retried)[2:]
+    assert summary(seated)[2] == ("getup", "getup", "chair_1", True, 0)
+    np.testing.assert_allclose(seated[2].target, standing_point(living["chair_1"], living["chair_1"].sit_target))
+    assert summary(seated)[3:] == summary(retried)[2:]
 
 
 def test_a_fall_is_detected_except_while_recovering(living):
@@ -336,7 +334,7 @@ def test_a_fall_is_detected_except_while_recovering(living):
 def test_a_getup_counts_only_upright(living):
     """The root at the get-up target with the head at 0.95 m (arched against the backrest) is not
     standing: the step times out saying so; the head at 1.25 m from t = 4 s succeeds at 5 s."""
-    getup = expand([Step("getup", "chair_1")], living, Seat("chair_1", "sit"))[1]  # after the tuck
+    getup = expand([Step("getup", "chair_1")], living, Seat("chair_1", "sit"))[0]
     at_target = lambda t: getup.target + [0.0, 0.05, 0.0]  # noqa: E731
     decision, t = run_rules(getup, at_target, head=lambda t: 0.95)
     assert decision.verdict == TIMED_OUT and t == pytest.approx(15.0, abs=1.5 * DT)

@@ -1,4 +1,5 @@
-"""The tuck before a get-up from sitting: PD targets by hand, the controller, the scheduler's rule."""
+"""The tuck before a get-up from sitting: PD targets by hand, the controller, the scheduler's rule and
+expansion."""
 
 import numpy as np
 import pytest
@@ -6,7 +7,7 @@ import pytest
 from interscene_core.controllers import make_controller
 from interscene_core.humanoid import HEAD_BODY_ID, NUM_BODIES, NUM_DOF
 from interscene_core.scene import load_scene, scene_path
-from interscene_core.scheduling import Seat, expand
+from interscene_core.scheduling import Seat, StepRules, expand, resume_after_fall, retry_interaction
 from interscene_core.scheduling.machine import CONTINUE, FELL, SUCCEEDED, evaluate, start_progress
 from interscene_core.scheduling.steps import ExecStep, Step
 from interscene_core.seated_tuck import (ANKLE_PITCH_DOFS, KNEE_DOFS, TUCK_ANKLE_PITCH, TUCK_KNEE, TUCK_RAMP_SECONDS,
@@ -76,9 +77,22 @@ def living():
     return load_scene(scene_path("living_room")).object_infos
 
 
-def test_expansion_tucks_before_a_getup_from_sitting_only(living):
-    out = expand([Step("getup")], living, Seat("chair_1", "sit"))
+def test_expansion_tucks_before_a_getup_from_sitting_only_when_asked(living):
+    seated = Seat("chair_1", "sit")
+    assert [s.action for s in expand([Step("getup")], living, seated)] == ["getup"]  # off by default
+    out = expand([Step("getup")], living, seated, tuck_before_getup=True)
     assert [(s.action, s.skill, s.inserted) for s in out] == [("tuck", "tuck", True), ("getup", "getup", False)]
     assert out[0].duration_s == TUCK_SECONDS and out[0].target is None and out[0].describe() == "tuck chair_1"
-    lying = expand([Step("getup")], living, Seat("sofa_2", "lie"))
+    lying = expand([Step("getup")], living, Seat("sofa_2", "lie"), tuck_before_getup=True)
     assert [s.action for s in lying] == ["getup"]
+    # an inserted get-up (sitting elsewhere first), the get-up before a retried sit, and the
+    # re-expanded tail after a fall tuck too
+    steps = [Step("sit", "chair_1"), Step("sit", "stool_1"), Step("getup")]
+    out = expand(steps, living, tuck_before_getup=True)
+    assert [s.action for s in out] == ["follow", "sit", "tuck", "getup", "follow", "sit", "tuck", "getup"]
+    retried = retry_interaction(out, 1, living["chair_1"], root_height=0.5, tuck_before_getup=True)
+    assert [s.action for s in retried[2:4]] == ["tuck", "getup"]
+    assert [s.action for s in retry_interaction(out, 1, living["chair_1"], root_height=0.5)[2:3]] == ["getup"]
+    resumed = resume_after_fall(steps, living, out, 5, (0.0, 0.0), tuck_before_getup=True)
+    assert [s.action for s in resumed[6:]] == ["recover", "follow", "sit", "tuck", "getup"]
+    assert StepRules().tuck_before_getup is False

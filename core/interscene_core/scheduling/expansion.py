@@ -12,11 +12,12 @@ World frame, metres. Rules, applied in order while tracking where the character 
   (``--lie.seated-database``).
 * ``getup [X]``: the character must be on X (or on anything, when X is omitted). Its root target is
   a standing point in front of the seat (:func:`standing_point`); the skill depends on the posture
-  (skills.GETUP_SKILL_OF_POSTURE). A get-up from sitting comes after a tuck step (skill "tuck",
-  TUCK_SECONDS; ``seated_tuck.py``: the knees bend to draw the feet back on a low seat), the state
-  the get-up policy trains to start from (``tuck-seated``); the runner then moves the getup target
-  above the character's feet when the step starts (:func:`anchored_to_feet`), where the get-up
-  policy is trained to stand.
+  (skills.GETUP_SKILL_OF_POSTURE). With ``tuck_before_getup`` (off by default: the committed get-up
+  policy was not trained from tucked states) a get-up from sitting comes after a tuck step (skill
+  "tuck", TUCK_SECONDS; ``seated_tuck.py``: the knees bend to draw the feet back on a low seat),
+  the state a get-up policy trained on a ``tuck-seated`` database starts from. Getting up from
+  sitting, the runner moves the getup target above the character's feet when the step starts
+  (:func:`anchored_to_feet`), where the get-up policy is trained to stand.
 * ``walk_to p``: [getup] + a follow step whose path to ``p`` is planned at run time.
 * ``follow waypoints``: [getup] + a follow step along the user's path (timed, not planned).
 * ``wait d``: standing: the stand skill; seated or lying: the skill that holds that posture.
@@ -93,8 +94,10 @@ def _seat_target(info: ObjectInfo, posture: str) -> np.ndarray:
 
 
 class _Expander:
-    def __init__(self, objects: Mapping[str, ObjectInfo], seat: Seat | None, first_index: int):
+    def __init__(self, objects: Mapping[str, ObjectInfo], seat: Seat | None, first_index: int,
+                 tuck_before_getup: bool = False):
         self.objects, self.seat, self.first_index = objects, seat, first_index
+        self.tuck_before_getup = tuck_before_getup
         self.out: list[ExecStep] = []
 
     def object(self, name: str | None, index: int) -> ObjectInfo:
@@ -107,7 +110,7 @@ class _Expander:
     def getup(self, index: int, inserted: bool) -> None:
         info = self.objects[self.seat.object_name]
         target = standing_point(info, _seat_target(info, self.seat.posture))
-        if self.seat.posture == "sit":
+        if self.seat.posture == "sit" and self.tuck_before_getup:
             self.out.append(tuck_step(info.name, index))
         self.out.append(ExecStep("getup", skill_for("getup", self.seat), index, inserted,
                                  object_name=info.name, target=target))
@@ -190,17 +193,18 @@ assert set(_RULES) == set(USER_ACTIONS)
 
 
 def expand(steps: Sequence[Step], objects: Mapping[str, ObjectInfo], seat: Seat | None = None,
-           first_index: int = 0) -> list[ExecStep]:
+           first_index: int = 0, tuck_before_getup: bool = False) -> list[ExecStep]:
     """The executable steps of ``steps`` for a character at ``seat`` (None = standing).
 
     ``objects``: the scene's ObjectInfo by name. ``first_index`` is added to source indices (used
-    when re-expanding the tail of an instruction). Raises :class:`InstructionError` (code, reason,
+    when re-expanding the tail of an instruction). ``tuck_before_getup``: a tuck step before each
+    get-up from sitting (:func:`tuck_step`). Raises :class:`InstructionError` (code, reason,
     instruction step index) for the first step that cannot run; walk_to points are not checked
     against the furniture here: the planner answers that with its own code.
     """
     if not steps:
         raise InstructionError(codes.MALFORMED_INSTRUCTION, "the instruction has no steps")
-    expander = _Expander(objects, seat, first_index)
+    expander = _Expander(objects, seat, first_index, tuck_before_getup)
     for offset, step in enumerate(steps):
         rule = _RULES.get(step.action)
         if rule is None:
@@ -222,7 +226,8 @@ def seat_after(exec_steps: Sequence[ExecStep], seat: Seat | None = None) -> Seat
 
 
 def resume_after_fall(steps: Sequence[Step], objects: Mapping[str, ObjectInfo],
-                      exec_steps: Sequence[ExecStep], index: int, root_xy) -> list[ExecStep]:
+                      exec_steps: Sequence[ExecStep], index: int, root_xy,
+                      tuck_before_getup: bool = False) -> list[ExecStep]:
     """The step list after ``exec_steps[index]`` ended in a fall at ``root_xy``.
 
     Keeps the steps up to and including the interrupted one, inserts a recover step, then
@@ -235,23 +240,23 @@ def resume_after_fall(steps: Sequence[Step], objects: Mapping[str, ObjectInfo],
     while tail and tail[0].action == "getup":
         tail.pop(0)
         source += 1
-    resumed = expand(tail, objects, None, source) if tail else []
+    resumed = expand(tail, objects, None, source, tuck_before_getup) if tail else []
     return list(exec_steps[:index + 1]) + [recover_step(root_xy, exec_steps[index].source_index)] + resumed
 
 
 def retry_interaction(exec_steps: Sequence[ExecStep], index: int, info: ObjectInfo, root_height: float,
-                      retreat: float = RETRY_RETREAT) -> list[ExecStep]:
+                      retreat: float = RETRY_RETREAT, tuck_before_getup: bool = False) -> list[ExecStep]:
     """The step list after the sit ``exec_steps[index]`` on ``info`` stalled with the root
-    ``root_height`` m high: keeps the steps up to and including it, then a tuck and a getup from
-    ``info`` where the root is below ``RETRY_GETUP_BELOW``, a follow step to ``retreat`` m beyond the
+    ``root_height`` m high: keeps the steps up to and including it, then a getup from ``info``
+    (after a tuck, with ``tuck_before_getup``) where the root is below ``RETRY_GETUP_BELOW``, a follow step to ``retreat`` m beyond the
     approach point along the object's facing (skippable: left out where no path there can be
     planned), a follow step to the approach point and the same sit again, then the rest unchanged."""
     step = exec_steps[index]
     getup = []
     if root_height < RETRY_GETUP_BELOW:
         seat = Seat(info.name, "sit")
-        getup = [tuck_step(info.name, step.source_index),
-                 ExecStep("getup", skill_for("getup", seat), step.source_index, inserted=True, object_name=info.name,
+        getup = [tuck_step(info.name, step.source_index)] if tuck_before_getup else []
+        getup += [ExecStep("getup", skill_for("getup", seat), step.source_index, inserted=True, object_name=info.name,
                           target=standing_point(info, _seat_target(info, "sit")))]
     approach = np.asarray(info.approach_point, dtype=float)
     back = approach + retreat * np.asarray(info.facing, dtype=float)[:2]

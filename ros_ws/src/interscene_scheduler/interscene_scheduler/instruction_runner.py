@@ -155,7 +155,8 @@ class InstructionRun:
                                 "canceled by the client" if self.stop() else problem)
         try:
             self.steps = steps_from_instruction(self.instruction, scene.object_infos)
-            self.exec_steps = expand(self.steps, scene.object_infos, self.seat)
+            self.exec_steps = expand(self.steps, scene.object_infos, self.seat,
+                                     tuck_before_getup=self.graph.rules.tuck_before_getup)
         except InstructionError as error:
             return self._finish(False, error.code, str(error))
         self.graph.report(self)
@@ -182,7 +183,7 @@ class InstructionRun:
                 self.retries += 1
                 height = float(self.graph.latest_state().root_pos[2])
                 self.exec_steps = retry_interaction(self.exec_steps, self.index, scene.object_infos[step.object_name],
-                                                    height)
+                                                    height, tuck_before_getup=rules.tuck_before_getup)
                 self.index += 1
                 self.set_status(SchedulerStatus.STATE_RECOVERING, outcome.code, f"{outcome.reason}: backing off "
                                 f"to try again (retry {self.retries} of {rules.max_retries})")
@@ -192,7 +193,8 @@ class InstructionRun:
                 recoveries += 1
                 self.fall_reason = outcome.reason
                 self.exec_steps = resume_after_fall(self.steps, scene.object_infos, self.exec_steps,
-                                                    self.index, outcome.root_xy)
+                                                    self.index, outcome.root_xy,
+                                                    tuck_before_getup=self.graph.rules.tuck_before_getup)
                 self.index += 1
                 self.set_status(SchedulerStatus.STATE_RECOVERING, codes.FELL, f"{outcome.reason}: recovering")
                 continue

@@ -82,6 +82,9 @@ class SchedulerConfig:
     policy_restart_timeout: float = option(20.0, "wall s to wait for a lost policy node to come back")
     max_recoveries: int = option(2, "falls recovered per instruction")
     max_retries: int = option(1, "stalled sits backed off from and tried again per instruction")
+    tuck_before_getup: bool = option(False, "insert a tuck step (the knees bent to draw the feet back on a low "
+                                            "seat) before each get-up from sitting, for a get-up policy trained "
+                                            "on tucked states (tuck-seated)")
     stall_seconds: float = option(8.0, "simulation s a sit may go without coming 5 cm closer to its target "
                                        "before it counts as stalled (and is retried while retries are left)")
     plan_timeout: float = option(10.0, "wall s for a PlanPath answer")
@@ -99,7 +102,7 @@ class SchedulerNode(Node):
                                arrival_radius=self.config.arrival_radius, drift_radius=self.config.drift_radius,
                                policy_silence_s=self.config.policy_silence, policy_start_s=self.config.policy_start,
                                max_recoveries=self.config.max_recoveries, max_retries=self.config.max_retries,
-                               stall_s=self.config.stall_seconds)
+                               stall_s=self.config.stall_seconds, tuck_before_getup=self.config.tuck_before_getup)
         self.switcher = SkillSwitcher(self, SwitchTimeouts(discovery_s=self.config.discovery_timeout))
         self.scene: Scene | None = None
         self.scene_problem = ""
