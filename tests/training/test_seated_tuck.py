@@ -42,7 +42,7 @@ def feet_ahead(qpos: np.ndarray) -> np.ndarray:
     return np.linalg.norm(body_pos[:, FOOT_BODY_IDS, :2].mean(axis=1) - qpos[:, :2], axis=-1)
 
 
-def test_the_tuck_bends_the_knees_and_draws_the_feet_back_on_the_seat(tmp_path, monkeypatch):
+def test_the_tuck_bends_the_knees_and_draws_the_feet_back_on_the_seat(tmp_path):
     source = seated_database(tmp_path)
     source.save(tmp_path / "seated")
     assert (source.qpos[:, 2] >= seated_tuck.TUCK_BELOW_ROOT_HEIGHT).all()
@@ -50,9 +50,10 @@ def test_the_tuck_bends_the_knees_and_draws_the_feet_back_on_the_seat(tmp_path, 
     knee_rows = 7 + np.array(KNEE_DOFS)
     assert held.report["tuck"]["tucked"] == 0 and len(held) > 0
     assert (np.abs(held.qpos[:, knee_rows] - 1.2) < 0.15).all(), held.qpos[:, knee_rows]
-    monkeypatch.setattr(seated_tuck, "TUCK_BELOW_ROOT_HEIGHT", 0.7)  # these chairs count as low now
-    tucked = tuck_database(str(tmp_path / "seated"), num_threads=1, batch=5)  # two batches
+    tucked = tuck_database(str(tmp_path / "seated"), num_threads=1, batch=5,  # two batches
+                           below_root_height=0.7)  # these chairs count as low now
     info = tucked.report["tuck"]
+    assert info["below_root_height"] == 0.7
     assert info["source_states"] == len(source) and info["kept"] == len(tucked) >= len(source) // 2
     assert info["tucked"] == len(tucked)
     assert tucked.objects == source.objects and tucked.report["counts"] == tucked.counts()

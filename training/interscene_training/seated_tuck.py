@@ -28,8 +28,11 @@ from .seated_poses import SeatedPoseDatabase, to_object_frame
 
 
 def tuck_database(source: str, num_threads: int = 2, seed: int = 0, max_root_speed: float = 0.3,
-                  batch: int = 2048) -> SeatedPoseDatabase:
-    """The tucked states of the seated database `source` (stem), in batches of `batch` envs."""
+                  batch: int = 2048, below_root_height: float | None = None) -> SeatedPoseDatabase:
+    """The tucked states of the seated database `source` (stem), in batches of `batch` envs;
+    `below_root_height` (m) replaces TUCK_BELOW_ROOT_HEIGHT (experiments: the scheduler's tuck
+    step keeps the constant)."""
+    below = TUCK_BELOW_ROOT_HEIGHT if below_root_height is None else below_root_height
     config = TrainConfig()
     config.task, config.env.num_threads = "getup", num_threads
     config.getup.database = config.getup.test_database = source
@@ -45,7 +48,8 @@ def tuck_database(source: str, num_threads: int = 2, seed: int = 0, max_root_spe
         try:
             env.reset()
             start = env.batch.dof_pos.copy()
-            tuck = needs_tuck(env.batch.root_pos[:, 2])
+            tuck = needs_tuck(env.batch.root_pos[:, 2]) if below_root_height is None else \
+                env.batch.root_pos[:, 2] < below
             alive = np.ones(n, dtype=bool)
             for step in range(int(round(TUCK_SECONDS / env.dt))):
                 result = env.step(pd_target_to_action(tuck_pd_targets(start, (step + 1) * env.dt, tuck)))
@@ -68,7 +72,7 @@ def tuck_database(source: str, num_threads: int = 2, seed: int = 0, max_root_spe
     report["tuck"] = {"source": str(source), "source_states": size, "kept": kept, "tucked": tucked,
                       "knee_rad": TUCK_KNEE, "ankle_pitch_rad": TUCK_ANKLE_PITCH,
                       "ramp_seconds": TUCK_RAMP_SECONDS, "seconds": TUCK_SECONDS,
-                      "below_root_height": TUCK_BELOW_ROOT_HEIGHT, "max_root_speed": max_root_speed,
+                      "below_root_height": below, "max_root_speed": max_root_speed,
                       "seed": seed, "wall_seconds": round(time.time() - started, 1)}
     database = SeatedPoseDatabase(np.concatenate(qpos), np.concatenate(qvel), np.concatenate(index),
                                   source_db.objects, report)
@@ -83,12 +87,16 @@ def tuck_seated_command(argv) -> None:
     parser.add_argument("--out", required=True, help="stem of the tucked database to write")
     parser.add_argument("--num-threads", type=int, default=2, help="environment worker threads")
     parser.add_argument("--seed", type=int, default=0, help="seed of the objects' yaw")
+    parser.add_argument("--below-root-height", type=float, default=None,
+                        help=f"tuck where the seated root is lower than this (m; default {TUCK_BELOW_ROOT_HEIGHT}, "
+                             "the scheduler's tuck step; other values are for experiments)")
     args = parser.parse_args(argv)
     try:
-        database = tuck_database(args.database, args.num_threads, args.seed)
+        database = tuck_database(args.database, args.num_threads, args.seed,
+                                 below_root_height=args.below_root_height)
     except ValueError as error:
         raise SystemExit(f"tuck-seated: {error}")
     path = database.save(args.out)
     info = database.report["tuck"]
     print(f"{path}: {info['kept']} of {info['source_states']} states kept, {info['tucked']} of them tucked "
-          f"(seated root under {TUCK_BELOW_ROOT_HEIGHT} m), {info['wall_seconds']} s")
+          f"(seated root under {info['below_root_height']} m), {info['wall_seconds']} s")
