@@ -351,3 +351,33 @@ def test_a_learned_policy_publishes_only_with_a_goal(tmp_path, living_room):
         assert not node.active and node.goal is None
     finally:
         graph.close()
+
+
+def test_asked_to_tuck_the_scheduler_runs_the_tuck_node_before_a_get_up_from_sitting():
+    """--tuck-before-getup: seated on chair_1 (seated root under 0.6 m), "get up" runs the tuck
+    step for its 1.5 s on the tuck policy node, whose PD targets bend the knees to TUCK_KNEE; the
+    get-up step then fails for want of a get-up node."""
+    from interscene_core.seated_tuck import KNEE_DOFS, TUCK_KNEE, TUCK_SECONDS
+
+    graph = InProcessGraph()
+    try:
+        context = graph.context
+        graph.add(SimNode(SimConfig(scene="living_room", mode="lockstep", start_on="chair_1"),
+                          {"scene", "mode", "start_on"}, context=context))
+        graph.add(PolicyNode(PolicyConfig(skill="stand"), {"skill"}, context=context))
+        graph.add(PolicyNode(PolicyConfig(skill="tuck"), {"skill"}, context=context))
+        graph.add(SchedulerNode(SchedulerConfig(scene="living_room", start_on="chair_1", discovery_timeout=1.0,
+                                                tuck_before_getup=True),
+                                {"scene", "start_on", "discovery_timeout", "tuck_before_getup"}, context=context))
+        probe = graph.add(Probe(context))
+        assert probe.action.wait_for_server(timeout_sec=10.0)
+        result = probe.result(probe.send("get up", instruction_id="tuck")).result
+        rows = [(r.step.action, r.success, r.error_code) for r in result.step_results]
+        assert rows == [("tuck", True, codes.NONE), ("getup", False, codes.POLICY_UNAVAILABLE)], result.error_msg
+        assert result.step_results[0].duration == pytest.approx(TUCK_SECONDS, abs=0.05)
+        tuck_targets = [np.array(t.positions) for t in probe.targets if t.source == "tuck"]
+        assert len(tuck_targets) >= 40  # 1.5 s at 30 Hz
+        np.testing.assert_allclose(tuck_targets[-1][list(KNEE_DOFS)], TUCK_KNEE, atol=1e-6)
+        assert tuck_targets[0][list(KNEE_DOFS)].min() < TUCK_KNEE - 0.3  # it starts from the seated knees (1.25 rad)
+    finally:
+        graph.close()
