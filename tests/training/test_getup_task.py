@@ -202,9 +202,9 @@ def test_getup_task_starts_targets_rewards_and_iet(tmp_path):
         GetupTask(config.getup, 2, "test")
 
 
-def test_clip_source_samples_settled_seated_states_on_other_furniture(tmp_path):
-    """A synthesised sit clip's seated frames moved onto two procedural train objects, settled
-    and checked: every kept state sits on its object, near its target, still and clean."""
+def sample_clip_seated_states(tmp_path, per_object: int = 3):
+    """A synthesised sit clip's seated frames moved onto two procedural train chairs and settled
+    (`seated_sampling.sample_from_clips`); returns (collector, objects, stats, criteria)."""
     from interscene_core.motion import save_clip
     from interscene_core.motion.synthesis.interaction_clips import InteractionSpec, build_clip
     from interscene_training.demos import load_demos
@@ -219,9 +219,16 @@ def test_clip_source_samples_settled_seated_states_on_other_furniture(tmp_path):
     config.env.num_envs, config.env.num_threads = 16, 1
     config.sit.categories, config.sit.num_objects = "chair", 2
     criteria = SeatedCriteria()
-    collector, objects, stats = sample_from_clips(config, demos, per_object=3, split="train", seed=0,
+    collector, objects, stats = sample_from_clips(config, demos, per_object=per_object, split="train", seed=0,
                                                   criteria=criteria, max_minutes=1.0, settle_seconds=1.0,
                                                   pose_noise=0.05)
+    return collector, objects, stats, criteria
+
+
+def test_clip_source_samples_settled_seated_states_on_other_furniture(tmp_path):
+    """A synthesised sit clip's seated frames moved onto two procedural train objects, settled
+    and checked: every kept state sits on its object, near its target, still and clean."""
+    collector, objects, stats, criteria = sample_clip_seated_states(tmp_path)
     assert len(objects) == 2 and collector.full(), f"counts {collector.counts} after {stats['episodes']} episodes"
     database = SeatedPoseDatabase(np.array(collector.qpos), np.array(collector.qvel), np.array(collector.index),
                                   objects, stats)

@@ -6,30 +6,16 @@ from interscene_core.humanoid import FOOT_BODY_IDS
 from interscene_core.motion.clip import forward_kinematics
 from interscene_core import seated_tuck
 from interscene_core.seated_tuck import KNEE_DOFS, TUCK_KNEE
-from interscene_training.config import TrainConfig
-from interscene_training.seated_poses import SeatedCriteria, SeatedPoseDatabase
+from interscene_training.seated_poses import SeatedPoseDatabase
 from interscene_training.seated_tuck import tuck_database
+from test_getup_task import sample_clip_seated_states
 
 
 def seated_database(tmp_path) -> SeatedPoseDatabase:
     """Seated states of a synthesised sit clip settled on two procedural chairs (seats 0.56 m high,
     seated roots 0.61-0.67 m), their knees then straightened to 1.2 rad (the clip sits with them at
     ~1.7 rad already; the sit policy leaves them at ~1.2-1.35 rad on low seats)."""
-    from interscene_core.motion import save_clip
-    from interscene_core.motion.synthesis.interaction_clips import InteractionSpec, build_clip
-    from interscene_training.demos import load_demos
-    from interscene_training.seated_sampling import sample_from_clips
-
-    chair = {"seat_height": 0.45, "seat_width": 0.48, "seat_depth": 0.46, "backrest_height": 0.45}
-    clip = build_clip("test_sit", InteractionSpec("sit", "chair", chair, walk_distance=1.2, seated_time=1.0))
-    save_clip(clip, tmp_path / "clips")
-    demos = load_demos(tmp_path / "clips", ("sit",), 10, 1 / 30, object_conditioning=True)
-    config = TrainConfig()
-    config.env.num_envs, config.env.num_threads = 16, 1
-    config.sit.categories, config.sit.num_objects = "chair", 2
-    collector, objects, stats = sample_from_clips(config, demos, per_object=4, split="train", seed=0,
-                                                  criteria=SeatedCriteria(), max_minutes=1.0, settle_seconds=1.0,
-                                                  pose_noise=0.05)
+    collector, objects, stats, _ = sample_clip_seated_states(tmp_path, per_object=4)
     qpos = np.array(collector.qpos)
     qpos[:, 7 + np.array(KNEE_DOFS)] = 1.2
     return SeatedPoseDatabase(qpos, np.array(collector.qvel), np.array(collector.index), objects,
