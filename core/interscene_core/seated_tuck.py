@@ -2,8 +2,8 @@
 
 The sit policy leaves a character on a low seat (seated root under TUCK_BELOW_ROOT_HEIGHT) with
 its knees bent ~70-77 degrees and its feet 0.51-0.63 m ahead of the root; the get-up clips rise
-from knees at ~86-97 degrees with the feet 0.47-0.48 m ahead, and the get-up policy rises far more
-often from such a posture. The tuck is a scripted PD motion, run in physics like any skill: over
+from knees at ~86-97 degrees with the feet 0.47-0.48 m ahead, and a get-up policy trained on
+tucked states rises far more often from a low seat (docs/training.md, *Tucked starts*). The tuck is a scripted PD motion, run in physics like any skill: over
 TUCK_RAMP_SECONDS the knee targets go linearly from their start angles to TUCK_KNEE and the ankle
 pitch targets to TUCK_ANKLE_PITCH, every other hinge target stays at its start angle; then the
 end targets are held for TUCK_HOLD_SECONDS. From a seat whose seated root is at
@@ -11,8 +11,9 @@ TUCK_BELOW_ROOT_HEIGHT or higher (high stools and chairs, where the feet would l
 the whole start pose is held instead.
 
 Training and deployment share these functions: `python -m interscene_training tuck-seated` runs
-the tuck on a seated-pose database (the get-up policy's training starts), the scheduler's tuck
-step runs :class:`TuckController` before a get-up from sitting. PD targets are hinge angles in
+the tuck on a seated-pose database (the get-up policy's training starts); asked to
+(``--tuck-before-getup``), the scheduler runs :class:`TuckController` as a tuck step before each
+get-up from sitting (the policy node resets it on activation and on each new goal). PD targets are hinge angles in
 rad, DOF_NAMES order (humanoid.py); heights in m, world frame; times in s.
 """
 
