@@ -1,8 +1,9 @@
 """Drawing the feet back under the knees before rising from a low seat (the "tuck").
 
-The sit policy leaves a character on a low seat (seated root under TUCK_BELOW_ROOT_HEIGHT) with
-its knees bent ~70-77 degrees and its feet 0.51-0.63 m ahead of the root; the get-up clips rise
-from knees at ~86-97 degrees with the feet 0.47-0.48 m ahead, and a get-up policy trained on
+The held-back sit policy leaves a character on a low seat (seated root under
+TUCK_BELOW_ROOT_HEIGHT) with its knees bent 69-77 degrees and its feet 0.51-0.63 m ahead of the
+root (`seated-report`); the get-up clips rise from knees at 86-96 degrees with the feet 0.47-0.48 m
+ahead, and a get-up policy trained on
 tucked states rises far more often from a low seat (docs/training.md, *Tucked starts*). The tuck is a scripted PD motion, run in physics like any skill: over
 TUCK_RAMP_SECONDS the knee targets go linearly from their start angles to TUCK_KNEE and the ankle
 pitch targets to TUCK_ANKLE_PITCH, every other hinge target stays at its start angle; then the
@@ -21,14 +22,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from .humanoid import DOF_NAMES, NUM_DOF
+from .humanoid import DOF_NAMES
 from .state import CharacterState
 
 TUCK_KNEE = 1.7
-"""rad (97 degrees): knee angle the tuck bends both knees to, that of the get-up clips' seated frames."""
+"""rad (97 degrees): knee angle the tuck bends both knees to, at the top of the get-up clips' seated
+frames (their first frames bend the knees 1.51-1.71 rad)."""
 
 TUCK_ANKLE_PITCH = 0.15
-"""rad: ankle pitch (ankle_y) the tuck sets, that of the get-up clips' seated frames."""
+"""rad: ankle pitch (ankle_y) the tuck sets, that of most get-up clips' first frames (0.14-0.16 rad)."""
 
 TUCK_RAMP_SECONDS = 1.0
 TUCK_HOLD_SECONDS = 0.5
@@ -42,9 +44,11 @@ KNEE_DOFS = tuple(DOF_NAMES.index(n) for n in ("right_knee", "left_knee"))
 ANKLE_PITCH_DOFS = tuple(DOF_NAMES.index(n) for n in ("right_ankle_y", "left_ankle_y"))
 
 
-def needs_tuck(root_height) -> np.ndarray:
-    """(n,) or scalar bool: whether a character seated with this root height (m) bends its knees."""
-    return np.asarray(root_height, dtype=np.float64) < TUCK_BELOW_ROOT_HEIGHT
+def needs_tuck(root_height, below: float | None = None) -> np.ndarray:
+    """(n,) or scalar bool: whether a character seated with this root height (m) bends its knees:
+    the root lower than `below` (m; default TUCK_BELOW_ROOT_HEIGHT, the scheduler's tuck step)."""
+    bound = TUCK_BELOW_ROOT_HEIGHT if below is None else below
+    return np.asarray(root_height, dtype=np.float64) < bound
 
 
 def tuck_end_targets(start_dof_pos, tuck=True) -> np.ndarray:
@@ -86,6 +90,4 @@ class TuckController:
             self._start_dof = np.asarray(state.dof_pos, dtype=np.float64).copy()
             self._start_time = float(state.time)
             self._tuck = bool(needs_tuck(state.root_pos[2]))
-        targets = tuck_pd_targets(self._start_dof, float(state.time) - self._start_time, self._tuck)
-        assert targets.shape == (NUM_DOF,)
-        return targets
+        return tuck_pd_targets(self._start_dof, float(state.time) - self._start_time, self._tuck)

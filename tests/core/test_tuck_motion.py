@@ -33,6 +33,7 @@ def test_the_knees_and_ankles_ramp_linearly_and_nothing_else_moves():
 
 def test_a_high_seat_holds_the_start_pose_and_batches_choose_per_row():
     assert needs_tuck(0.45) and not needs_tuck(0.6) and not needs_tuck(0.75)
+    assert needs_tuck(0.65, below=0.7) and not needs_tuck(0.65)
     np.testing.assert_array_equal(tuck_pd_targets(START, 1.2, tuck=False), START)
     batch = tuck_pd_targets(np.stack([START, START]), np.array([2.0, 2.0]), needs_tuck(np.array([0.45, 0.72])))
     np.testing.assert_allclose(batch[0], tuck_end_targets(START))

@@ -42,7 +42,8 @@ def test_the_tuck_bends_the_knees_and_draws_the_feet_back_on_the_seat(tmp_path):
     assert info["below_root_height"] == 0.7
     assert info["source_states"] == len(source) and info["kept"] == len(tucked) >= len(source) // 2
     assert info["tucked"] == len(tucked)
-    assert tucked.objects == source.objects and tucked.report["counts"] == tucked.counts()
+    assert tucked.objects == source.objects and sum(tucked.report["counts"]) == len(tucked)
+    assert all(k <= s for k, s in zip(tucked.counts(), source.counts()))  # each state kept at most once
     knees = tucked.qpos[:, knee_rows]
     assert (np.abs(knees - TUCK_KNEE) < 0.3).all(), knees
     assert np.median(feet_ahead(tucked.qpos)) < np.median(feet_ahead(source.qpos)) - 0.03

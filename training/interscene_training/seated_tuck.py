@@ -33,6 +33,7 @@ def tuck_database(source: str, num_threads: int = 2, seed: int = 0, max_root_spe
     `below_root_height` (m) replaces TUCK_BELOW_ROOT_HEIGHT (experiments: the scheduler's tuck
     step keeps the constant)."""
     below = TUCK_BELOW_ROOT_HEIGHT if below_root_height is None else below_root_height
+    # evaluation mode draws each row of `start_rows` once when the envs are as many: one batch each
     config = TrainConfig()
     config.task, config.env.num_threads = "getup", num_threads
     config.getup.database = config.getup.test_database = source
@@ -42,14 +43,12 @@ def tuck_database(source: str, num_threads: int = 2, seed: int = 0, max_root_spe
     for first in range(0, size, batch):
         n = min(batch, size - first)
         task = tasks.make_task("getup", config, n, "test", None)
-        # evaluation mode draws a permutation of the rows: take them in order instead
-        task._rows = np.arange(first, first + n)
+        task.start_rows = np.arange(first, first + n)
         env = TaskEnv(task, config.env, seed=seed + first, eval_mode=True, episode_seconds=TUCK_SECONDS + 1.0)
         try:
             env.reset()
             start = env.batch.dof_pos.copy()
-            tuck = needs_tuck(env.batch.root_pos[:, 2]) if below_root_height is None else \
-                env.batch.root_pos[:, 2] < below
+            tuck = needs_tuck(env.batch.root_pos[:, 2], below)
             alive = np.ones(n, dtype=bool)
             for step in range(int(round(TUCK_SECONDS / env.dt))):
                 result = env.step(pd_target_to_action(tuck_pd_targets(start, (step + 1) * env.dt, tuck)))

@@ -151,11 +151,12 @@ class GetupTask(RiseShaping, AssistedRising, ReferenceCurriculum, TargetWithIET,
             raise ValueError(f"{self.name} task ({split} split): {error}; build it with `python -m "
                              f"interscene_training sample-seated --posture {self.posture} --out {path}`") from error
         objects = [object_from_record(r) for r in self.database.objects]
-        self._rows = np.arange(len(self.database))  # the database rows episodes start from
+        # the database rows episodes start from (tuck-seated narrows it to one batch of rows)
+        self.start_rows = np.arange(len(self.database))
         if split == "train" and config.max_start_feet_height > 0:
             feet = forward_kinematics(self.database.qpos)[0][:, FEET, 2].mean(axis=1)
-            self._rows = np.flatnonzero(feet <= config.max_start_feet_height)
-            if not len(self._rows):
+            self.start_rows = np.flatnonzero(feet <= config.max_start_feet_height)
+            if not len(self.start_rows):
                 raise ValueError(f"{self.name} task: no state of {path} has its feet at most "
                                  f"{config.max_start_feet_height} m high (--{self.name}.max-start-feet-height)")
         self._set_reference(reference if config.rsi_probability > 0 else None, config)
@@ -201,7 +202,7 @@ class GetupTask(RiseShaping, AssistedRising, ReferenceCurriculum, TargetWithIET,
 
     def _database_starts(self, env_ids, rng) -> EpisodeStarts:
         n = len(env_ids)
-        pick = self._rows[draw_rows(len(self._rows), n, rng, self.eval_mode)]
+        pick = self.start_rows[draw_rows(len(self.start_rows), n, rng, self.eval_mode)]
         index = self.database.object_index[pick]
         yaw = rng.uniform(-np.pi, np.pi, n)
         qpos, qvel, turn = turned_about_origin(self.database.qpos[pick], self.database.qvel[pick], yaw)

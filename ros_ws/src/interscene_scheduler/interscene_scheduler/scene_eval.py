@@ -39,7 +39,7 @@ from pathlib import Path
 from interscene_core.config import option, parse_config
 from interscene_core.scene import SceneError, compile_scene
 from interscene_core.scheduling import checkpoint_dir, deployable_skills
-from interscene_core.scheduling.skills import STAND_SKILL, TUCK_SKILL
+from interscene_core.scheduling.skills import CHECKPOINT_FREE_SKILLS
 
 from .eval_pool import WorkerPool
 from .eval_report import aggregate, overall, render_table
@@ -125,15 +125,16 @@ def git_commit() -> dict:
     return {"commit": commit or None, "dirty": bool(dirty) if commit else None}
 
 
+CHECKPOINT_FREE_CONTROLLERS = {"stand": "standing pose under PD", "tuck": "scripted knee bend under PD"}
+assert set(CHECKPOINT_FREE_CONTROLLERS) == CHECKPOINT_FREE_SKILLS
+
+
 def policies_used(skills: tuple[str, ...], policies_dir: str) -> dict:
     """Skill -> its checkpoint folder and the sha256 of its files (stand, tuck: none)."""
     used = {}
     for skill in skills:
-        if skill == STAND_SKILL:
-            used[skill] = {"checkpoint": None, "controller": "standing pose under PD (no checkpoint)"}
-            continue
-        if skill == TUCK_SKILL:
-            used[skill] = {"checkpoint": None, "controller": "scripted knee bend under PD (no checkpoint)"}
+        if skill in CHECKPOINT_FREE_SKILLS:
+            used[skill] = {"checkpoint": None, "controller": f"{CHECKPOINT_FREE_CONTROLLERS[skill]} (no checkpoint)"}
             continue
         folder = checkpoint_dir(skill, policies_dir)
         contract = json.loads((folder / "policy.json").read_text())
