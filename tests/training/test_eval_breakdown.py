@@ -96,10 +96,10 @@ def test_training_can_leave_out_starts_with_raised_feet(tmp_path):
     database.save(tmp_path / "db")
     config.getup.max_start_feet_height = 0.2
     task = GetupTask(config.getup, 64, "train")
-    np.testing.assert_array_equal(task._rows, [2, 3, 4, 5])
+    np.testing.assert_array_equal(task.start_rows, [2, 3, 4, 5])
     starts = task.sample_starts(np.arange(64), np.random.default_rng(0))
     assert (starts.qpos[:, 2] < 0.9).all()  # no raised state drawn
-    assert len(GetupTask(config.getup, 4, "test")._rows) == 6  # evaluation: the whole database
+    assert len(GetupTask(config.getup, 4, "test").start_rows) == 6  # evaluation: the whole database
     config.getup.max_start_feet_height = 0.01
     with pytest.raises(ValueError, match="max-start-feet-height"):
         GetupTask(config.getup, 4, "train")
