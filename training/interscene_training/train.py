@@ -328,6 +328,7 @@ def main(argv=None) -> None:
     from .curves import curves_command
     from .evaluate import eval_command
     from .posture_export import export_postures_command
+    from .seated_merge import merge_seated_command
     from .seated_report import seated_report_command
     from .seated_sampling import sample_seated_command
     from .seated_tuck import tuck_seated_command
@@ -337,6 +338,7 @@ def main(argv=None) -> None:
                 "export": _export_command, "curves": curves_command,
                 "sample-seated": sample_seated_command, "export-postures": export_postures_command,
                 "seated-report": seated_report_command, "tuck-seated": tuck_seated_command,
+                "merge-seated": merge_seated_command,
                 "snapshot": snapshot_command}
     if not argv or argv[0] not in commands:
         raise SystemExit(f"usage: python -m interscene_training {{{'|'.join(commands)}}} [options] "
