@@ -9,7 +9,9 @@ TUCK_RAMP_SECONDS the knee targets go linearly from their start angles to TUCK_K
 pitch targets to TUCK_ANKLE_PITCH, every other hinge target stays at its start angle; then the
 end targets are held for TUCK_HOLD_SECONDS. From a seat whose seated root is at
 TUCK_BELOW_ROOT_HEIGHT or higher (high stools and chairs, where the feet would leave the floor)
-the whole start pose is held instead.
+the controller holds the whole start pose instead; the scheduler's tuck step ends at once there
+(`scheduling.machine`) and `tuck-seated` keeps such states as they were sampled, since a character
+perched on the seat's edge sinks back while a hold keeps its pose, and rises better as it is.
 
 Training and deployment share these functions: `python -m interscene_training tuck-seated` runs
 the tuck on a seated-pose database (the get-up policy's training starts); asked to

@@ -73,6 +73,17 @@ def test_the_tuck_step_runs_its_duration_and_fails_on_a_fall():
     assert evaluate(step, progress, seated_state(2.5, head_height=0.2), 2.5).verdict == FELL
 
 
+def test_the_tuck_step_ends_at_once_for_a_perched_character():
+    """The root height at the step's first evaluation decides, as the controller's first state does."""
+    step = ExecStep("tuck", "tuck", 0, True, object_name="chair_1", duration_s=TUCK_SECONDS)
+    perched = evaluate(step, start_progress(step, 2.0), seated_state(2.0, root_height=0.64), 2.0)
+    assert perched.verdict == SUCCEEDED
+    assert perched.reason == "tuck chair_1: not needed (seated root 0.64 m, at least 0.6 m)"
+    low = evaluate(step, start_progress(step, 2.0), seated_state(2.0, root_height=0.59), 2.0)
+    assert low.verdict == CONTINUE and low.progress.start_root_height == 0.59
+    assert evaluate(step, low.progress, seated_state(2.5, root_height=0.7), 2.5).verdict == CONTINUE
+
+
 @pytest.fixture(scope="module")
 def living():
     return load_scene(scene_path("living_room")).object_infos

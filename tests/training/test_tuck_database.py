@@ -32,10 +32,14 @@ def test_the_tuck_bends_the_knees_and_draws_the_feet_back_on_the_seat(tmp_path):
     source = seated_database(tmp_path)
     source.save(tmp_path / "seated")
     assert (source.qpos[:, 2] >= seated_tuck.TUCK_BELOW_ROOT_HEIGHT).all()
-    held = tuck_database(str(tmp_path / "seated"), num_threads=1)  # too high to tuck: the pose is held
+    kept = tuck_database(str(tmp_path / "seated"), num_threads=1)  # too high to tuck: kept as sampled
     knee_rows = 7 + np.array(KNEE_DOFS)
-    assert held.report["tuck"]["tucked"] == 0 and len(held) > 0
-    assert (np.abs(held.qpos[:, knee_rows] - 1.2) < 0.15).all(), held.qpos[:, knee_rows]
+    assert kept.report["tuck"]["tucked"] == 0 and kept.report["tuck"]["kept"] == len(kept) == len(source)
+    # in evaluation order, turned onto their objects and back
+    order = np.lexsort((source.qpos[:, 0], source.qpos[:, 1], source.object_index))
+    order_kept = np.lexsort((kept.qpos[:, 0], kept.qpos[:, 1], kept.object_index))
+    np.testing.assert_allclose(kept.qpos[order_kept], source.qpos[order], atol=1e-9)
+    np.testing.assert_allclose(kept.qvel[order_kept], source.qvel[order], atol=1e-9)
     tucked = tuck_database(str(tmp_path / "seated"), num_threads=1, batch=5,  # two batches
                            below_root_height=0.7)  # these chairs count as low now
     info = tucked.report["tuck"]

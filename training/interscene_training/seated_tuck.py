@@ -3,9 +3,9 @@ database, in physics, and write the states it ends in as a new database.
 
 Each state is put on its object (at the origin, a random yaw) as the get-up task does, then driven
 for TUCK_SECONDS with `tuck_pd_targets` (knees and ankle pitches towards the get-up clips' seated
-angles where the seated root is under TUCK_BELOW_ROOT_HEIGHT, the start pose held elsewhere).
-States that fell or still move (root faster than `max_root_speed`) at the end are dropped; the
-others are stored in the object frame with the source database's objects, so the get-up task
+angles) where the seated root is under TUCK_BELOW_ROOT_HEIGHT; the other states are kept as they
+are, as the scheduler's tuck step ends at once for them. Tucked states that fell or still move
+(root faster than `max_root_speed`) at the end are dropped; the others are stored in the object frame with the source database's objects, so the get-up task
 starts from them (``--getup.database``) exactly as the scheduler's get-up step starts after its
 tuck step. The report records the source, the tuck's constants and how many states were kept.
 """
@@ -49,14 +49,18 @@ def tuck_database(source: str, num_threads: int = 2, seed: int = 0, max_root_spe
             env.reset()
             start = env.batch.dof_pos.copy()
             tuck = needs_tuck(env.batch.root_pos[:, 2], below)
+            start_qpos = np.stack([d.qpos.copy() for d in env.physics.datas])
+            start_qvel = np.stack([d.qvel.copy() for d in env.physics.datas])
             alive = np.ones(n, dtype=bool)
             for step in range(int(round(TUCK_SECONDS / env.dt))):
                 result = env.step(pd_target_to_action(tuck_pd_targets(start, (step + 1) * env.dt, tuck)))
                 alive &= ~result.done & ~result.fell
             batch_state = env.physics.character_batch()
-            keep = alive & (np.linalg.norm(batch_state.root_lin_vel, axis=1) < max_root_speed)
-            world_qpos = np.stack([d.qpos.copy() for d in env.physics.datas])[keep]
-            world_qvel = np.stack([d.qvel.copy() for d in env.physics.datas])[keep]
+            settled = alive & (np.linalg.norm(batch_state.root_lin_vel, axis=1) < max_root_speed)
+            keep = np.where(tuck, settled, True)
+            # states that need no tuck are kept as they started: the scheduler skips their tuck step
+            world_qpos = np.where(tuck[:, None], np.stack([d.qpos.copy() for d in env.physics.datas]), start_qpos)[keep]
+            world_qvel = np.where(tuck[:, None], np.stack([d.qvel.copy() for d in env.physics.datas]), start_qvel)[keep]
             local_qpos, local_qvel = to_object_frame(world_qpos, world_qvel, task.object_pos[keep],
                                                      task.object_yaw[keep])
             qpos.append(local_qpos)
@@ -71,7 +75,7 @@ def tuck_database(source: str, num_threads: int = 2, seed: int = 0, max_root_spe
     report["tuck"] = {"source": str(source), "source_states": size, "kept": kept, "tucked": tucked,
                       "knee_rad": TUCK_KNEE, "ankle_pitch_rad": TUCK_ANKLE_PITCH,
                       "ramp_seconds": TUCK_RAMP_SECONDS, "seconds": TUCK_SECONDS,
-                      "below_root_height": below, "max_root_speed": max_root_speed,
+                      "below_root_height": below, "max_root_speed": max_root_speed, "untucked": "kept as sampled",
                       "seed": seed, "wall_seconds": round(time.time() - started, 1)}
     database = SeatedPoseDatabase(np.concatenate(qpos), np.concatenate(qvel), np.concatenate(index),
                                   source_db.objects, report)

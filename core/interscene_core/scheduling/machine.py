@@ -6,7 +6,9 @@ being executed, :func:`evaluate` applies, in this order:
 1. **fall** (every action but ``recover``): the fall rule of episode_checks -> FELL;
 2. **completion**: the root stays within ``success_radius`` (0.2 m, the paper's threshold; follow:
    ``arrival_radius``, 0.3 m) of the step's target for the action's dwell time (the paper: "an action ends when the overlap time of
-   root and target exceeds a fixed time") -> SUCCEEDED; a wait (or tuck) succeeds after its duration; getup
+   root and target exceeds a fixed time") -> SUCCEEDED; a wait (or tuck) succeeds after its duration
+   (a tuck at once where the root is at ``seated_tuck.TUCK_BELOW_ROOT_HEIGHT`` or higher when it
+   starts: a perched character rises as it is, rather than sinking while the tuck holds it); getup
    and recover count a step as inside only while the character is upright as well (head at least
    ``standing_targets.UPRIGHT_HEAD_HEIGHT`` high), so an arched pose with the root at the target
    is not a get-up; lie only while it is lying (head at most
@@ -35,6 +37,7 @@ import numpy as np
 
 from ..episode_checks import fall_reason
 from ..humanoid import HEAD_BODY_ID
+from ..seated_tuck import TUCK_BELOW_ROOT_HEIGHT, needs_tuck
 from ..standing_targets import LYING_HEAD_CLEARANCE, UPRIGHT_HEAD_HEIGHT
 from ..state import CharacterState
 from . import codes
@@ -79,6 +82,7 @@ class StepProgress:
     reached_not_lying: bool = False        # lie: the root was at the target, the head high
     progress_mark: float = math.inf        # stall rule: the distance of the last stall_progress gain
     progress_mark_at: float | None = None  # ... and when it was reached (None: the step's start)
+    start_root_height: float | None = None  # root height (m) at the step's first evaluation
 
     def replanned(self, now: float) -> "StepProgress":
         return dataclasses.replace(self, path_start_time=now, replans=self.replans + 1)
@@ -179,6 +183,11 @@ def evaluate(step: ExecStep, progress: StepProgress, state: CharacterState, now:
              rules: StepRules = StepRules()) -> Decision:
     """The verdict on ``step`` at sim time ``now`` given the character ``state`` (see module doc)."""
     rule = ACTION_RULES[step.action]
+    if progress.start_root_height is None:
+        progress = dataclasses.replace(progress, start_root_height=float(np.asarray(state.root_pos)[2]))
+    if step.action == "tuck" and not needs_tuck(progress.start_root_height):
+        return Decision(SUCCEEDED, progress, math.nan, reason=f"{step.describe()}: not needed (seated root "
+                        f"{progress.start_root_height:.2f} m, at least {TUCK_BELOW_ROOT_HEIGHT:g} m)")
     if rule.checks_fall:
         reason = fall_reason(state)
         if reason:
