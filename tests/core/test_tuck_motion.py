@@ -107,4 +107,4 @@ def test_expansion_tucks_before_a_getup_from_sitting_only_when_asked(living):
     assert [s.action for s in retry_interaction(out, 1, living["chair_1"], root_height=0.5)[2:3]] == ["getup"]
     resumed = resume_after_fall(steps, living, out, 5, (0.0, 0.0), tuck_before_getup=True)
     assert [s.action for s in resumed[6:]] == ["recover", "follow", "sit", "tuck", "getup"]
-    assert StepRules().tuck_before_getup is False
+    assert StepRules().tuck_before_getup is True  # the committed get-up policy rises from tucked states

@@ -98,11 +98,12 @@ def test_plan_command_fails_with_a_reason_for_a_skill_without_policy(child_env, 
     outcome = [(s["action"], s["target"], s["success"], s["not_run"]) for s in summary["steps"]]
     # The scheduler inserts the walk to chair_1's approach point; nothing can follow a path yet.
     assert outcome == [("wait", "1 s", True, False), ("follow", "chair_1", False, False),
-                       ("sit", "chair_1", False, True), ("getup", "chair_1", False, True)]
+                       ("sit", "chair_1", False, True), ("tuck", "chair_1", False, True),
+                       ("getup", "chair_1", False, True)]
     assert summary["steps"][1]["error_name"] == "POLICY_UNAVAILABLE"
     assert "no policy node for skill 'follow'" in summary["steps"][1]["reason"]
     assert summary["error_name"] == "POLICY_UNAVAILABLE" and not summary["succeeded"]
-    assert "[2/4] planning" in result.stdout and "POLICY_UNAVAILABLE" in result.stdout
+    assert "[2/5] planning" in result.stdout and "POLICY_UNAVAILABLE" in result.stdout
 
 
 def test_plan_command_rejects_an_unknown_object_before_starting_anything(child_env, tmp_path):
@@ -124,7 +125,7 @@ def test_plan_command_rejects_an_unknown_object_before_starting_anything(child_e
 
 def test_plan_command_starts_seated_and_runs_the_getup_policy(child_env, tmp_path):
     """--start-on: the simulator starts the character seated on stool_2 (the bag's first state sits
-    on its sit target), the scheduler expands "get up" from there and runs the learned getup node,
+    on its sit target), the scheduler expands "get up" from there (a tuck step, then getup) and runs the learned getup node,
     whose goal stands above the feet of the state the step started from (on stool_2 the template's
     feet are far out: 0.3 m from the fixed point in front of the stool). Whether this checkpoint
     stands up is the evaluation's business: the step must end with a verdict (after a fall, the
@@ -140,7 +141,8 @@ def test_plan_command_starts_seated_and_runs_the_getup_policy(child_env, tmp_pat
     assert "starting stool_2:sit" in result.stdout
     summary = json.loads(((tmp_path / "latest").resolve() / "summary.json").read_text())
     assert summary["start_on"] == "stool_2:sit" and summary["skills"] == ["stand", "tuck", "getup"]
-    step, *after = summary["steps"]
+    tuck, step, *after = summary["steps"]  # the scheduler tucks before a get-up from sitting
+    assert (tuck["action"], tuck["target"], tuck["success"]) == ("tuck", "stool_2", True), tuck
     assert (step["action"], step["target"], step["not_run"]) == ("getup", "stool_2", False)
     assert step["success"] or step["error_name"] in ("STEP_TIMEOUT", "FELL"), step
     # a fall inserts a recovery, which fails here: no getup_floor checkpoint in this policies folder

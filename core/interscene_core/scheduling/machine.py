@@ -66,7 +66,7 @@ class StepRules:
     follow_time_factor: float = 2.0    # follow time limit = factor x path duration + margin
     follow_time_margin_s: float = 10.0
     wait_time_margin_s: float = 5.0
-    tuck_before_getup: bool = False    # expansion: a tuck step before each get-up from sitting
+    tuck_before_getup: bool = True     # expansion: a tuck step before each get-up from sitting
 
 
 @dataclass(frozen=True)

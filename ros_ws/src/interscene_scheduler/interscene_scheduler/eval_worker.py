@@ -88,7 +88,7 @@ class Worker:
                               policies_dir=self.args.policies_dir, bag=bag,
                               scheduler_args=("--discovery-timeout", str(self.args.discovery_timeout),
                                               "--max-retries", str(self.args.max_retries),
-                                              *(("--tuck-before-getup",) if self.args.tuck_before_getup else ())),
+                                              "--tuck-before-getup" if self.args.tuck_before_getup else "--no-tuck-before-getup"),
                               start_on=start_on)
         started = time.monotonic()
         self.group = start_graph(self.spec, logs)
@@ -229,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--discovery-timeout", type=float, default=3.0)
     parser.add_argument("--max-retries", type=int, default=1)
     parser.add_argument("--record", action="store_true")
-    parser.add_argument("--tuck-before-getup", action="store_true")
+    parser.add_argument("--tuck-before-getup", action=argparse.BooleanOptionalAction, default=True)
     args = parser.parse_args(argv)
     protocol = os.fdopen(os.dup(1), "w", buffering=1)
     os.dup2(2, 1)  # stray prints must not corrupt the protocol

@@ -70,8 +70,8 @@ class EvalConfig:
     discovery_timeout: float = option(2.0, "the scheduler's wall s for a policy node's services to appear (every "
                                            "node the evaluation starts is up before the first trial)")
     max_retries: int = option(1, "the scheduler's retries of stalled sits per instruction (0: none)")
-    tuck_before_getup: bool = option(False, "the scheduler tucks before each get-up from sitting "
-                                            "(scheduler --tuck-before-getup)")
+    tuck_before_getup: bool = option(True, "the scheduler tucks before each get-up from sitting "
+                                           "(scheduler --tuck-before-getup, its default)")
 
 
 def build_trials(config: EvalConfig) -> tuple[list[TrialSpec], dict]:
@@ -177,8 +177,8 @@ def header(config: EvalConfig, commit: dict, used: dict, trials: int, wall_s: fl
             f"(indices {config.first_trial}..{config.first_trial + config.trials - 1}), seed {config.seed}, "
             f"gated lockstep, {config.workers} workers, {wall_s:.0f} s wall.",
             f"{start_text(scenes)} Policies: {policies}."
-            + (" The scheduler tucks before each get-up from sitting (--tuck-before-getup)." if config.tuck_before_getup
-               else "")]
+            + (" The scheduler tucks before each get-up from sitting." if config.tuck_before_getup
+               else " The scheduler does not tuck before the get-ups (--no-tuck-before-getup).")]
 
 
 def run(config: EvalConfig, argv: list[str]) -> int:
@@ -197,7 +197,7 @@ def run(config: EvalConfig, argv: list[str]) -> int:
                    "--seed", str(config.seed), "--discovery-timeout", str(config.discovery_timeout),
                    "--max-retries", str(config.max_retries)]
     worker_args += ["--record"] if config.record else []
-    worker_args += ["--tuck-before-getup"] if config.tuck_before_getup else []
+    worker_args += ["--tuck-before-getup" if config.tuck_before_getup else "--no-tuck-before-getup"]
     started, started_at, code = time.monotonic(), datetime.now(), 0
 
     def on_result(trial: dict) -> None:

@@ -82,9 +82,9 @@ class SchedulerConfig:
     policy_restart_timeout: float = option(20.0, "wall s to wait for a lost policy node to come back")
     max_recoveries: int = option(2, "falls recovered per instruction")
     max_retries: int = option(1, "stalled sits backed off from and tried again per instruction")
-    tuck_before_getup: bool = option(False, "insert a tuck step (the knees bent to draw the feet back on a low "
-                                            "seat) before each get-up from sitting, for a get-up policy trained "
-                                            "on tucked states (tuck-seated)")
+    tuck_before_getup: bool = option(True, "insert a tuck step (the knees bent to draw the feet back on a low "
+                                           "seat) before each get-up from sitting, as the committed get-up policy "
+                                           "was trained on tucked states (tuck-seated)")
     stall_seconds: float = option(8.0, "simulation s a sit may go without coming 5 cm closer to its target "
                                        "before it counts as stalled (and is retried while retries are left)")
     plan_timeout: float = option(10.0, "wall s for a PlanPath answer")
