@@ -5,9 +5,9 @@ Each state is put on its object (at the origin, a random yaw) as the get-up task
 for TUCK_SECONDS with `tuck_pd_targets` (knees and ankle pitches towards the get-up clips' seated
 angles) where the seated root is under TUCK_BELOW_ROOT_HEIGHT; the other states are kept as they
 are, as the scheduler's tuck step ends at once for them. Tucked states that fell or still move
-(root faster than `max_root_speed`) at the end are dropped; the others are stored in the object frame with the source database's objects, so the get-up task
-starts from them (``--getup.database``) exactly as the scheduler's get-up step starts after its
-tuck step. The report records the source, the tuck's constants and how many states were kept.
+(root faster than `max_root_speed`) at the end are dropped; the others are stored in the object
+frame with the source database's objects, so the get-up task starts from them
+(``--getup.database``) exactly as the scheduler's get-up step starts after its tuck step. The report records the source, the tuck's constants and how many states were kept.
 """
 
 from __future__ import annotations
