@@ -82,7 +82,7 @@ class StepProgress:
     reached_not_lying: bool = False        # lie: the root was at the target, the head high
     progress_mark: float = math.inf        # stall rule: the distance of the last stall_progress gain
     progress_mark_at: float | None = None  # ... and when it was reached (None: the step's start)
-    start_root_height: float | None = None  # root height (m) at the step's first evaluation
+    start_root_height: float | None = None  # root height (m) at the first evaluation (rules with `needed`)
 
     def replanned(self, now: float) -> "StepProgress":
         return dataclasses.replace(self, path_start_time=now, replans=self.replans + 1)
@@ -126,6 +126,8 @@ class ActionRule:
     needs_lying: bool = False
     radius: str = "success_radius"  # the StepRules field that bounds "inside"
     stalls: bool = False            # the stall rule applies
+    # (start root height m) -> whether the step is needed at all; not needed: it succeeds at once
+    needed: Callable[[float], bool] | None = None
 
 
 def _fixed(seconds: float) -> Callable[[ExecStep, StepRules], float]:
@@ -148,7 +150,7 @@ ACTION_RULES: dict[str, ActionRule] = {
     "follow": ActionRule(_distance_xy, dwell_s=0.3, time_limit_s=_follow_limit, tracks_path=True,
                          radius="arrival_radius"),
     "wait": ActionRule(_distance_none, dwell_s=0.0, time_limit_s=_wait_limit),
-    "tuck": ActionRule(_distance_none, dwell_s=0.0, time_limit_s=_wait_limit),
+    "tuck": ActionRule(_distance_none, dwell_s=0.0, time_limit_s=_wait_limit, needed=needs_tuck),
     "recover": ActionRule(_distance_height, dwell_s=1.0, time_limit_s=_fixed(15.0), checks_fall=False,
                           needs_upright=True),
 }
@@ -183,11 +185,12 @@ def evaluate(step: ExecStep, progress: StepProgress, state: CharacterState, now:
              rules: StepRules = StepRules()) -> Decision:
     """The verdict on ``step`` at sim time ``now`` given the character ``state`` (see module doc)."""
     rule = ACTION_RULES[step.action]
-    if progress.start_root_height is None:
-        progress = dataclasses.replace(progress, start_root_height=float(np.asarray(state.root_pos)[2]))
-    if step.action == "tuck" and not needs_tuck(progress.start_root_height):
-        return Decision(SUCCEEDED, progress, math.nan, reason=f"{step.describe()}: not needed (seated root "
-                        f"{progress.start_root_height:.2f} m, at least {TUCK_BELOW_ROOT_HEIGHT:g} m)")
+    if rule.needed is not None:
+        if progress.start_root_height is None:
+            progress = dataclasses.replace(progress, start_root_height=float(np.asarray(state.root_pos)[2]))
+        if not rule.needed(progress.start_root_height):
+            return Decision(SUCCEEDED, progress, math.nan, reason=f"{step.describe()}: not needed (seated root "
+                            f"{progress.start_root_height:.2f} m, at least {TUCK_BELOW_ROOT_HEIGHT:g} m)")
     if rule.checks_fall:
         reason = fall_reason(state)
         if reason:
