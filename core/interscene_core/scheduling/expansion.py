@@ -12,10 +12,11 @@ World frame, metres. Rules, applied in order while tracking where the character 
   (``--lie.seated-database``).
 * ``getup [X]``: the character must be on X (or on anything, when X is omitted). Its root target is
   a standing point in front of the seat (:func:`standing_point`); the skill depends on the posture
-  (skills.GETUP_SKILL_OF_POSTURE). With ``tuck_before_getup`` (off by default: the committed get-up
-  policy was not trained from tucked states) a get-up from sitting comes after a tuck step (skill
-  "tuck", TUCK_SECONDS; ``seated_tuck.py``: the knees bend to draw the feet back on a low seat),
-  the state a get-up policy trained on a ``tuck-seated`` database starts from. Getting up from
+  (skills.GETUP_SKILL_OF_POSTURE). With ``tuck_before_getup`` (``machine.StepRules``, on by default:
+  the committed get-up policy is trained from tucked states; False here unless passed) a get-up
+  from sitting comes after a tuck step (skill "tuck", TUCK_SECONDS; ``seated_tuck.py``: the knees
+  bend to draw the feet back on a low seat), the state a get-up policy trained on a
+  ``tuck-seated`` database starts from. Getting up from
   sitting, the runner moves the getup target above the character's feet when the step starts
   (:func:`anchored_to_feet`), where the get-up policy is trained to stand.
 * ``walk_to p``: [getup] + a follow step whose path to ``p`` is planned at run time.
