@@ -26,6 +26,7 @@ from interscene_core.furniture_lib.sh3f import (classify, parse_obj, parse_prope
                                                 read_entry_mesh)
 from interscene_core.furniture_lib.surfaces import estimate_surfaces
 from interscene_core.scene import SIT_TARGET_HEIGHT, SceneError, compile_scene, parse_scene
+from interscene_core.scene.furniture import BED_SIT_INSET, build_bed
 
 # A chair in Sweet Home 3D model axes (cm, Y-up, front towards +z): seat top at y = 45,
 # backrest 3 cm thick standing on the rear (-z) edge up to y = 90, four legs.
@@ -160,6 +161,24 @@ def test_raycast_seat_height_and_sit_target():
     assert agree.lie_target is None
     disagree = estimate_surfaces(mesh.vertices, mesh.faces, "chair", catalogue_height=0.50)
     assert disagree.reported and np.isclose(disagree.disagreement, -0.05) and disagree.seat_height == agree.seat_height
+
+
+def test_a_bed_is_sat_on_at_its_foot_end_and_lain_on_over_its_middle():
+    """Primitive bed 2.0 m long: foot end at x = 1.0, so the sit target is at 1.0 - 0.30; the lie
+    target over the mattress centre, halfway between the headboard's front (-1.0 + 0.06) and 1.0.
+    A mesh bed (one box, 2.0 x 1.6 m, top at 0.5 m) gets the same rule from its ray grid."""
+    bed = build_bed(mattress_height=0.5, length=2.0, width=1.6, headboard_height=0.6)
+    np.testing.assert_allclose(bed.sit_target, (1.0 - BED_SIT_INSET, 0.0, 0.5 + SIT_TARGET_HEIGHT))
+    np.testing.assert_allclose(bed.lie_target, (0.03, 0.0, 0.5 + SIT_TARGET_HEIGHT))
+    box = trimesh.creation.box(extents=(2.0, 1.6, 0.5))
+    box.apply_translation((0.0, 0.0, 0.25))
+    surfaces = estimate_surfaces(box.vertices, box.faces, "bed")
+    x, y, z = surfaces.sit_target  # the patch's front end is the last ray on the box: <= 2 cm short
+    assert 1.0 - BED_SIT_INSET - 0.04 <= x <= 1.0 - BED_SIT_INSET and abs(y) <= 0.02 and np.isclose(z, 0.6)
+    x, y, _ = surfaces.lie_target
+    assert abs(x) <= 0.02 and abs(y) <= 0.02
+    sofa = estimate_surfaces(box.vertices, box.faces, "sofa")  # other categories sit over the middle
+    assert abs(sofa.sit_target[0]) <= 0.02
 
 
 def test_split_depends_on_the_id_only():

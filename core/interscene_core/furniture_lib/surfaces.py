@@ -6,7 +6,9 @@ first (highest) hit. The **seat surface** is the most common height among near-h
 in the central strip |y| <= SIT_STRIP_HALF_WIDTH (where a person sits down) between
 MIN_SURFACE_HEIGHT and MAX_SURFACE_HEIGHT; the **lying surface** is the same height over the
 whole footprint. The sit / lie target is SIT_TARGET_HEIGHT above the surface point nearest to
-the centroid of that patch (nearest, so the target stays over the surface for an L shape).
+the centroid of that patch (nearest, so the target stays over the surface for an L shape); a
+bed's sit target is instead above the seat-patch point nearest BED_SIT_INSET behind the patch's
+front end, where one sits on the end of a bed.
 
 The catalogue height (Sweet Home 3D's dropOnTopElevation) is compared with the ray-cast one;
 the ray-cast value is kept when a surface patch of at least MIN_PATCH_AREA is found, since it
@@ -20,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from ..scene.furniture import CATEGORY_AFFORDANCES, SIT_TARGET_HEIGHT
+from ..scene.furniture import BED_SIT_INSET, CATEGORY_AFFORDANCES, SIT_TARGET_HEIGHT
 
 RAY_SPACING = 0.02
 """Grid step (m) of the vertical rays."""
@@ -119,6 +121,17 @@ def _patch_target(grid: RayGrid, mask: np.ndarray, height: float) -> tuple[tuple
     return (float(nearest[0]), float(nearest[1]), height + SIT_TARGET_HEIGHT), float(patch.sum() * grid.cell_area)
 
 
+def _front_target(grid: RayGrid, mask: np.ndarray, height: float, inset: float) -> tuple | None:
+    """Target above the patch point nearest (front end - ``inset``, 0): the patch's largest x."""
+    patch = mask & (np.abs(grid.z - height) <= SURFACE_TOLERANCE)
+    if not patch.any():
+        return None
+    points = grid.xy[patch]
+    aim = np.array([points[:, 0].max() - inset, 0.0])
+    nearest = points[np.argmin(np.linalg.norm(points - aim, axis=1))]
+    return (float(nearest[0]), float(nearest[1]), height + SIT_TARGET_HEIGHT)
+
+
 def estimate_surfaces(vertices, faces, category: str, catalogue_height: float | None = None,
                       spacing: float = RAY_SPACING) -> SurfaceEstimate:
     """Seat / lying surface of an object-frame mesh of ``category`` (see the module docstring)."""
@@ -142,7 +155,10 @@ def estimate_surfaces(vertices, faces, category: str, catalogue_height: float | 
         height, source = catalogue_height, "catalogue"
     else:
         return SurfaceEstimate(None, "none", None, raycast, None, None, None, seat_area, 0.0)
-    sit_target, _ = _patch_target(grid, strip, height)
+    if category == "bed":
+        sit_target = _front_target(grid, strip, height, BED_SIT_INSET)
+    else:
+        sit_target, _ = _patch_target(grid, strip, height)
     lie_target, lying_area = (None, 0.0)
     if "lie" in affordances:
         lie_target, lying_area = _patch_target(grid, usable, height)

@@ -23,11 +23,17 @@ from typing import Callable, Mapping, Protocol
 import numpy as np
 
 SIT_TARGET_HEIGHT = 0.10
-"""Height (m) of the sit and lie targets above the centre of the seat / lying surface.
+"""Height (m) of the sit and lie targets above the seat / lying surface (over its centre, but for
+a bed's sit target: BED_SIT_INSET).
 The paper places the sit target 10 cm above the seat; the authors' released code uses 5 cm."""
 
 APPROACH_DISTANCE = 0.6
 """Distance (m) from an object's front face (+x side) to its approach point."""
+
+BED_SIT_INSET = 0.30
+"""Distance (m) from a bed's foot end (its front face, +x) back to its sit target: a person sits
+on the end of a bed, where its approach point is, and lies over the middle of the mattress (the
+lie target). About where a sofa's sit target is behind its front edge (0.35 m on a 0.9 m sofa)."""
 
 CATEGORY_AFFORDANCES: Mapping[str, frozenset[str]] = MappingProxyType({
     "chair": frozenset({"sit"}),
@@ -189,13 +195,14 @@ def build_sofa(
 def build_bed(
         mattress_height: float, length: float, width: float, headboard_height: float,
 ) -> FurnitureGeometry:
-    """Frame and mattress along x, headboard at the head end (-x); the bed faces its foot end."""
+    """Frame and mattress along x, headboard at the head end (-x); the bed faces its foot end. The
+    sit target is BED_SIT_INSET behind the foot end, the lie target over the mattress centre."""
     h, half, w, ht = mattress_height, length / 2, width, HEADBOARD_THICKNESS
     parts = (_box("frame", -half + ht, half, -w / 2, w / 2, 0.0, h - MATTRESS_THICKNESS),
              _box("mattress", -half + ht, half, -w / 2, w / 2, h - MATTRESS_THICKNESS, h),
              _box("headboard", -half, -half + ht, -w / 2, w / 2, 0.0, h + headboard_height))
-    target = _surface_target(ht / 2, h)
-    return FurnitureGeometry(parts, h, sit_target=target, lie_target=target)
+    return FurnitureGeometry(parts, h, sit_target=_surface_target(half - BED_SIT_INSET, h),
+                             lie_target=_surface_target(ht / 2, h))
 
 
 def build_table(height: float, width: float, depth: float) -> FurnitureGeometry:
