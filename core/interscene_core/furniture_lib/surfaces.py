@@ -111,25 +111,18 @@ def dominant_height(z: np.ndarray, bin_size: float = 0.01) -> float | None:
     return float(np.median(near)) if near.size else None
 
 
-def _patch_target(grid: RayGrid, mask: np.ndarray, height: float) -> tuple[tuple | None, float]:
-    """Target above the patch point nearest the patch centroid, and the patch area (m^2)."""
+def _patch_target(grid: RayGrid, mask: np.ndarray, height: float,
+                  front_inset: float | None = None) -> tuple[tuple | None, float]:
+    """Target above the patch point nearest the patch centroid (with ``front_inset``: nearest the
+    point on the x axis that far behind the patch's front end, its largest x), and the patch area
+    (m^2)."""
     patch = mask & (np.abs(grid.z - height) <= SURFACE_TOLERANCE)
     if not patch.any():
         return None, 0.0
     points = grid.xy[patch]
-    nearest = points[np.argmin(np.linalg.norm(points - points.mean(axis=0), axis=1))]
-    return (float(nearest[0]), float(nearest[1]), height + SIT_TARGET_HEIGHT), float(patch.sum() * grid.cell_area)
-
-
-def _front_target(grid: RayGrid, mask: np.ndarray, height: float, inset: float) -> tuple | None:
-    """Target above the patch point nearest (front end - ``inset``, 0): the patch's largest x."""
-    patch = mask & (np.abs(grid.z - height) <= SURFACE_TOLERANCE)
-    if not patch.any():
-        return None
-    points = grid.xy[patch]
-    aim = np.array([points[:, 0].max() - inset, 0.0])
+    aim = points.mean(axis=0) if front_inset is None else np.array([points[:, 0].max() - front_inset, 0.0])
     nearest = points[np.argmin(np.linalg.norm(points - aim, axis=1))]
-    return (float(nearest[0]), float(nearest[1]), height + SIT_TARGET_HEIGHT)
+    return (float(nearest[0]), float(nearest[1]), height + SIT_TARGET_HEIGHT), float(patch.sum() * grid.cell_area)
 
 
 def estimate_surfaces(vertices, faces, category: str, catalogue_height: float | None = None,
@@ -155,10 +148,7 @@ def estimate_surfaces(vertices, faces, category: str, catalogue_height: float | 
         height, source = catalogue_height, "catalogue"
     else:
         return SurfaceEstimate(None, "none", None, raycast, None, None, None, seat_area, 0.0)
-    if category == "bed":
-        sit_target = _front_target(grid, strip, height, BED_SIT_INSET)
-    else:
-        sit_target, _ = _patch_target(grid, strip, height)
+    sit_target, _ = _patch_target(grid, strip, height, BED_SIT_INSET if category == "bed" else None)
     lie_target, lying_area = (None, 0.0)
     if "lie" in affordances:
         lie_target, lying_area = _patch_target(grid, usable, height)
