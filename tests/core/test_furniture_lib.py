@@ -3,6 +3,7 @@ procedural fill, and the ``lib`` asset in a compiled scene. Everything runs on a
 synthetic .sh3f built here, so the Debian packages are not needed."""
 
 import io
+import json
 import os
 import subprocess
 import sys
@@ -19,7 +20,7 @@ from interscene_core.furniture_lib import (FurnitureLibrary, HeldOutError, MeshF
                                            split_for)
 from interscene_core.furniture_lib import collision
 from interscene_core.furniture_lib.canonicalise import backrest_offset, canonicalise, model_to_object_rotation
-from interscene_core.furniture_lib.library import write_manifest
+from interscene_core.furniture_lib.library import read_manifest, write_manifest
 from interscene_core.furniture_lib.prepare import MIN_COUNTS, fill_procedural
 from interscene_core.furniture_lib.procedural import build_procedural, procedural_record
 from interscene_core.furniture_lib.sh3f import (classify, parse_obj, parse_properties, read_catalogue,
@@ -179,6 +180,15 @@ def test_a_bed_is_sat_on_at_its_foot_end_and_lain_on_over_its_middle():
     assert abs(x) <= 0.02 and abs(y) <= 0.02
     sofa = estimate_surfaces(box.vertices, box.faces, "sofa")  # other categories sit over the middle
     assert abs(sofa.sit_target[0]) <= 0.02
+
+
+def test_a_library_of_another_manifest_version_is_refused(tmp_path):
+    (tmp_path / "manifest.json").write_text(json.dumps({"version": 1, "items": []}))
+    with pytest.raises(ValueError, match=r"manifest version 1.*reads version 2.*furniture_lib.prepare"):
+        FurnitureLibrary(tmp_path)
+    assert read_manifest(tmp_path, check_version=False)["version"] == 1  # what prepare reads to keep user items
+    write_manifest(tmp_path, [])
+    assert FurnitureLibrary(tmp_path).items == {}
 
 
 def test_split_depends_on_the_id_only():

@@ -34,7 +34,9 @@ from .mesh_geometry import MeshFurnitureGeometry, MeshPart
 from .procedural import build_procedural
 
 MANIFEST_NAME = "manifest.json"
-MANIFEST_VERSION = 1
+MANIFEST_VERSION = 2
+"""2: a bed's sit target is BED_SIT_INSET behind its foot end (1: over the mattress middle). A
+library prepared under another version is refused (`read_manifest`) until `prepare` runs again."""
 TEST_FRACTION = 0.25
 """Share of the train / test items that go to test (the paper: 10 of 40 per category)."""
 SPLITS = ("train", "test", "held_out")
@@ -59,12 +61,19 @@ def default_library_dir() -> Path:
     return Path(__file__).resolve().parents[3] / "data" / "furniture"
 
 
-def read_manifest(library_dir: str | Path) -> dict:
-    """The manifest of ``library_dir``; an empty one when there is none yet."""
+def read_manifest(library_dir: str | Path, check_version: bool = True) -> dict:
+    """The manifest of ``library_dir``; an empty one when there is none yet. ValueError when it
+    was written under another MANIFEST_VERSION, unless ``check_version`` is False."""
     path = Path(library_dir) / MANIFEST_NAME
     if not path.is_file():
         return {"version": MANIFEST_VERSION, "items": []}
-    return json.loads(path.read_text(encoding="utf-8"))
+    manifest = json.loads(path.read_text(encoding="utf-8"))
+    if check_version and manifest.get("version") != MANIFEST_VERSION:
+        raise ValueError(f"furniture library {path}: manifest version {manifest.get('version')!r}, this "
+                         f"code reads version {MANIFEST_VERSION} (a bed's sit target moved to its foot "
+                         f"end); prepare it again: python -m interscene_core.furniture_lib.prepare "
+                         f"--data-dir <data dir>")
+    return manifest
 
 
 def write_manifest(library_dir: str | Path, items: list[dict], extra: Mapping | None = None) -> Path:

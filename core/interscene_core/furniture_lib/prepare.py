@@ -113,7 +113,8 @@ def prepare(data_dir: Path, held_out: bool = False, extra_sh3f=(), contact_sheet
     for archive in archives:
         log(f"== {archive.name}")
         records += import_sh3f(archive, library_dir, held_out=held_out, log=log)
-    kept_user = [i for i in read_manifest(library_dir)["items"] if i.get("source", {}).get("library") == "user"]
+    kept_user = [i for i in read_manifest(library_dir, check_version=False)["items"]
+                 if i.get("source", {}).get("library") == "user"]
     records += kept_user
     records += fill_procedural([r for r in records if r["split"] != "held_out"])
     write_manifest(library_dir, records, {"coacd": {"version": coacd_version(), "seat": COACD_PARAMS,
