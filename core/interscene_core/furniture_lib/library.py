@@ -70,9 +70,8 @@ def read_manifest(library_dir: str | Path, check_version: bool = True) -> dict:
     manifest = json.loads(path.read_text(encoding="utf-8"))
     if check_version and manifest.get("version") != MANIFEST_VERSION:
         raise ValueError(f"furniture library {path}: manifest version {manifest.get('version')!r}, this "
-                         f"code reads version {MANIFEST_VERSION} (a bed's sit target moved to its foot "
-                         f"end); prepare it again: python -m interscene_core.furniture_lib.prepare "
-                         f"--data-dir <data dir>")
+                         f"code reads version {MANIFEST_VERSION} (what changed: library.MANIFEST_VERSION); "
+                         f"prepare it again: python -m interscene_core.furniture_lib.prepare --data-dir <data dir>")
     return manifest
 
 
