@@ -25,7 +25,7 @@ from interscene_core.furniture_lib.prepare import MIN_COUNTS, fill_procedural
 from interscene_core.furniture_lib.procedural import build_procedural, procedural_record
 from interscene_core.furniture_lib.sh3f import (classify, parse_obj, parse_properties, read_catalogue,
                                                 read_entry_mesh)
-from interscene_core.furniture_lib.surfaces import estimate_surfaces
+from interscene_core.furniture_lib.surfaces import RAY_SPACING, estimate_surfaces
 from interscene_core.scene import SIT_TARGET_HEIGHT, SceneError, compile_scene, parse_scene
 from interscene_core.scene.furniture import BED_SIT_INSET, build_bed
 
@@ -174,8 +174,11 @@ def test_a_bed_is_sat_on_at_its_foot_end_and_lain_on_over_its_middle():
     box = trimesh.creation.box(extents=(2.0, 1.6, 0.5))
     box.apply_translation((0.0, 0.0, 0.25))
     surfaces = estimate_surfaces(box.vertices, box.faces, "bed")
-    x, y, z = surfaces.sit_target  # the patch's front end is the last ray on the box: <= 2 cm short
-    assert 1.0 - BED_SIT_INSET - 0.04 <= x <= 1.0 - BED_SIT_INSET and abs(y) <= 0.02 and np.isclose(z, 0.6)
+    # the outermost ray on the box lies inside its face, and the target snaps to the nearest ray:
+    # up to two grid steps (RAY_SPACING, 2 cm) short of 0.70 m (0.675 m here)
+    x, y, z = surfaces.sit_target
+    aim = 1.0 - BED_SIT_INSET
+    assert aim - 2 * RAY_SPACING <= x <= aim and abs(y) <= RAY_SPACING and np.isclose(z, 0.6)
     x, y, _ = surfaces.lie_target
     assert abs(x) <= 0.02 and abs(y) <= 0.02
     sofa = estimate_surfaces(box.vertices, box.faces, "sofa")  # other categories sit over the middle
