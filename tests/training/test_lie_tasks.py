@@ -642,3 +642,57 @@ def test_two_training_iterations(task, clips, lying_database):
         trainer.env.close()
     assert all(np.isfinite(v) for s in stats for v in s.values())
     assert trainer.env_steps == 2 * 8 * 8 and "amp/disc_demo_acc" in stats[-1]
+
+
+def test_the_lying_hand_over_needs_the_root_near_and_the_head_down():
+    """handover_inside: the root within 0.2 m of the target and, for the lying criteria, the head
+    at most LYING_HEAD_CLEARANCE above the target's height; the sit criteria ignore the head."""
+    from interscene_training.seated_poses import posture_criteria
+    from interscene_training.seated_sampling import handover_inside
+
+    target = np.array([[0.0, 0.0, 0.5]] * 3)
+    root = target + [[0.1, 0.0, 0.0], [0.1, 0.0, 0.0], [0.25, 0.0, 0.0]]
+    body_pos = np.zeros((3, len(BODY_NAMES), 3))
+    body_pos[:, HEAD, 2] = [0.5 + LYING_HEAD_CLEARANCE - 0.01, 0.5 + LYING_HEAD_CLEARANCE + 0.01, 0.5]
+    env = SimpleNamespace(batch=SimpleNamespace(root_pos=root, body_pos=body_pos),
+                          task=SimpleNamespace(target=target,
+                                               target_distance=lambda b: np.linalg.norm(b.root_pos - target, axis=1)))
+    assert handover_inside(env, posture_criteria("lie")).tolist() == [True, False, False]
+    assert handover_inside(env, posture_criteria("sit")).tolist() == [True, True, False]
+
+
+def test_lying_states_sampled_from_seated_starts_keep_the_databases_objects(tmp_path):
+    """sample-seated --posture lie --starts seated: the lie policy starts from a seated database's
+    states on its sofas, and the kept states, quotas and written objects are that database's
+    sofas (a chair of the database left out), not procedural ones."""
+    from interscene_training.seated_poses import SeatedCriteria
+    from interscene_training.seated_sampling import sample_from_policy
+
+    objects = sample_primitive_objects(("chair", "sofa"), 2, "train")  # [chair, sofa]
+    sofa = objects[1]
+    qpos = np.zeros((4, 35))
+    qpos[:, :3] = np.asarray(sofa.geometry.lie_target) + [0.0, 0.0, 0.05]
+    qpos[:, 3] = 1.0
+    SeatedPoseDatabase(qpos, np.zeros((4, 34)), np.array([0, 1, 0, 1]), [object_record(o) for o in objects],
+                       {"source": "test"}).save(tmp_path / "db")
+    config = tiny_config("lie", 4)
+    config.lie.seated_database = config.lie.seated_test_database = str(tmp_path / "db")
+    config.lie.num_objects, config.lie.rsi_probability = 1, 0.0
+    anywhere = SeatedCriteria(max_target_distance=10.0, max_head_height=10.0)  # every state passes
+    collector, records, stats = sample_from_policy(lambda obs: np.tile(STAND, (len(obs), 1)), config, 3, "test", 0,
+                                                   anywhere, 0.5, "lie", handover_seconds=2 / 30)
+    assert [r["category"] for r in records] == ["sofa"]
+    assert collector.counts.tolist() == [3] and set(collector.index) == {0}
+    assert stats["episodes"] >= 3
+
+
+def test_seated_starts_are_refused_without_the_lie_posture_or_a_database(tmp_path):
+    from interscene_training.seated_sampling import sample_seated_command
+
+    base = ["--out", str(tmp_path / "db"), "--policy", str(tmp_path / "p.json")]
+    for extra in (["--starts", "seated", "--seated-database", "x"],
+                  ["--posture", "lie", "--starts", "seated"],
+                  ["--posture", "lie", "--seated-database", "x"]):
+        with pytest.raises(SystemExit, match="--starts seated|--seated-database needs"):
+            sample_seated_command(base + extra)
+    assert not (tmp_path / "db.npz").exists()

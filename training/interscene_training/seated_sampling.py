@@ -3,6 +3,8 @@
     sample-seated --policy policies/sit/policy.json --out data/seated/train [--per-object 300]
     sample-seated --source clips --out data/seated/clips
     sample-seated --posture lie --source clips --out data/lying/train   (sofas and beds)
+    sample-seated --posture lie --policy policies/lie/policy.json --starts seated \
+        --seated-database data/seated/train_sit_ho --handover-seconds 1.0 --out data/lying/train_lie_ho
 
 ``--posture lie`` builds the lying database of the getup_lying task the same way: the lie task
 (``--lie.*`` defaults: sofas and beds) instead of the sit task, a lie policy or the lie clips,
@@ -78,12 +80,18 @@ def sample_from_policy(act, config: TrainConfig, per_object: int, split: str, se
                        criteria: SeatedCriteria, max_minutes: float, posture: str = "sit",
                        handover_seconds: float = 0.0):
     """With `handover_seconds` > 0 a state is kept, instead of by `criteria`, once the root has been
-    within ``criteria.max_target_distance`` of the target for that long without a break: the
-    state in which the scheduler's sit (lie) rule hands over to the next step (its 1 s dwell),
-    settled or not."""
+    `handover_inside` for that long without a break: the state in which the scheduler's sit (lie)
+    rule hands over to the next step (its 1 s dwell), settled or not.
+
+    A lie task with a seated database (``config.lie.seated_database``) starts every episode from
+    its seated states, as the scheduler's lie step starts after its sit step; the quotas and the
+    written objects are then the database's objects (every object the database holds states on,
+    whatever ``--split``), not procedural ones."""
     task = tasks.make_task(posture, config, config.env.num_envs, split, None)
-    num_objects = task._num_procedural
-    task.object_for_env = np.arange(config.env.num_envs) % num_objects
+    offset, num_objects = 0, task._num_procedural
+    if getattr(task, "seated", None) is not None:  # starts on the database's objects, after the procedural ones
+        offset, num_objects = task._num_procedural, task._reference_offset - task._num_procedural
+    task.object_for_env = np.arange(config.env.num_envs) % task._num_procedural
     env = TaskEnv(task, config.env, seed=seed, eval_mode=True, episode_seconds=20.0)
     probe = SeatContactProbe(env.physics.models[0], criteria.contact_bodies)
     streak = DwellStreak(config.env.num_envs, int(round(handover_seconds / env.dt)))
@@ -94,24 +102,38 @@ def sample_from_policy(act, config: TrainConfig, per_object: int, split: str, se
         while not collector.full() and time.monotonic() < deadline:
             result = env.step(act(obs))
             steps += 1
-            needed = collector.counts[task.object_for_env] < per_object  # acceptance counts these only
+            objects_now = task.object_for_env if offset == 0 else task.object_index - offset
+            needed = collector.counts[objects_now] < per_object  # acceptance counts these only
             episodes += int((result.done & needed).sum())
             if handover_seconds > 0:
-                passing = streak.update((task.target_distance(env.batch) < criteria.max_target_distance)
-                                        & ~result.done)
+                passing = streak.update(handover_inside(env, criteria) & ~result.done)
             else:
                 passing = seated_checks(env, probe, criteria)
             good = np.flatnonzero(passing & ~result.done)
-            kept = collector.take(env, good)
+            kept = collector.take(env, good, offset)
             if len(kept):
                 env.restart(kept)
                 episodes += len(kept)
-            streak.reset(kept), streak.reset(_move_off_full_objects(env, collector))
+            streak.reset(kept)
+            if offset == 0:
+                streak.reset(_move_off_full_objects(env, collector))
             obs = env.obs.copy()
     finally:
         env.close()
-    objects = [object_record(o) for o in task.pool.objects[:num_objects]]
+    objects = [object_record(o) for o in task.pool.objects[offset:offset + num_objects]]
     return collector, objects, {"episodes": episodes, "control_steps": steps * config.env.num_envs}
+
+
+def handover_inside(env, criteria: SeatedCriteria) -> np.ndarray:
+    """(n,) which environments count towards the scheduler's hand-over dwell now: the root within
+    ``criteria.max_target_distance`` of the target and, where `criteria` bounds the head
+    (lying), the head at most ``criteria.max_head_height`` above the target's height (the lie
+    rule's head-down condition)."""
+    batch, task = env.batch, env.task
+    inside = task.target_distance(batch) < criteria.max_target_distance
+    if criteria.max_head_height is not None:
+        inside &= batch.body_pos[:, HEAD_BODY_ID, 2] - task.target[:, 2] <= criteria.max_head_height
+    return inside
 
 
 def _move_off_full_objects(env, collector: _Collector) -> np.ndarray:
@@ -235,9 +257,14 @@ def sample_seated_command(argv) -> None:
     parser.add_argument("--posture", default="sit", choices=("sit", "lie"),
                         help="seated states (get-up task) or lying states on sofas and beds (getup_lying task)")
     parser.add_argument("--policy", default="", help="sit (lie) policy checkpoint (policy source)")
-    parser.add_argument("--starts", default="ring", choices=("ring", "approach"),
+    parser.add_argument("--starts", default="ring", choices=("ring", "approach", "seated"),
                         help="policy source: episodes start 1-5 m around the object ('ring') or near its "
-                             "approach point ('approach', for a policy trained with --sit.approach-share)")
+                             "approach point ('approach', for a policy trained with --sit.approach-share); "
+                             "--posture lie also 'seated': from the states of --seated-database, as the "
+                             "scheduler's lie step starts after its sit step")
+    parser.add_argument("--seated-database", default="",
+                        help="--starts seated: the seated-pose database (e.g. the sitter's hand-over states) "
+                             "whose states on sofas and beds the lie policy starts from")
     parser.add_argument("--handover-seconds", type=float, default=0.0,
                         help="policy source: keep the state once the root has been within the criteria's "
                              "target distance this long without a break (the scheduler's hand-over: 1.0), "
@@ -263,6 +290,13 @@ def sample_seated_command(argv) -> None:
     if args.categories:
         section.categories = args.categories
     section.approach_share = 1.0 if args.starts == "approach" else 0.0
+    if args.starts == "seated":
+        if args.posture != "lie" or args.source != "policy" or not args.seated_database:
+            raise SystemExit("--starts seated needs --posture lie, the policy source and --seated-database")
+        section.seated_database = section.seated_test_database = args.seated_database
+        section.num_objects = 1  # the starts are on the database's objects, not procedural ones
+    elif args.seated_database:
+        raise SystemExit("--seated-database needs --starts seated")
     criteria = posture_criteria(args.posture)
     start_wall, start_cpu = time.perf_counter(), time.process_time()
     if args.source == "policy":
@@ -277,6 +311,8 @@ def sample_seated_command(argv) -> None:
         source = {"source": "policy", "policy": str(args.policy), "handover_seconds": args.handover_seconds,
                   "policy_weights_sha256": policy.contract.get("weights_sha256"),
                   "furniture": args.furniture, "split": args.split, "starts": args.starts}
+        if args.seated_database:
+            source["seated_database"] = args.seated_database
     else:
         from .demos import load_demos
 
