@@ -16,6 +16,9 @@ the first state of an episode that passes the criteria is kept and the environme
 with ``--handover-seconds S`` instead the first state after the root has been within the criteria's
 target distance for S s without a break (the scheduler's hand-over from a sit step, settled or not).
 An environment whose object has its quota moves to the objects still short of theirs.
+With ``--posture lie --starts seated --seated-database D`` the lie policy starts instead from D's
+seated states on sofas and beds (the scheduler's lie step after its sit step), on D's objects;
+the starts are drawn over all of D's states, so an object with its quota still gets episodes.
 Clip source: environments (one object each, round robin, as above) start from the seated frames of
 the sit clips moved onto their object (`SeatedFrameTransplant`), with Gaussian noise of
 ``--pose-noise`` rad on the hinges, hold that pose under PD for ``--settle-seconds`` and keep the
@@ -85,8 +88,8 @@ def sample_from_policy(act, config: TrainConfig, per_object: int, split: str, se
 
     A lie task with a seated database (``config.lie.seated_database``) starts every episode from
     its seated states, as the scheduler's lie step starts after its sit step; the quotas and the
-    written objects are then the database's objects (every object the database holds states on,
-    whatever ``--split``), not procedural ones."""
+    written objects are then the database's objects with a lie target (whatever ``--split``), not
+    procedural ones."""
     task = tasks.make_task(posture, config, config.env.num_envs, split, None)
     offset, num_objects = 0, task._num_procedural
     if getattr(task, "seated", None) is not None:  # starts on the database's objects, after the procedural ones
@@ -267,8 +270,8 @@ def sample_seated_command(argv) -> None:
                              "whose states on sofas and beds the lie policy starts from")
     parser.add_argument("--handover-seconds", type=float, default=0.0,
                         help="policy source: keep the state once the root has been within the criteria's "
-                             "target distance this long without a break (the scheduler's hand-over: 1.0), "
-                             "instead of checking the criteria; 0: the criteria")
+                             "target distance (lying: with the head down) this long without a break (the "
+                             "scheduler's hand-over: 1.0), instead of checking the criteria; 0: the criteria")
     parser.add_argument("--per-object", type=int, default=300)
     parser.add_argument("--split", default="train", choices=("train", "test"))
     parser.add_argument("--furniture", default="procedural", help="furniture list (furniture_sets.py)")
