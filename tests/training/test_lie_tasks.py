@@ -647,8 +647,7 @@ def test_two_training_iterations(task, clips, lying_database):
 def test_the_lying_hand_over_needs_the_root_near_and_the_head_down():
     """handover_inside: the root within 0.2 m of the target and, for the lying criteria, the head
     at most LYING_HEAD_CLEARANCE above the target's height; the sit criteria ignore the head."""
-    from interscene_training.seated_poses import posture_criteria
-    from interscene_training.seated_sampling import handover_inside
+    from interscene_training.seated_poses import handover_inside, posture_criteria
 
     target = np.array([[0.0, 0.0, 0.5]] * 3)
     root = target + [[0.1, 0.0, 0.0], [0.1, 0.0, 0.0], [0.25, 0.0, 0.0]]

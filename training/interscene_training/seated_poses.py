@@ -188,16 +188,26 @@ class SeatContactProbe(ContactProbe):
 
 
 
+def handover_inside(env, criteria: SeatedCriteria) -> np.ndarray:
+    """(n,) which environments of a sit- (lie-) task `env` are in the posture's place now: the root
+    within ``criteria.max_target_distance`` of the target and, where `criteria` bounds the head
+    (lying), the head at most ``criteria.max_head_height`` above the target's height. What the
+    scheduler's sit (lie) rule dwells on before it hands over; `seated_checks` adds stillness,
+    contact and overlap."""
+    batch, task = env.batch, env.task
+    inside = task.target_distance(batch) < criteria.max_target_distance
+    if criteria.max_head_height is not None:
+        inside &= batch.body_pos[:, HEAD_BODY_ID, 2] - task.target[:, 2] <= criteria.max_head_height
+    return inside
+
+
 def seated_checks(env, probe: SeatContactProbe, criteria: SeatedCriteria) -> np.ndarray:
     """(n,) which environments of a sit- (lie-) task `env` hold a state passing `criteria` now
     (`probe` built with `criteria.contact_bodies`)."""
-    batch, task = env.batch, env.task
-    near = task.target_distance(batch) < criteria.max_target_distance
+    batch = env.batch
     slow = (np.linalg.norm(batch.root_lin_vel, axis=1) < criteria.max_root_speed) & (
         np.abs(batch.dof_vel).max(axis=1) < criteria.max_dof_speed)
-    good = near & slow
-    if criteria.max_head_height is not None:
-        good &= batch.body_pos[:, HEAD_BODY_ID, 2] - task.target[:, 2] <= criteria.max_head_height
+    good = handover_inside(env, criteria) & slow
     for i in np.flatnonzero(good):
         depth, on_seat = probe(env.physics.datas[i])
         good[i] = on_seat and depth <= criteria.max_penetration

@@ -45,8 +45,8 @@ from .config import TrainConfig
 from .dwell import DwellStreak
 from .env import TaskEnv
 from .object_pool import yaw_to_quat
-from .seated_poses import (SeatContactProbe, SeatedCriteria, SeatedPoseDatabase, object_record, posture_criteria,
-                           seated_checks, to_object_frame)
+from .seated_poses import (SeatContactProbe, SeatedCriteria, SeatedPoseDatabase, handover_inside, object_record,
+                           posture_criteria, seated_checks, to_object_frame)
 
 log = logging.getLogger(__name__)
 
@@ -125,18 +125,6 @@ def sample_from_policy(act, config: TrainConfig, per_object: int, split: str, se
         env.close()
     objects = [object_record(o) for o in task.pool.objects[offset:offset + num_objects]]
     return collector, objects, {"episodes": episodes, "control_steps": steps * config.env.num_envs}
-
-
-def handover_inside(env, criteria: SeatedCriteria) -> np.ndarray:
-    """(n,) which environments count towards the scheduler's hand-over dwell now: the root within
-    ``criteria.max_target_distance`` of the target and, where `criteria` bounds the head
-    (lying), the head at most ``criteria.max_head_height`` above the target's height (the lie
-    rule's head-down condition)."""
-    batch, task = env.batch, env.task
-    inside = task.target_distance(batch) < criteria.max_target_distance
-    if criteria.max_head_height is not None:
-        inside &= batch.body_pos[:, HEAD_BODY_ID, 2] - task.target[:, 2] <= criteria.max_head_height
-    return inside
 
 
 def _move_off_full_objects(env, collector: _Collector) -> np.ndarray:
