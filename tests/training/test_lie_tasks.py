@@ -20,7 +20,7 @@ from interscene_core.rotations import quat_mul, quat_rotate
 from interscene_core.scene.furniture import PRIMITIVE_BUILDERS, place_furniture
 from interscene_core.scheduling import standing_point
 from interscene_core.scheduling.expansion import recover_step
-from interscene_core.standing_targets import LYING_HEAD_CLEARANCE, STANDING_ROOT_HEIGHT
+from interscene_core.standing_targets import LYING_HEAD_CLEARANCE, STANDING_ROOT_HEIGHT, UPRIGHT_HEAD_HEIGHT
 from interscene_core.state import CharacterState
 from interscene_training import tasks
 from interscene_training.checkpointing import export_policy
@@ -35,7 +35,7 @@ from interscene_training.seated_poses import (LYING_BODIES, SeatContactProbe, Se
                                               object_record,
                                               posture_criteria, seated_checks)
 from interscene_training.seated_sampling import SeatedFrameTransplant, sample_from_clips
-from interscene_training.tasks.getup import FEET, GetupTask, stand_up_reward, standing_heights
+from interscene_training.tasks.getup import FEET, GetupTask, getup_reward, stand_up_reward, standing_heights
 from interscene_training.tasks.getup_floor import FloorClipReference, generate_fallen_states
 from interscene_training.tasks.interaction_rewards import far_reward, lie_task_reward, lying_head_error, sit_task_reward
 from interscene_training.tasks.lie import LieTask
@@ -181,9 +181,18 @@ def test_stand_up_reward_by_hand():
     root_error = 0.09 + 0.74 ** 2
     expected = 0.5 * np.exp(-10 * root_error) + 0.3 + 0.2 * np.exp(-10 * 1.2 ** 2)
     assert stand_up_reward(lying, [head - 1.2], feet, target, head, foot)[0] == pytest.approx(expected)
+    bodies = np.zeros((1, len(BODY_NAMES), 3))
+    bodies[0, HEAD, 2], bodies[0, FEET, 2] = head - 1.2, foot
+    batch = SimpleNamespace(root_pos=lying, body_pos=bodies)
+    assert getup_reward("stand_up", batch, target)[0] == pytest.approx(expected)
     height_only = 0.5 * np.exp(-10 * 0.74 ** 2) + 0.3 + 0.2 * np.exp(-10 * 1.2 ** 2)
-    assert stand_up_reward(lying, [head - 1.2], feet, target, head, foot, root_height_only=True)[0] == \
-        pytest.approx(height_only)
+    assert getup_reward("stand_up", batch, target, root_height_only=True)[0] == pytest.approx(height_only)
+    gate = np.exp(-40 * (UPRIGHT_HEAD_HEIGHT - (head - 1.2)) ** 2)  # the head 1.2 m low
+    assert getup_reward("near_upright", batch, target, root_height_only=True)[0] == \
+        pytest.approx(gate * np.exp(-10 * 0.74 ** 2))
+    assert getup_reward("near", batch, target)[0] == pytest.approx(np.exp(-10 * root_error))
+    with pytest.raises(ValueError, match="unknown get-up reward 'sit'"):
+        getup_reward("sit", batch, target)
 
 
 # -- lie task -----------------------------------------------------------------------------------
@@ -505,6 +514,29 @@ def test_getup_floor_has_no_fall_check_and_the_schedulers_target(clips):
         np.testing.assert_allclose(env.batch.root_pos[:, :2], 0.0, atol=1e-12)
         np.testing.assert_allclose(env.batch.root_pos[:, 2], LYING_ROOT, atol=1e-6)
         assert np.isfinite(env.history).all()
+    finally:
+        env.close()
+
+
+def test_getup_floor_reward_choice_and_rise_shaping():
+    """The floor task pays the chosen get-up reward on the height error only, plus the rise
+    shaping's change of potential (0 on an episode's first step)."""
+    config = tiny_config("getup_floor", 4)
+    config.getup_floor.reward, config.getup_floor.rise_shaping = "near_upright", 2.0
+    config.getup_floor.root_height_only = True
+    task = tasks.make_task("getup_floor", config, 4, "train", None)
+    env = TaskEnv(task, config.env, seed=0)
+    try:
+        env.reset()
+        batch = env.batch
+        base = getup_reward("near_upright", batch, task.target, root_height_only=True)
+        np.testing.assert_allclose(task.reward(batch, batch.root_pos, 1 / 30), base)  # first step: unshaped
+        batch.body_pos[:, :, 2] += 0.1  # everything 0.1 m up, still far under 0.89 m
+        batch.root_pos[:, 2] += 0.1
+        up = getup_reward("near_upright", batch, task.target, root_height_only=True)
+        np.testing.assert_allclose(task.reward(batch, batch.root_pos, 1 / 30), up + 0.2, atol=1e-12)
+        batch.root_pos[:, :2] += [0.4, 0.0]  # the height error only: xy moves change nothing
+        np.testing.assert_allclose(getup_reward("near_upright", batch, task.target, root_height_only=True), up)
     finally:
         env.close()
 

@@ -36,6 +36,8 @@ class EnvConfig:
 
 
 METRIC_CHOICES = ("success", "finished", "held")
+GETUP_REWARD_CHOICES = ("near", "stand_up", "upright", "near_upright")
+"""The get-up reward kinds (tasks/getup.py): the seated get-up, getup_lying and getup_floor share them."""
 """What a backplay frontier success is (`tasks/backplay.py`)."""
 
 
@@ -217,7 +219,7 @@ class GetupTaskConfig(BackplayConfig, AssistConfig):
                                      "upright: r^G with the root term gated by the head height; "
                                      "near_upright: the near term gated by the head height (sitting "
                                      "earns ~0)",
-                         choices=("near", "stand_up", "upright", "near_upright"))
+                         choices=GETUP_REWARD_CHOICES)
     demo_kinds: str = option("getup", "clip kinds used as demonstrations (replaces --amp.demo-kinds)")
     target: str = option("feet", "feet: stand above the start state's feet (standing_targets."
                                  "feet_standing_points, what the scheduler's getup step from sitting "
@@ -283,6 +285,14 @@ class GetupFloorTaskConfig(BackplayConfig, AssistConfig):
     root_height_only: bool = option(False, "the root term of the reward measures the height error only (the "
                                            "scheduler's rule) instead of the 3D distance to the standing "
                                            "point above where the character fell")
+    reward: str = option("stand_up", "stand_up: r^G, root + feet + head height terms (the paper's get-up "
+                                     "from lying); upright: r^G with the root term gated by the head "
+                                     "height; near: exp(-10 d^2) of the root only; near_upright: the near "
+                                     "term gated by the head height (lying and kneeling earn ~0)",
+                         choices=GETUP_REWARD_CHOICES)
+    rise_shaping: float = option(0.0, "weight (1/m) of the potential-based shaping towards a balanced rise "
+                                      "(tasks/rise_shaping.py): pays for moving the CoM over the feet and "
+                                      "the root up to the standing height; 0 = off")
     demo_kinds: str = option("getup_floor,locomotion,idle", "clip kinds used as demonstrations (replaces "
                                                             "--amp.demo-kinds; no object conditioning)")
     standing_demo: bool = option(True, "add the kinematic standing clip to the demos (the end of a recovery)")

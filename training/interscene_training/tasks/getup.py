@@ -71,7 +71,7 @@ from interscene_core.humanoid import BODY_NAMES, SPAWN_HEIGHT, build_humanoid_mo
 from interscene_core.motion.clip import forward_kinematics
 from interscene_core.standing_targets import UPRIGHT_HEAD_HEIGHT, feet_standing_points, standing_points
 
-from ..config import GetupTaskConfig
+from ..config import GETUP_REWARD_CHOICES, GetupTaskConfig
 from ..object_pool import ObjectPool, build_pool, object_to_world, yaw_to_quat
 from ..seated_poses import SeatedPoseDatabase, object_from_record
 from ..vec_env import CharacterBatch
@@ -114,7 +114,7 @@ def upright_gate(head_height) -> np.ndarray:
 
 
 def stand_up_reward(root_pos, head_height, foot_height, target, head_target: float, foot_target: float,
-                    root_height_only: bool = False, root_gate=1.0) -> np.ndarray:
+                    root_gate=1.0) -> np.ndarray:
     """The paper's get-up reward r^G per env ("Learning to Lie Down"):
 
     0.5 exp(-10 |target - root|^2) + 0.3 mean_feet exp(-10 (foot_target - foot_h)^2)
@@ -122,17 +122,32 @@ def stand_up_reward(root_pos, head_height, foot_height, target, head_target: flo
 
     root_pos, target (n, 3); head_height (n,), foot_height (n, 2) body-origin heights (m); the
     targets are the standing pose's (`standing_heights`). Each foot is rewarded on its own and the
-    two terms averaged, so a foot held up costs half the feet term. With `root_height_only` the
-    root term measures only the height error (the scheduler's recover rule); `root_gate` (scalar
-    or (n,)) multiplies the root term."""
+    two terms averaged, so a foot held up costs half the feet term. `root_gate` (scalar or (n,))
+    multiplies the root term."""
     root_pos, target = np.asarray(root_pos, dtype=np.float64), np.asarray(target, dtype=np.float64)
-    if root_height_only:
-        root_error = (target[:, 2] - root_pos[:, 2]) ** 2
-    else:
-        root_error = np.sum((target - root_pos) ** 2, axis=-1)
+    root_error = np.sum((target - root_pos) ** 2, axis=-1)
     feet = np.exp(-10.0 * (foot_target - np.asarray(foot_height)) ** 2).mean(axis=-1)
     head = np.exp(-10.0 * (head_target - np.asarray(head_height)) ** 2)
     return 0.5 * root_gate * np.exp(-10.0 * root_error) + 0.3 * feet + 0.2 * head
+
+
+def getup_reward(kind: str, batch: CharacterBatch, target: np.ndarray, root_height_only: bool = False) -> np.ndarray:
+    """(n,) the get-up reward `kind` (one of config.GETUP_REWARD_CHOICES) of `batch` against `target` (n, 3),
+    world frame, m. With `root_height_only` the root term measures the height error only (the
+    scheduler's recover rule)."""
+    head_height = batch.body_pos[:, HEAD, 2]
+    root_pos = batch.root_pos
+    if root_height_only:  # the root's own xy: no horizontal error
+        target = np.column_stack((root_pos[:, :2], np.asarray(target)[:, 2]))
+    if kind == "near":
+        return getup_task_reward(root_pos, target)
+    if kind == "near_upright":
+        return upright_gate(head_height) * getup_task_reward(root_pos, target)
+    if kind not in ("stand_up", "upright"):
+        raise ValueError(f"unknown get-up reward {kind!r}; expected one of {', '.join(GETUP_REWARD_CHOICES)}")
+    head, foot = standing_heights()
+    gate = upright_gate(head_height) if kind == "upright" else 1.0
+    return stand_up_reward(root_pos, head_height, batch.body_pos[:, FEET, 2], target, head, foot, root_gate=gate)
 
 
 class GetupTask(RiseShaping, AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
@@ -241,15 +256,7 @@ class GetupTask(RiseShaping, AssistedRising, ReferenceCurriculum, TargetWithIET,
         return self._base_reward(batch) + self._shaping(batch)
 
     def _base_reward(self, batch: CharacterBatch) -> np.ndarray:
-        head_height = batch.body_pos[:, HEAD, 2]
-        if self.config.reward == "near":
-            return getup_task_reward(batch.root_pos, self.target)
-        if self.config.reward == "near_upright":
-            return upright_gate(head_height) * getup_task_reward(batch.root_pos, self.target)
-        head, foot = standing_heights()
-        gate = upright_gate(head_height) if self.config.reward == "upright" else 1.0
-        return stand_up_reward(batch.root_pos, head_height, batch.body_pos[:, FEET, 2],
-                               self.target, head, foot, root_gate=gate)
+        return getup_reward(self.config.reward, batch, self.target)
 
     def iet_inside(self, batch: CharacterBatch) -> np.ndarray:
         inside = super().iet_inside(batch)

@@ -20,6 +20,10 @@ Every start is moved to the origin (xy) and turned by a random yaw. Target: the 
 height above the start's root xy, as `scheduling.expansion.recover_step` sets it. Goal features:
 `features.target_goal_features` (target minus root, heading frame). Reward: r^G of the paper
 (`tasks.getup.stand_up_reward`); with `root_height_only` its root term measures the height only.
+With `reward` another of the get-up rewards (`getup.getup_reward`: e.g. "near_upright", the root
+term gated by the head height, so kneeling earns little), and with `rise_shaping` > 0 the
+potential-based shaping towards a balanced rise (`rise_shaping.py`: CoM over the feet, root up to
+the standing height), as for the seated get-up.
 Success (`target_distance`, `success_radius`): the root height within `iet_radius` (0.2 m) of the
 standing height, the scheduler's recover rule (machine.py: height distance, no fall check). The
 environment's fall check is off (`checks_falls = False`): episodes end on time-out or IET.
@@ -48,7 +52,8 @@ from ..vec_env import CharacterBatch, VecPhysics
 from .assist import AssistedRising
 from .backplay import ReferenceCurriculum
 from .base import EpisodeStarts, TargetWithIET, Task, register_task, standing_starts, turned_about_origin
-from .getup import FEET, HEAD, stand_up_reward, standing_heights
+from .getup import getup_reward
+from .rise_shaping import RiseShaping
 from .reach import FAR_AWAY
 
 log = logging.getLogger(__name__)
@@ -197,7 +202,7 @@ class FloorClipReference:
         return (*self._states.states_at(self.slots[k], row, rng), chosen)
 
 
-class GetupFloorTask(AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
+class GetupFloorTask(RiseShaping, AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
     name = "getup_floor"
     goal_layout = TARGET_GOAL_LAYOUT
     checks_falls = False
@@ -212,6 +217,7 @@ class GetupFloorTask(AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
         self.target = np.zeros((num_envs, 3))
         self.iet_count = np.zeros(num_envs, dtype=np.int64)
         self._init_assist(num_envs)
+        self._init_shaping(num_envs, config.rise_shaping)
 
     @property
     def pool(self) -> ObjectPool:
@@ -221,6 +227,7 @@ class GetupFloorTask(AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
         env_ids = np.asarray(env_ids)
         starts = self._mixed_starts(env_ids, rng, self.config.clip_start_probability, self._fallen_starts)
         self._start_assisted_episodes(env_ids, rng, starts.qpos[:, 2])
+        self._start_shaped_episodes(env_ids)
         n = len(env_ids)
         self.target[env_ids] = np.column_stack((starts.qpos[:, :2], np.full(n, STANDING_ROOT_HEIGHT)))
         self.iet_count[env_ids] = 0
@@ -250,11 +257,11 @@ class GetupFloorTask(AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
         return target_goal_features(batch.root_pos, batch.root_quat, self.target[env_ids])
 
     def reward(self, batch: CharacterBatch, prev_root_pos, dt: float) -> np.ndarray:
-        """r^G (`stand_up_reward`); with an assist, also its per-step hold tracking."""
+        """The get-up reward `config.reward` (`getup.getup_reward`, r^G by default) plus the rise
+        shaping (`config.rise_shaping`); with an assist, also its per-step hold tracking."""
         self._track_hold(batch)
-        head, foot = standing_heights()
-        return stand_up_reward(batch.root_pos, batch.body_pos[:, HEAD, 2], batch.body_pos[:, FEET, 2],
-                               self.target, head, foot, self.config.root_height_only)
+        return (getup_reward(self.config.reward, batch, self.target, self.config.root_height_only)
+                + self._shaping(batch))
 
     @property
     def upright_head_height(self) -> float:
