@@ -36,9 +36,10 @@ class EnvConfig:
 
 
 METRIC_CHOICES = ("success", "finished", "held")
-GETUP_REWARD_CHOICES = ("near", "stand_up", "upright", "near_upright")
-"""The get-up reward kinds (tasks/getup.py): the seated get-up, getup_lying and getup_floor share them."""
 """What a backplay frontier success is (`tasks/backplay.py`)."""
+GETUP_REWARD_CHOICES = ("near", "stand_up", "upright", "near_upright")
+"""The get-up reward kinds (`tasks/getup.py`, `getup_reward`): the seated get-up, getup_lying and
+getup_floor share them."""
 
 
 @dataclass

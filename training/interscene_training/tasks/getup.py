@@ -132,9 +132,9 @@ def stand_up_reward(root_pos, head_height, foot_height, target, head_target: flo
 
 
 def getup_reward(kind: str, batch: CharacterBatch, target: np.ndarray, root_height_only: bool = False) -> np.ndarray:
-    """(n,) the get-up reward `kind` (one of config.GETUP_REWARD_CHOICES) of `batch` against `target` (n, 3),
-    world frame, m. With `root_height_only` the root term measures the height error only (the
-    scheduler's recover rule)."""
+    """(n,) the get-up reward `kind` (one of `config.GETUP_REWARD_CHOICES`, module docstring) of
+    `batch` against `target` (n, 3), world frame, m. With `root_height_only` the root term
+    measures the height error only (the scheduler's recover rule)."""
     head_height = batch.body_pos[:, HEAD, 2]
     root_pos = batch.root_pos
     if root_height_only:  # the root's own xy: no horizontal error
