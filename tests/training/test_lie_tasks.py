@@ -519,24 +519,26 @@ def test_getup_floor_has_no_fall_check_and_the_schedulers_target(clips):
 
 
 def test_getup_floor_reward_choice_and_rise_shaping():
-    """The floor task pays the chosen get-up reward on the height error only, plus the rise
-    shaping's change of potential (0 on an episode's first step)."""
+    """The floor task pays the chosen get-up reward ("near", which pays from the floor where the
+    head-gated kinds pay ~0) on the height error only, plus the rise shaping's change of
+    potential (0 on an episode's first step)."""
     config = tiny_config("getup_floor", 4)
-    config.getup_floor.reward, config.getup_floor.rise_shaping = "near_upright", 2.0
+    config.getup_floor.reward, config.getup_floor.rise_shaping = "near", 2.0
     config.getup_floor.root_height_only = True
     task = tasks.make_task("getup_floor", config, 4, "train", None)
     env = TaskEnv(task, config.env, seed=0)
     try:
         env.reset()
         batch = env.batch
-        base = getup_reward("near_upright", batch, task.target, root_height_only=True)
-        np.testing.assert_allclose(task.reward(batch, batch.root_pos, 1 / 30), base)  # first step: unshaped
-        batch.body_pos[:, :, 2] += 0.1  # everything 0.1 m up, still far under 0.89 m
+        shortfall = task.target[:, 2] - batch.root_pos[:, 2]
+        np.testing.assert_allclose(task.reward(batch, batch.root_pos, 1 / 30), np.exp(-10 * shortfall ** 2))
+        batch.body_pos[:, :, 2] += 0.1  # everything 0.1 m up, still far under 0.89 m: +0.2 shaping
         batch.root_pos[:, 2] += 0.1
-        up = getup_reward("near_upright", batch, task.target, root_height_only=True)
+        up = np.exp(-10 * (shortfall - 0.1) ** 2)
         np.testing.assert_allclose(task.reward(batch, batch.root_pos, 1 / 30), up + 0.2, atol=1e-12)
-        batch.root_pos[:, :2] += [0.4, 0.0]  # the height error only: xy moves change nothing
-        np.testing.assert_allclose(getup_reward("near_upright", batch, task.target, root_height_only=True), up)
+        batch.root_pos[:, :2] += [0.4, 0.0]  # the root alone moved aside: no height change, no shaping
+        np.testing.assert_allclose(task.reward(batch, batch.root_pos, 1 / 30), up, atol=1e-12)
+        assert (getup_reward("near", batch, task.target) < 0.5 * up).all()  # what the 3D distance would pay
     finally:
         env.close()
 

@@ -194,7 +194,24 @@ class FollowTaskConfig:
 
 
 @dataclass
-class GetupTaskConfig(BackplayConfig, AssistConfig):
+class GetupRewardConfig:
+    """The reward of the get-up tasks (seated, from lying, from the floor; `tasks/getup.py`,
+    `getup_reward`, and `tasks/rise_shaping.py`)."""
+
+    reward: str = option("stand_up", "near: exp(-10 d^2) of the root only (the paper's seated get-up); "
+                                     "stand_up: r^G, root + feet + head height terms (the paper's get-up "
+                                     "from lying), which scores an arched pose against a backrest lower; "
+                                     "upright: r^G with the root term gated by the head height; "
+                                     "near_upright: the near term gated by the head height (sitting, "
+                                     "lying and kneeling earn ~0)",
+                         choices=GETUP_REWARD_CHOICES)
+    rise_shaping: float = option(0.0, "weight (1/m) of the potential-based shaping towards a balanced rise "
+                                      "(tasks/rise_shaping.py): pays for moving the CoM over the feet and "
+                                      "the root up to the target height; 0 = off")
+
+
+@dataclass
+class GetupTaskConfig(GetupRewardConfig, BackplayConfig, AssistConfig):
     """The get-up task: from a seated state, stand at the point in front of the seat."""
 
     rsi_probability: float = option(0.0, "share of training resets from a get-up clip frame with its object "
@@ -214,22 +231,12 @@ class GetupTaskConfig(BackplayConfig, AssistConfig):
     iet_radius: float = option(0.2, "distance (m) root-target counted as reached (IET and success)")
     iet_upright: bool = option(True, "IET counts only steps with the head upright as well (at least "
                                      "standing_targets.UPRIGHT_HEAD_HEIGHT high)")
-    reward: str = option("stand_up", "near: exp(-10 d^2) of the root only (the paper's seated get-up); "
-                                     "stand_up: r^G, root + feet + head height terms (the paper's get-up "
-                                     "from lying), which scores an arched pose against the backrest lower; "
-                                     "upright: r^G with the root term gated by the head height; "
-                                     "near_upright: the near term gated by the head height (sitting "
-                                     "earns ~0)",
-                         choices=GETUP_REWARD_CHOICES)
     demo_kinds: str = option("getup", "clip kinds used as demonstrations (replaces --amp.demo-kinds)")
     target: str = option("feet", "feet: stand above the start state's feet (standing_targets."
                                  "feet_standing_points, what the scheduler's getup step from sitting "
                                  "carries); front: a fixed point 0.25 m in front of the front face "
                                  "(standing_targets.standing_points, the first get-up checkpoints)",
                          choices=("feet", "front"))
-    rise_shaping: float = option(0.0, "weight (1/m) of the potential-based shaping towards a balanced rise "
-                                      "(tasks/rise_shaping.py): pays for moving the CoM over the feet and "
-                                      "the root up to the target height; 0 = off")
     max_start_feet_height: float = option(0.0, "training starts only from database states whose feet (mean "
                                                "body-origin height, m) are at most this high, leaving out sitting "
                                                "with the legs stretched out on a deep seat; 0 = every state "
@@ -254,7 +261,7 @@ class GetupLyingTaskConfig(GetupTaskConfig):
 
 
 @dataclass
-class GetupFloorTaskConfig(BackplayConfig, AssistConfig):
+class GetupFloorTaskConfig(GetupRewardConfig, BackplayConfig, AssistConfig):
     """The getup_floor task (fall recovery): from a fallen state, stand up where the character lies."""
 
     clip_start_probability: float = option(0.3, "share of training resets from a getup_floor clip frame (the "
@@ -286,14 +293,6 @@ class GetupFloorTaskConfig(BackplayConfig, AssistConfig):
     root_height_only: bool = option(False, "the root term of the reward measures the height error only (the "
                                            "scheduler's rule) instead of the 3D distance to the standing "
                                            "point above where the character fell")
-    reward: str = option("stand_up", "stand_up: r^G, root + feet + head height terms (the paper's get-up "
-                                     "from lying); upright: r^G with the root term gated by the head "
-                                     "height; near: exp(-10 d^2) of the root only; near_upright: the near "
-                                     "term gated by the head height (lying and kneeling earn ~0)",
-                         choices=GETUP_REWARD_CHOICES)
-    rise_shaping: float = option(0.0, "weight (1/m) of the potential-based shaping towards a balanced rise "
-                                      "(tasks/rise_shaping.py): pays for moving the CoM over the feet and "
-                                      "the root up to the standing height; 0 = off")
     demo_kinds: str = option("getup_floor,locomotion,idle", "clip kinds used as demonstrations (replaces "
                                                             "--amp.demo-kinds; no object conditioning)")
     standing_demo: bool = option(True, "add the kinematic standing clip to the demos (the end of a recovery)")
