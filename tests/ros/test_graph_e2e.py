@@ -80,7 +80,8 @@ def test_plan_command_runs_a_short_plan_end_to_end(child_env, tmp_path):
     episode = (tmp_path / "latest").resolve()
     summary = json.loads((episode / "summary.json").read_text())
     assert summary["succeeded"] and [s["success"] for s in summary["steps"]] == [True, True]
-    assert all(code == 0 for code in summary["process_exit_codes"].values()), summary["process_exit_codes"]
+    assert all(code == 0 for code in summary["process_exit_codes"].values()), \
+        f"{summary['process_exit_codes']}\n{result.stderr}"
     assert "bag:" in result.stdout and str(episode / "bag") in result.stdout
     videos = list(episode.glob("*.mp4"))
     assert videos and list(episode.glob("*.png")), list(episode.iterdir())

@@ -181,7 +181,18 @@ def execute(config: PlanConfig, instruction, skills, scene_file: str,
     if problem:
         for process in group.dead():
             print(f"--- {process.name} log:\n{process.log_tail()}", file=sys.stderr)
+    else:
+        report_unclean_exits(group, exit_codes)
     return outcome, exit_codes, problem
+
+
+def report_unclean_exits(group: ProcessGroup, exit_codes: dict) -> None:
+    """A node that did not exit with 0 when the graph was stopped: its code and log tail on stderr."""
+    for process in group.processes:
+        code = exit_codes.get(process.name)
+        if code not in (0, None):
+            print(f"warning: node '{process.name}' exited with {code} at shutdown; its log "
+                  f"({process.log_path}) ends:\n{process.log_tail()}", file=sys.stderr)
 
 
 def run(config: PlanConfig) -> int:

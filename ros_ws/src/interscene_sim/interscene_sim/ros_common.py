@@ -56,33 +56,54 @@ def run_node(make_node: Callable[[], Node], argv: Sequence[str] | None = None) -
     """Jazzy main idiom: init → spin (single-threaded) → clean shutdown on Ctrl-C / SIGTERM.
 
     `make_node` may raise ValueError for bad configuration: it is printed to stderr and the exit code is 2.
+    A node's own `close()` (e.g. the recorder finishing its bag) runs before the node is destroyed, and
+    its errors fail the process; rclpy's own teardown after a requested shutdown only warns.
     """
     rclpy.init(args=list(sys.argv if argv is None else argv))
     node = None
     executor = SingleThreadedExecutor()
     try:
-        node = make_node()
-        executor.add_node(node)
-        executor.spin()
+        try:
+            node = make_node()
+            executor.add_node(node)
+            executor.spin()
+        except ValueError as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 2
+        except Exception:
+            if node is None or rclpy.ok():
+                raise
+            # Ctrl-C / SIGTERM shut the context down while a callback was still publishing (rcl then
+            # raises "publisher's context is invalid"): that is the requested shutdown, not a failure.
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    except Exception:
-        if node is None or rclpy.ok():
-            raise
-        # Ctrl-C / SIGTERM shut the context down while a callback was still publishing (rcl then
-        # raises "publisher's context is invalid"): that is the requested shutdown, not a failure.
+        pass  # also a KeyboardInterrupt that lands while the handler above runs
     finally:
-        executor.shutdown()
-        if node is not None:
-            close = getattr(node, "close", None)
-            if close is not None:
-                close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+        _tear_down(executor, node)
     return 0
+
+
+def _tear_down(executor: SingleThreadedExecutor, node: Node | None) -> None:
+    """Shut the executor down, close the node (errors raised), destroy it and the context."""
+    _after_shutdown(executor.shutdown)
+    try:
+        close = getattr(node, "close", None) if node is not None else None
+        if close is not None:
+            close()
+    finally:
+        if node is not None:
+            _after_shutdown(node.destroy_node)
+        rclpy.try_shutdown()
+
+
+def _after_shutdown(teardown_step: Callable[[], object]) -> None:
+    """Run a step of rclpy's teardown; once a shutdown was requested (the context no longer valid) its
+    error, or a late Ctrl-C, is a warning on stderr instead of a failed exit."""
+    try:
+        teardown_step()
+    except (Exception, KeyboardInterrupt) as error:
+        if rclpy.ok():
+            raise
+        print(f"warning: while shutting down: {error!r}", file=sys.stderr)
 
 
 def run_scene_node(node_class: type, config_class: type, prog: str, argv: Sequence[str] | None = None) -> int:
