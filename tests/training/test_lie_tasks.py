@@ -586,6 +586,44 @@ def test_getup_floor_clip_phases_and_backplay(clips):
     assert set(task.start_kind) == {"fallen"}  # evaluation: generated fallen states only
 
 
+def test_getup_floor_standing_phase_can_need_the_head_upright(clips):
+    """With `standing_phase_upright` the clips' standing phase starts where the root is near the
+    standing height and the head is at least 1.2 m up, by MuJoCo forward kinematics of the clip's
+    qpos: later than by the root alone, while the torso still leans back."""
+    import mujoco
+    from interscene_core.humanoid import build_humanoid_model
+
+    demos = load_demos(clips, ("getup_floor",), 10, 1 / 30, object_conditioning=False)
+    times = demos.bank.times[0]
+    model = build_humanoid_model(floor=False)
+    data = mujoco.MjData(model)
+    head = model.body("head").id
+    u = np.clip((times - 0.8) / 0.7, 0.0, 1.0)
+    head_z = []
+    for k in range(len(times)):
+        data.qpos[:] = 0.0
+        data.qpos[2] = LYING_ROOT + u[k] * (SPAWN_HEIGHT - LYING_ROOT)
+        angle = -0.5 * np.pi * (1.0 - u[k])
+        data.qpos[3], data.qpos[5] = np.cos(angle / 2), np.sin(angle / 2)
+        mujoco.mj_kinematics(model, data)
+        head_z.append(data.xpos[head, 2])
+    root_z = LYING_ROOT + u * (SPAWN_HEIGHT - LYING_ROOT)
+    t_root = times[np.argmax(root_z >= STANDING_ROOT_HEIGHT - 0.2)]
+    t_up = times[np.argmax((root_z >= STANDING_ROOT_HEIGHT - 0.2) & (np.array(head_z) >= UPRIGHT_HEAD_HEIGHT))]
+    assert t_up >= t_root + 0.05, (t_root, t_up)
+
+    upright = FloorClipReference(demos.bank, 0.0, 0.2, UPRIGHT_HEAD_HEIGHT)
+    np.testing.assert_allclose(upright.phase_start_times("standing"), t_up, atol=1e-9)
+    assert list(upright.entry_phases) == ["standing" if t >= t_up - 1e-9 else "getup" for t in times]
+    np.testing.assert_allclose(FloorClipReference(demos.bank, 0.0, 0.2).phase_start_times("standing"), t_root)
+
+    config = tiny_config("getup_floor", 8)
+    config.getup_floor.clip_start_probability = 1.0
+    config.getup_floor.standing_phase_upright = True
+    task = tasks.make_task("getup_floor", config, 8, "train", demos)
+    np.testing.assert_allclose(task.reference.phase_start_times("standing"), t_up, atol=1e-9)
+
+
 def test_getup_floor_evaluation_of_a_standing_policy():
     config = tiny_config("getup_floor")
     stand = lambda obs: np.tile(STAND, (len(obs), 1))  # noqa: E731

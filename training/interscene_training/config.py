@@ -270,6 +270,9 @@ class GetupFloorTaskConfig(GetupRewardConfig, BackplayConfig, AssistConfig):
                                             "clip (<= 0: the whole clip, e.g. with backplay)")
     rsi_phase_weights: str = option("", "clip frames by phase ('getup', 'standing': from the first frame with "
                                         "the root within iet_radius of the standing height); empty: uniform")
+    standing_phase_upright: bool = option(False, "the clips' 'standing' phase also needs the head at least "
+                                                 "UPRIGHT_HEAD_HEIGHT (1.2 m) high, the held rule's upright "
+                                                 "test, so a crouch with the root that high is still 'getup'")
     backplay_phase: str = option("standing", "backplay: the clip phase whose first frame has lead time 0",
                                  choices=("getup", "standing"))
     backplay_metric: str = option("finished", "backplay: what a frontier success is ('finished': IET, the root "

@@ -13,8 +13,9 @@ No furniture (the empty pool). Episodes start on the floor:
   (reference-state init; the DeepMimic get-up clips lie face up / face down at their start) from
   its first `clip_start_seconds` (<= 0: anywhere), its discriminator history from the clip. With
   `backplay_window` > 0 the frames come through the backplay curriculum (`tasks/backplay.py`):
-  first those at most that many seconds before the clip stands (its "standing" phase), the
-  window moving back towards the floor as those episodes finish by IET.
+  first those at most that many seconds before the clip stands (its "standing" phase: the root
+  near the standing height, with `standing_phase_upright` the head upright too), the window
+  moving back towards the floor as those episodes finish by IET.
 
 Every start is moved to the origin (xy) and turned by a random yaw. Target: the standing root
 height above the start's root xy, as `scheduling.expansion.recover_step` sets it. Goal features:
@@ -42,7 +43,7 @@ import numpy as np
 
 from interscene_core.actions import clamp_to_joint_ranges
 from interscene_core.features import TARGET_GOAL_LAYOUT, target_goal_features
-from interscene_core.humanoid import BODY_NAMES, PhysicsConfig
+from interscene_core.humanoid import BODY_NAMES, HEAD_BODY_ID, PhysicsConfig
 from interscene_core.standing_targets import STANDING_ROOT_HEIGHT, UPRIGHT_HEAD_HEIGHT
 
 from ..config import GetupFloorTaskConfig
@@ -148,13 +149,16 @@ class FloorClipReference:
 
     Entries are the clips' grid frames within their first `max_seconds` (<= 0: the whole clip).
     Each frame has a phase: "getup" before the clip's root first comes within `standing_radius`
-    of the standing root height, "standing" from there on; backplay measures lead times to the
-    "standing" phase. `probabilities` (per entry; None = uniform) is what the curriculum sets.
+    (m) of the standing root height - with `standing_head_height` (m, world z of the head body's
+    origin) also the head at least that high - and "standing" from there on; backplay measures lead
+    times to the "standing" phase. `probabilities` (per entry; None = uniform) is what the
+    curriculum sets.
     """
 
     PHASES = ("getup", "standing")
 
-    def __init__(self, bank, max_seconds: float, standing_radius: float = 0.2):
+    def __init__(self, bank, max_seconds: float, standing_radius: float = 0.2,
+                 standing_head_height: float | None = None):
         lib = bank.library
         slots = [s for s, c in enumerate(bank.clip_ids) if lib.clips[c].kind == "getup_floor"]
         if not slots:
@@ -166,8 +170,11 @@ class FloorClipReference:
         for k, s in enumerate(slots):
             times = bank.times[s]
             rows = len(times) if max_seconds <= 0 else max(int(np.searchsorted(times, max_seconds, "right")), 1)
-            heights = lib.frames_at(np.full(len(times), bank.clip_ids[s]), times).root_pos[:, 2]
-            up = np.flatnonzero(heights >= STANDING_ROOT_HEIGHT - standing_radius)
+            frames = lib.frames_at(np.full(len(times), bank.clip_ids[s]), times)
+            standing_now = frames.root_pos[:, 2] >= STANDING_ROOT_HEIGHT - standing_radius
+            if standing_head_height is not None:
+                standing_now &= frames.body_pos[:, HEAD_BODY_ID, 2] >= standing_head_height
+            up = np.flatnonzero(standing_now)
             standing.append(times[up[0]] if len(up) else np.nan)
             entries += [(k, r) for r in range(rows)]
         self.entries = np.array(entries, dtype=np.int64)
@@ -276,8 +283,9 @@ def _make_getup_floor(config, num_envs: int, split: str, demos) -> GetupFloorTas
     reference = None
     if demos is not None and config.getup_floor.clip_start_probability > 0:
         try:
-            reference = FloorClipReference(demos.bank, config.getup_floor.clip_start_seconds,
-                                           config.getup_floor.iet_radius)
+            c = config.getup_floor
+            reference = FloorClipReference(demos.bank, c.clip_start_seconds, c.iet_radius,
+                                           UPRIGHT_HEAD_HEIGHT if c.standing_phase_upright else None)
         except ValueError as error:
             log.warning("getup_floor task: generated fallen starts only (%s)", error)
     return GetupFloorTask(config.getup_floor, num_envs, split, reference, config.env.num_threads)
