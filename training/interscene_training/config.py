@@ -269,7 +269,8 @@ class GetupFloorTaskConfig(GetupRewardConfig, BackplayConfig, AssistConfig):
     clip_start_seconds: float = option(0.5, "clip starts take a frame from the first this many seconds of the "
                                             "clip (<= 0: the whole clip, e.g. with backplay)")
     rsi_phase_weights: str = option("", "clip frames by phase ('getup', 'standing': from the first frame with "
-                                        "the root within iet_radius of the standing height); empty: uniform")
+                                        "the root within iet_radius of the standing height, and the head "
+                                        "upright with standing_phase_upright); empty: uniform")
     standing_phase_upright: bool = option(False, "the clips' 'standing' phase also needs the head at least "
                                                  "UPRIGHT_HEAD_HEIGHT (1.2 m) high, the held rule's upright "
                                                  "test, so a crouch with the root that high is still 'getup'")

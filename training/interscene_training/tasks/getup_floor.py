@@ -280,15 +280,14 @@ class GetupFloorTask(RiseShaping, AssistedRising, ReferenceCurriculum, TargetWit
 
 
 def _make_getup_floor(config, num_envs: int, split: str, demos) -> GetupFloorTask:
-    reference = None
-    if demos is not None and config.getup_floor.clip_start_probability > 0:
+    reference, c = None, config.getup_floor
+    if demos is not None and c.clip_start_probability > 0:
         try:
-            c = config.getup_floor
             reference = FloorClipReference(demos.bank, c.clip_start_seconds, c.iet_radius,
                                            UPRIGHT_HEAD_HEIGHT if c.standing_phase_upright else None)
         except ValueError as error:
             log.warning("getup_floor task: generated fallen starts only (%s)", error)
-    return GetupFloorTask(config.getup_floor, num_envs, split, reference, config.env.num_threads)
+    return GetupFloorTask(c, num_envs, split, reference, config.env.num_threads)
 
 
 register_task("getup_floor", _make_getup_floor, object_context=False)
