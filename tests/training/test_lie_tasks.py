@@ -76,15 +76,22 @@ def clips(tmp_path_factory):
 LYING_ROOT = 0.115  # m: the default pose lying on its back rests on its torso sphere (r 0.11)
 
 
-def floor_clip(fps=30.0):
-    """The default pose lying on its back for 0.8 s, then turning upright in 0.7 s (a stand-in)."""
-    t = np.arange(int(1.5 * fps)) / fps
-    u = np.clip((t - 0.8) / 0.7, 0.0, 1.0)
+def floor_clip_qpos(t):
+    """qpos (T, 35) at times t (s) of the default pose lying on its back for 0.8 s, then turning
+    upright in 0.7 s (root height and pitch linear in time, so the clip's interpolation gives these
+    values between its frames too)."""
+    u = np.clip((np.asarray(t) - 0.8) / 0.7, 0.0, 1.0)
     qpos = np.zeros((len(t), 35))
     qpos[:, 2] = LYING_ROOT + u * (SPAWN_HEIGHT - LYING_ROOT)
     angle = -0.5 * np.pi * (1.0 - u)  # about +y: the pelvis' local z (the spine) along -x
     qpos[:, 3], qpos[:, 5] = np.cos(angle / 2), np.sin(angle / 2)
-    return clip_from_qpos("test_getup_floor", qpos, fps, kind="getup_floor")
+    return qpos
+
+
+def floor_clip(fps=30.0):
+    """A getup_floor stand-in clip of `floor_clip_qpos`."""
+    return clip_from_qpos("test_getup_floor", floor_clip_qpos(np.arange(int(1.5 * fps)) / fps), fps,
+                          kind="getup_floor")
 
 
 @pytest.fixture(scope="module")
@@ -595,19 +602,16 @@ def test_getup_floor_standing_phase_can_need_the_head_upright(clips):
 
     demos = load_demos(clips, ("getup_floor",), 10, 1 / 30, object_conditioning=False)
     times = demos.bank.times[0]
+    qpos = floor_clip_qpos(times)
     model = build_humanoid_model(floor=False)
     data = mujoco.MjData(model)
     head = model.body("head").id
-    u = np.clip((times - 0.8) / 0.7, 0.0, 1.0)
     head_z = []
-    for k in range(len(times)):
-        data.qpos[:] = 0.0
-        data.qpos[2] = LYING_ROOT + u[k] * (SPAWN_HEIGHT - LYING_ROOT)
-        angle = -0.5 * np.pi * (1.0 - u[k])
-        data.qpos[3], data.qpos[5] = np.cos(angle / 2), np.sin(angle / 2)
+    for row in qpos:
+        data.qpos[:] = row
         mujoco.mj_kinematics(model, data)
         head_z.append(data.xpos[head, 2])
-    root_z = LYING_ROOT + u * (SPAWN_HEIGHT - LYING_ROOT)
+    root_z = qpos[:, 2]
     t_root = times[np.argmax(root_z >= STANDING_ROOT_HEIGHT - 0.2)]
     t_up = times[np.argmax((root_z >= STANDING_ROOT_HEIGHT - 0.2) & (np.array(head_z) >= UPRIGHT_HEAD_HEIGHT))]
     assert t_up >= t_root + 0.05, (t_root, t_up)
