@@ -151,6 +151,7 @@ KEY_BODY_NAMES: tuple[str, ...] = ("right_hand", "left_hand", "right_foot", "lef
 FOOT_BODIES: tuple[str, ...] = ("right_foot", "left_foot")
 ROOT_BODY_ID = BODY_NAMES.index("pelvis")  # rows of body arrays in BODY_NAMES order
 HEAD_BODY_ID = BODY_NAMES.index("head")
+TORSO_BODY_ID = BODY_NAMES.index("torso")
 FOOT_BODY_IDS = np.array([BODY_NAMES.index(n) for n in FOOT_BODIES])  # FOOT_BODIES order
 
 

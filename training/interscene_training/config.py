@@ -120,7 +120,7 @@ class SitTaskConfig(BackplayConfig):
 
 
 @dataclass
-class LieTaskConfig(SitTaskConfig):
+class LieTaskConfig(SitTaskConfig, AssistConfig):
     """The lie task: move the root onto the lie target of a sofa or bed, the head down at its height."""
 
     categories: str = option("sofa,bed", "comma-separated furniture categories to lie on")
@@ -138,6 +138,14 @@ class LieTaskConfig(SitTaskConfig):
                                       "target's height) or 'along' (also LYING_HEAD_REACH from the pelvis "
                                       "along the lying axis, as the lie clips lie: head to -x on a bed, the "
                                       "nearer of +y / -y on a sofa)", choices=("height", "along"))
+    assist: float = option(0.0, "assisted lying (training only, tasks/lie_assist.py): start strength of a force "
+                                "on the torso pulling it towards where it lies along the sofa or bed, as a "
+                                "share of the body weight; only seated-database starts are helped; 0 = off")
+    assist_success: float = option(0.6, "assist: share of ended helped episodes that held lying "
+                                        "(assist_hold_steps lying steps at the target without a break) that "
+                                        "weakens the assist")
+    assist_hold_steps: int = option(30, "assist: consecutive lying steps at the target that count as held")
+    assist_below_height: float = option(0.0, "not used by the lie task (must stay 0)")
     backplay_phase: str = option("lying", "backplay: the clip phase whose first frame has lead time 0")
     backplay_metric: str = option("finished", "backplay: what a frontier success is ('finished': IET, lying "
                                               "at the target with --lie.iet-lying)",

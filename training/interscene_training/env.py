@@ -146,6 +146,8 @@ class TaskEnv:
         prev_root = self.batch.root_pos.copy()
         forces = self.task.root_forces(self.batch)
         self.physics.root_force[:] = 0.0 if forces is None else forces
+        forces = self.task.torso_forces(self.batch)
+        self.physics.torso_force[:] = 0.0 if forces is None else forces
         self.physics.step(action_to_pd_target(actions))
         batch = self.physics.character_batch()
         self.batch = batch

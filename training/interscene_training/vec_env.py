@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from interscene_core.humanoid import NUM_BODIES, NUM_DOF, PhysicsConfig
+from interscene_core.humanoid import NUM_BODIES, NUM_DOF, TORSO_BODY_ID, PhysicsConfig
 from interscene_core.rotations import cross
 
 _log = logging.getLogger(__name__)
@@ -91,6 +91,7 @@ class VecPhysics:
         self.model_index = np.zeros(num_envs, dtype=np.int64)
         self.ctrl = np.zeros((num_envs, NUM_DOF))
         self.root_force = np.zeros((num_envs, 3))  # N, world frame, on the pelvis's centre of mass
+        self.torso_force = np.zeros((num_envs, 3))  # N, world frame, on the torso's centre of mass
         self.diverged = np.zeros(num_envs, dtype=bool)
         self._qpos = np.zeros((num_envs, NQ))
         self._qvel = np.zeros((num_envs, NV))
@@ -122,6 +123,7 @@ class VecPhysics:
             view = views[i]
             view.ctrl[:] = self.ctrl[i]
             view.root_force[:] = self.root_force[i]
+            view.torso_force[:] = self.torso_force[i]
             for _ in range(substeps):
                 mujoco.mj_step(model, data)
             mujoco.mj_kinematics(model, data)
@@ -142,7 +144,8 @@ class VecPhysics:
 
     def step(self, pd_targets: np.ndarray) -> None:
         """One control step of every env with PD targets (num_envs, 28) in rad and the forces in
-        `root_force` (num_envs, 3; N, world frame, zero unless set) on the pelvis's centre of mass."""
+        `root_force` and `torso_force` (num_envs, 3 each; N, world frame, zero unless set) on the
+        pelvis's and the torso's centres of mass."""
         np.copyto(self.ctrl, pd_targets)
         if self._pool is None:
             self._step_chunk(self._chunks[0])
@@ -202,6 +205,7 @@ class _DataViews:
     def __init__(self, data: mujoco.MjData):
         self.ctrl = data.ctrl
         self.root_force = data.xfrc_applied[1, :3]
+        self.torso_force = data.xfrc_applied[1 + TORSO_BODY_ID, :3]
         self.qpos = data.qpos
         self.qvel = data.qvel
         self.xpos = data.xpos[_BODIES]

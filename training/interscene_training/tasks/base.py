@@ -124,6 +124,10 @@ class Task(ABC):
         (e.g. `assist.py`): a task returns None in eval mode."""
         return None
 
+    def torso_forces(self, batch: CharacterBatch) -> np.ndarray | None:
+        """As `root_forces`, on the torso's centre of mass (e.g. `lie_assist.py`); None by default."""
+        return None
+
     def advance(self, dt: float) -> None:
         """One control step of `dt` s has passed in every env (called after the physics, before
         `reward`); nothing by default."""

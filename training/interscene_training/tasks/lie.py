@@ -19,16 +19,17 @@ from ..seated_poses import SeatedPoseDatabase, object_from_record
 from ..vec_env import CharacterBatch
 from .base import EpisodeStarts, draw_rows, register_task, turned_about_origin
 from .interaction_rewards import lie_task_reward, lying_head_error
+from .lie_assist import AssistedLying
 from .sit import SitTask
 
 
-
-class LieTask(SitTask):
+class LieTask(AssistedLying, SitTask):
     """The lie task: the sit task's starts, goal features, IET and success on sofas and beds, with
     the lie target and the lie-down near reward (`lie_task_reward`). With `iet_lying`, IET counts
     only the steps with the head down as well (at most `LYING_HEAD_CLEARANCE` above the target),
     so that sitting on the edge at the lie target does not end an episode as finished; evaluation
-    reports those steps as *lying* success (`lying_head_limit`)."""
+    reports those steps as *lying* success (`lying_head_limit`). With `config.assist` seated
+    starts are helped by the lying assist (`lie_assist.py`)."""
 
     name = "lie"
     posture = "lie"
@@ -40,8 +41,16 @@ class LieTask(SitTask):
                 config.seated_database if split == "train" else config.seated_test_database)
         self.head_dirs = np.full((num_envs, 2, 2), np.nan)  # world pelvis-to-head directions of lying
         super().__init__(config, num_envs, split, reference, extra_objects=objects)
-        if config.head_goal == "along" and np.isnan(self.pool.lie_head_dirs).any():
-            raise ValueError("lie task: --lie.head-goal along needs a lying axis on every object of the pool")
+        if (config.head_goal == "along" or config.assist > 0) and np.isnan(self.pool.lie_head_dirs).any():
+            raise ValueError("lie task: --lie.head-goal along and --lie.assist need a lying axis on every "
+                             "object of the pool")
+        self._check_lie_assist()
+        self._init_assist(num_envs)
+
+    def sample_starts(self, env_ids, rng) -> EpisodeStarts:
+        starts = super().sample_starts(env_ids, rng)
+        self._start_assisted_lying(np.asarray(env_ids), rng)
+        return starts
 
     def _default_starts(self, env_ids, rng) -> EpisodeStarts:
         """Seated-database starts where the task has one (lying down from sitting), else the
@@ -74,6 +83,7 @@ class LieTask(SitTask):
         return inside
 
     def reward(self, batch: CharacterBatch, prev_root_pos, dt: float) -> np.ndarray:
+        self._track_hold(batch)
         head_xy_error = 0.0
         if self.config.head_goal == "along":
             head_xy_error = lying_head_error(batch.root_pos[:, :2], batch.body_pos[:, HEAD, :2], self.head_dirs)

@@ -28,6 +28,7 @@ LYING_TILT = np.deg2rad(10.0)  # rad the pelvis stays short of lying flat
 LYING_GAP = 0.004  # m between the back's spheres and the surface
 HEAD_CLEARANCE = 0.77  # m from the pelvis to beyond the top of the head (+ 4 cm margin)
 LYING_HEAD_REACH = 0.456  # m, horizontal pelvis-to-head distance of `lying_pose` (tested against it)
+LYING_TORSO_REACH = 0.232  # m, the same for the torso body's origin (tested against it)
 STRAIGHT_LEG_CLEARANCE = 0.93  # m from the pelvis to beyond the soles with straight legs
 BENT_LEG_MIN = 0.42  # m from the pelvis to the toes with the knees fully raised
 FOOT_RELAX = 0.45  # rad plantarflexion of the feet when lying with straight legs
