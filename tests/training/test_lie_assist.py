@@ -139,3 +139,25 @@ def test_lie_assist_refuses_the_height_option(tmp_path):
     config = lie_config(tmp_path, assist=0.4, assist_below_height=0.5)
     with pytest.raises(ValueError, match="assist-below-height"):
         LieTask(config.lie, 4, "train")
+
+
+def test_seated_starts_can_be_limited_to_shallow_sofas_in_training(tmp_path):
+    """--lie.seated-max-depth: training starts only on the database's sofas at most that deep;
+    the test split keeps them all; a limit that leaves none is refused by name."""
+    sofas = sample_primitive_objects(("sofa",), 6, "train")
+    shallow, deep = sorted(sofas, key=lambda o: o.dimensions["depth"])[::5]
+    qpos = np.zeros((4, 35))
+    qpos[:, 2], qpos[:, 3] = 0.6, 1.0
+    SeatedPoseDatabase(qpos, np.zeros((4, 34)), np.array([0, 1, 0, 1]), [object_record(shallow), object_record(deep)],
+                       {"source": "test"}).save(tmp_path / "two_sofas")
+    config = lie_config(tmp_path)
+    config.lie.seated_database = config.lie.seated_test_database = str(tmp_path / "two_sofas")
+    config.lie.seated_max_depth = (shallow.dimensions["depth"] + deep.dimensions["depth"]) / 2
+    train = LieTask(config.lie, 4, "train")
+    starts = train.sample_starts(np.arange(4), np.random.default_rng(0))
+    assert len(train.seated[0]) == 2
+    assert {train.pool.objects[k].dimensions["depth"] for k in starts.model_index} == {shallow.dimensions["depth"]}
+    assert len(LieTask(config.lie, 4, "test").seated[0]) == 4
+    config.lie.seated_max_depth = shallow.dimensions["depth"] - 0.01
+    with pytest.raises(ValueError, match="no state on a sofa at most"):
+        LieTask(config.lie, 4, "train")

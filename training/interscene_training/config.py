@@ -132,6 +132,9 @@ class LieTaskConfig(SitTaskConfig, AssistConfig):
                                       "scheduler's lie step follows a sit step); empty: standing starts")
     seated_test_database: str = option("data/seated/test", "the seated database of evaluation (test "
                                                            "furniture) when --lie.seated-database is set")
+    seated_max_depth: float = option(0.0, "training only: seated-database starts only on sofas at most this "
+                                          "deep (m, the sofa's 'depth'; beds and deeper sofas left out), e.g. "
+                                          "those where reclining against the backrest does not lie; 0 = all")
     iet_lying: bool = option(True, "IET counts only steps with the head lying as well (at most "
                                    "standing_targets.LYING_HEAD_CLEARANCE above the target)")
     head_goal: str = option("height", "the near term's head goal: 'height' (the paper: the head at the "

@@ -38,7 +38,8 @@ class LieTask(AssistedLying, SitTask):
         self.seated, objects = None, []
         if config.seated_database:
             self.seated, objects = _seated_on_lie_objects(
-                config.seated_database if split == "train" else config.seated_test_database)
+                config.seated_database if split == "train" else config.seated_test_database,
+                config.seated_max_depth if split == "train" else 0.0)
         self.head_dirs = np.full((num_envs, 2, 2), np.nan)  # world pelvis-to-head directions of lying
         super().__init__(config, num_envs, split, reference, extra_objects=objects)
         if (config.head_goal == "along" or config.assist > 0) and np.isnan(self.pool.lie_head_dirs).any():
@@ -92,18 +93,21 @@ class LieTask(AssistedLying, SitTask):
                                self.config.near_distance_sq, head_xy_error)
 
 
-def _seated_on_lie_objects(path: str):
+def _seated_on_lie_objects(path: str, max_depth: float = 0.0):
     """The states of a seated-pose database (object frames, `seated_poses`) on objects with a lie
-    target (sofas, beds): ((qpos (K, 35), qvel (K, 34), object row (K,) into the returned list),
-    [PoolObject]). ValueError naming the database when none is left."""
+    target (sofas, beds), with `max_depth` > 0 only on sofas at most that deep (m): ((qpos (K, 35),
+    qvel (K, 34), object row (K,) into the returned list), [PoolObject]). ValueError naming the
+    database when none is left."""
     database = SeatedPoseDatabase.load(path, posture="sit")
     objects = [object_from_record(r) for r in database.objects]
-    usable = [k for k, o in enumerate(objects) if o.geometry.lie_target is not None]
+    usable = [k for k, o in enumerate(objects) if o.geometry.lie_target is not None
+              and (max_depth <= 0 or (o.category == "sofa" and o.dimensions.get("depth", np.inf) <= max_depth))]
     renumber = np.full(len(objects), -1)
     renumber[usable] = np.arange(len(usable))
     keep = renumber[database.object_index] >= 0
     if not keep.any():
-        raise ValueError(f"lie task: the seated database {path} has no state on an object with a lie target")
+        which = f"a sofa at most {max_depth} m deep" if max_depth > 0 else "an object with a lie target"
+        raise ValueError(f"lie task: the seated database {path} has no state on {which}")
     states = (database.qpos[keep], database.qvel[keep], renumber[database.object_index[keep]])
     return states, [objects[k] for k in usable]
 
