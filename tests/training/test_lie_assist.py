@@ -2,6 +2,7 @@
 the synthesised lying pose, the torso force in the physics, and the lie task's use of it (seated
 starts in training only, the lying hold)."""
 
+import json
 from types import SimpleNamespace
 
 import numpy as np
@@ -161,3 +162,34 @@ def test_seated_starts_can_be_limited_to_shallow_sofas_in_training(tmp_path):
     config.lie.seated_max_depth = shallow.dimensions["depth"] - 0.01
     with pytest.raises(ValueError, match="no state on a sofa at most"):
         LieTask(config.lie, 4, "train")
+
+
+def test_evaluation_assists_only_when_asked_and_says_so(tmp_path):
+    """`eval --assist`: a diagnostic run with the training assist on in every trial; the report and
+    the markdown title say so. Without it, eval mode never assists."""
+    from interscene_training.checkpointing import export_policy
+    from interscene_training.evaluate import eval_command
+    from interscene_training.networks import ActorCritic
+    from test_lie_tasks import STAND
+
+    config = lie_config(tmp_path, assist=0.5)
+    task = LieTask(config.lie, 4, "test")
+    env = TaskEnv(task, config.env, seed=0, eval_mode=True)
+    env.reset()
+    assert task.torso_forces(env.batch) is None
+    task.assist_in_eval = True
+    assert np.abs(task.torso_forces(env.batch)).sum(axis=1).min() > 0
+    env.close()
+    net = ActorCritic(252, 28, (16,), (8,), log_std=-2.9, initial_action=STAND)
+    policy = export_policy(tmp_path / "lie", "lie", net, {"env_steps": 1})
+    out, md = tmp_path / "eval.json", tmp_path / "eval.md"
+    eval_command(["--policy", str(policy), "--trials", "2", "--episode-seconds", "0.3", "--num-threads", "1",
+                  "--starts", "seated", "--database", config.lie.seated_database, "--assist", "0.5",
+                  "--assist-seconds", "2", "--json", str(out), "--md", str(md)])
+    report = json.loads(out.read_text())
+    assert report["assist"]["scale"] == 0.5 and report["assist"]["seconds"] == 2.0
+    assert md.read_text().lstrip("# ").startswith("ASSISTED (diagnostic")
+    plain = tmp_path / "plain.json"
+    eval_command(["--policy", str(policy), "--trials", "2", "--episode-seconds", "0.3", "--num-threads", "1",
+                  "--starts", "seated", "--database", config.lie.seated_database, "--json", str(plain)])
+    assert "assist" not in json.loads(plain.read_text())

@@ -83,10 +83,12 @@ class EvalResult:
 
 def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trials: int, seed: int,
              episode_seconds: float = 20.0, split: str = "test", video_trials: int = 0,
-             video_path: str | Path | None = None) -> EvalResult:
+             video_path: str | Path | None = None, assist_in_eval: bool = False) -> EvalResult:
     """Run `trials` episodes of `config.task` with `act(obs (n, O)) -> actions (n, 28)`; with
-    `video_trials` and `video_path`, the first trials are also rendered to that MP4."""
+    `video_trials` and `video_path`, the first trials are also rendered to that MP4. With
+    `assist_in_eval` the task's training assist (its config's) acts too: a diagnostic only."""
     task = tasks.make_task(config.task, config, trials, split, None)
+    task.assist_in_eval = assist_in_eval
     env = TaskEnv(task, config.env, seed=seed, eval_mode=True, episode_seconds=episode_seconds)
     tracks: list[TrialTrack] = []
     try:
@@ -222,6 +224,12 @@ def eval_command(argv) -> None:
                              "heading towards it, where the scheduler's follow step hands over); lie: "
                              "'seated' (the seated test database's states on sofas and beds, or --database: "
                              "the scheduler's lie step after its sit step)")
+    parser.add_argument("--assist", type=float, default=0.0,
+                        help="diagnostic, not the skill's evaluation: the task's training assist acts with this "
+                             "strength (share of the body weight) in every trial (get-up tasks: on the root; lie: "
+                             "on the torso, seated starts); the report says so")
+    parser.add_argument("--assist-seconds", type=float, default=0.0,
+                        help="with --assist: seconds from the start it acts (0 = the whole trial)")
     parser.add_argument("--json", default="", help="also write the results to this file")
     parser.add_argument("--md", default="", help="also write a markdown table to this file")
     parser.add_argument("--trials-csv", default="", help="also write one row per trial (all seeds) to this CSV")
@@ -251,6 +259,10 @@ def eval_command(argv) -> None:
         if not hasattr(section, "test_database"):
             raise SystemExit(f"--database: the {policy.skill} task starts from no database")
         section.database = section.test_database = args.database
+    if args.assist > 0:
+        if not hasattr(section, "assist"):
+            raise SystemExit(f"--assist: the {policy.skill} task has no assist")
+        section.assist, section.assist_probability, section.assist_seconds = args.assist, 1.0, args.assist_seconds
     database = (section.seated_test_database if args.starts == "seated"  # lie from sitting
                 else getattr(section, "test_database", None))  # the get-up tasks start from one
     starts = ("seated" if args.starts == "seated" else "database" if database is not None else
@@ -259,7 +271,7 @@ def eval_command(argv) -> None:
     for k, seed in enumerate(int(s) for s in args.seeds.split(",")):
         video = args.video if (args.video and k == 0) else None
         result = evaluate(policy.action_mean, config, args.trials, seed, args.episode_seconds, args.split,
-                          video_trials=args.video_trials, video_path=video)
+                          video_trials=args.video_trials, video_path=video, assist_in_eval=args.assist > 0)
         records += [r | {"seed": seed} for r in result.trial_records or []]
         row = {k: (None if isinstance(v, float) and np.isnan(v) else v) for k, v in asdict(result).items()
                if k != "trial_records"}
@@ -274,6 +286,9 @@ def eval_command(argv) -> None:
                                                ("env_steps", "iterations", "wall_hours", "cpu_hours", "seed")}}
     if database is not None:
         report["database"] = database
+    if args.assist > 0:
+        report["assist"] = {"scale": args.assist, "seconds": args.assist_seconds,
+                            "note": "diagnostic: the training assist acted in every trial"}
     print(json.dumps({"summary": total}))
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=1))
@@ -282,4 +297,6 @@ def eval_command(argv) -> None:
     if args.md:
         where = f"{database} starts" if database is not None else f"{starts} starts"
         title = f"{policy.skill}: {args.furniture} furniture, {args.split} split, {where}, {total['trials']} trials"
+        if args.assist > 0:
+            title = f"ASSISTED (diagnostic, {args.assist} body weights for {args.assist_seconds or 'all'} s) {title}"
         Path(args.md).write_text(markdown_table(results, total, title))

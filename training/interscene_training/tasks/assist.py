@@ -23,7 +23,7 @@ share reaches `success`; below
 `assist_below_height` only episodes from starts with the root lower than that are helped (from a
 high stool the policy stands alone, and its successes there would weaken the assist before it has
 learnt to rise from a chair).
-Evaluation (eval mode) never assists.
+Evaluation (eval mode) does not assist, unless asked to for a diagnostic (`assist_in_eval`).
 """
 
 from __future__ import annotations
@@ -130,6 +130,14 @@ class AssistedRising:
     The task calls `_init_assist(num_envs)` once its pool exists, `_start_assisted_episodes` from
     `sample_starts` and `_track_hold(batch)` once per control step."""
 
+    assist_in_eval = False
+    """Whether the assist acts in eval mode too (`eval --assist`: a diagnostic of how much help a
+    policy needs, not an evaluation of the skill); training only otherwise."""
+
+    def _assisting(self) -> bool:
+        return (self.assist is not None and self.assist.active
+                and (not self.eval_mode or self.assist_in_eval))
+
     def _init_assist(self, num_envs: int) -> None:
         c = self.config
         self.assist = None
@@ -165,7 +173,7 @@ class AssistedRising:
             self.assist.track(self.holding(batch))
 
     def root_forces(self, batch) -> np.ndarray | None:
-        if self.assist is None or not self.assist.active or self.eval_mode:
+        if not self._assisting():
             return None
         helped = self._assisted.copy()
         if self.config.assist_seconds > 0:

@@ -23,7 +23,7 @@ Only episodes from the seated database are helped (a drawn share, `assist_probab
 first `assist_seconds`) and counted: the clip starts already lie or are on their way down. *Held*
 (the curriculum's measure and the environment's `held`): `hold_steps` consecutive steps with the
 root within the IET radius of the lie target and the head lying, the scheduler's lie rule.
-Evaluation never assists.
+Evaluation does not assist, unless asked to for a diagnostic (`assist_in_eval`).
 """
 
 from __future__ import annotations
@@ -80,7 +80,7 @@ class AssistedLying(AssistedRising):
         return None
 
     def torso_forces(self, batch) -> np.ndarray | None:
-        if self.assist is None or not self.assist.active or self.eval_mode:
+        if not self._assisting():
             return None
         helped = self._assisted.copy()
         if self.config.assist_seconds > 0:
