@@ -172,15 +172,17 @@ class AssistedRising:
         if self.assist is not None:
             self.assist.track(self.holding(batch))
 
-    def root_forces(self, batch) -> np.ndarray | None:
-        if not self._assisting():
-            return None
+    def _assist_pull(self, body_pos: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """(n, 3) N: the spring force from `body_pos` towards `goal` (n, 3 each, world m) in the
+        helped episodes still within their `assist_seconds`, zero in the others."""
         helped = self._assisted.copy()
         if self.config.assist_seconds > 0:
             helped &= self._episode_time < self.config.assist_seconds
-        force = spring_force(batch.root_pos, self.target, self.assist.scale, self._character_weight,
-                             self.config.assist_saturation)
+        force = spring_force(body_pos, goal, self.assist.scale, self._character_weight, self.config.assist_saturation)
         return np.where(helped[:, None], force, 0.0)
+
+    def root_forces(self, batch) -> np.ndarray | None:
+        return self._assist_pull(batch.root_pos, self.target) if self._assisting() else None
 
     def advance(self, dt: float) -> None:
         super().advance(dt)

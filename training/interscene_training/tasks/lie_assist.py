@@ -33,7 +33,7 @@ import numpy as np
 from interscene_core.humanoid import HEAD_BODY_ID, TORSO_BODY_ID
 from interscene_core.motion.synthesis.lying import LYING_HEAD_REACH, LYING_TORSO_REACH
 
-from .assist import AssistedRising, spring_force
+from .assist import AssistedRising
 
 
 def torso_lying_places(root_pos: np.ndarray, head_xy: np.ndarray, head_dirs: np.ndarray,
@@ -82,11 +82,6 @@ class AssistedLying(AssistedRising):
     def torso_forces(self, batch) -> np.ndarray | None:
         if not self._assisting():
             return None
-        helped = self._assisted.copy()
-        if self.config.assist_seconds > 0:
-            helped &= self._episode_time < self.config.assist_seconds
         places = torso_lying_places(batch.root_pos, batch.body_pos[:, HEAD_BODY_ID, :2],
                                     self.head_dirs, self.target[:, 2])
-        force = spring_force(batch.body_pos[:, TORSO_BODY_ID], places, self.assist.scale,
-                             self._character_weight, self.config.assist_saturation)
-        return np.where(helped[:, None], force, 0.0)
+        return self._assist_pull(batch.body_pos[:, TORSO_BODY_ID], places)
