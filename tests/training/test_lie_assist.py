@@ -193,3 +193,7 @@ def test_evaluation_assists_only_when_asked_and_says_so(tmp_path):
     eval_command(["--policy", str(policy), "--trials", "2", "--episode-seconds", "0.3", "--num-threads", "1",
                   "--starts", "seated", "--database", config.lie.seated_database, "--json", str(plain)])
     assert "assist" not in json.loads(plain.read_text())
+    for bad in (["--assist", "-0.1"], ["--assist-seconds", "2"]):  # a negative pull; seconds without a pull
+        with pytest.raises(SystemExit, match="--assist"):
+            eval_command(["--policy", str(policy), "--trials", "2", "--starts", "seated",
+                          "--database", config.lie.seated_database, *bad])

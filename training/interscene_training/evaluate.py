@@ -259,6 +259,9 @@ def eval_command(argv) -> None:
         if not hasattr(section, "test_database"):
             raise SystemExit(f"--database: the {policy.skill} task starts from no database")
         section.database = section.test_database = args.database
+    if args.assist < 0 or args.assist_seconds < 0 or (args.assist_seconds > 0 and args.assist == 0):
+        raise SystemExit(f"--assist {args.assist} --assist-seconds {args.assist_seconds}: need --assist > 0 for "
+                         f"--assist-seconds, and neither below 0")
     if args.assist > 0:
         if not hasattr(section, "assist"):
             raise SystemExit(f"--assist: the {policy.skill} task has no assist")

@@ -2,12 +2,13 @@
 sofa or bed, weakened as the policy learns to lie down without it (the get-up tasks' schedule,
 `assist.AssistCurriculum`).
 
-Why: from the sit policy's seated states the lie policy learnt to recline against the backrest. On
-seats about 0.95 m deep and more that brings the head down to the seat; on shallower sofas the
-backrest holds the head up, and lying along the seat - turning the trunk and lowering it onto the
-cushion towards an armrest, as the lie clips lie - is a motion the policy does not find from those
-starts (`docs/training.md`, *Lying down*). The assist makes that motion happen while the policy
-learns it, and hands it back step by step.
+Why: from the sit policy's seated states the first lie policies learnt to recline against the
+backrest. On seats about 0.95 m deep and more that brings the head down to the seat; on shallower
+sofas the backrest holds the head up, and lying along the seat - turning the trunk and lowering it
+onto the cushion towards an armrest, as the lie clips lie - is a motion those policies did not find
+from such starts (`docs/training.md`, *Lying down*). The assist makes that motion happen while a
+policy learns it, and hands it back step by step. Measured so far it did not carry over to lying
+without it (`docs/training.md`, *Assisted lying: negative*).
 
 The force, world frame, newtons, on the torso's centre of mass (`assist.spring_force`):
 
