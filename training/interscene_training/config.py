@@ -311,6 +311,14 @@ class GetupFloorTaskConfig(GetupRewardConfig, BackplayConfig, AssistConfig):
     demo_kinds: str = option("getup_floor,locomotion,idle", "clip kinds used as demonstrations (replaces "
                                                             "--amp.demo-kinds; no object conditioning)")
     standing_demo: bool = option(True, "add the kinematic standing clip to the demos (the end of a recovery)")
+    tracking_weight: float = option(0.0, "clip tracking (training only, tasks/clip_tracking.py): weight of the "
+                                         "DeepMimic-style imitation term in the reward of episodes that track a "
+                                         "getup_floor clip (clip starts; fallen starts with tracking_fallen); "
+                                         "0 = off")
+    tracking_fail_height: float = option(0.0, "clip tracking: a tracked episode fails when the RMS body-height "
+                                              "error against its clip frame exceeds this (m; 0 = never)")
+    tracking_fallen: bool = option(False, "clip tracking: generated fallen starts track the clip lying the same "
+                                          "way up (face up / face down) from its first frame")
 
 
 @dataclass

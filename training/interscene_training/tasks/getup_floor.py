@@ -24,7 +24,10 @@ height above the start's root xy, as `scheduling.expansion.recover_step` sets it
 With `reward` another of the get-up rewards (`getup.getup_reward`: e.g. "near_upright", the root
 term gated by the head height, so kneeling earns little), and with `rise_shaping` > 0 the
 potential-based shaping towards a balanced rise (`rise_shaping.py`: CoM over the feet, root up to
-the standing height), as for the seated get-up.
+the standing height), as for the seated get-up. With `tracking_weight` > 0 (training only) the
+reward of clip-started episodes, and with `tracking_fallen` of fallen ones, is blended with a
+DeepMimic-style tracking term along a getup_floor clip, and `tracking_fail_height` ends the
+episodes that leave it (`clip_tracking.py`).
 Success (`target_distance`, `success_radius`): the root height within `iet_radius` (0.2 m) of the
 standing height, the scheduler's recover rule (machine.py: height distance, no fall check). The
 environment's fall check is off (`checks_falls = False`): episodes end on time-out or IET.
@@ -53,6 +56,7 @@ from ..vec_env import CharacterBatch, VecPhysics
 from .assist import AssistedRising
 from .backplay import ReferenceCurriculum
 from .base import EpisodeStarts, TargetWithIET, Task, register_task, standing_starts, turned_about_origin
+from .clip_tracking import ClipTracking
 from .getup import getup_reward
 from .rise_shaping import RiseShaping
 from .reach import FAR_AWAY
@@ -184,6 +188,21 @@ class FloorClipReference:
                                      "standing", "getup").astype(object)
         self.probabilities: np.ndarray | None = None
 
+    @property
+    def library(self):
+        return self.bank.library
+
+    @property
+    def clip_ids(self) -> np.ndarray:
+        """(n_clips,) library indices of the reference's clips."""
+        return np.asarray(self.bank.clip_ids, dtype=np.int64)[self.slots]
+
+    def entry_clips_times(self, entries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Library clip index (n,) and clip time (n,) s of `entries` (n,)."""
+        k, row = self.entries[entries, 0], self.entries[entries, 1]
+        times = np.array([self.bank.times[self.slots[i]][r] for i, r in zip(k, row)])
+        return self.clip_ids[k], times
+
     def entry_times(self) -> np.ndarray:
         """(n_entries,) clip time (s) of every entry."""
         return np.array([self.bank.times[self.slots[k]][r] for k, r in self.entries])
@@ -209,7 +228,7 @@ class FloorClipReference:
         return (*self._states.states_at(self.slots[k], row, rng), chosen)
 
 
-class GetupFloorTask(RiseShaping, AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
+class GetupFloorTask(ClipTracking, RiseShaping, AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
     name = "getup_floor"
     goal_layout = TARGET_GOAL_LAYOUT
     checks_falls = False
@@ -225,6 +244,7 @@ class GetupFloorTask(RiseShaping, AssistedRising, ReferenceCurriculum, TargetWit
         self.iet_count = np.zeros(num_envs, dtype=np.int64)
         self._init_assist(num_envs)
         self._init_shaping(num_envs, config.rise_shaping)
+        self._init_tracking(num_envs, self.reference)
 
     @property
     def pool(self) -> ObjectPool:
@@ -245,6 +265,7 @@ class GetupFloorTask(RiseShaping, AssistedRising, ReferenceCurriculum, TargetWit
         pick = rng.integers(0, len(self.fallen), n)
         qpos, qvel, _ = turned_about_origin(self.fallen.qpos[pick], self.fallen.qvel[pick],
                                             rng.uniform(-np.pi, np.pi, n))  # the root is over the origin
+        self._start_tracking(env_ids, self._clips_lying_like(qpos[:, 3:7], rng), 0.0)
         if self.reference is not None:
             self.start_kind[env_ids] = "fallen"
         return self._starts(qpos, qvel)
@@ -252,6 +273,7 @@ class GetupFloorTask(RiseShaping, AssistedRising, ReferenceCurriculum, TargetWit
     def _reference_starts(self, env_ids, rng) -> EpisodeStarts:
         qpos, qvel, history, entry = self.reference.sample(len(env_ids), rng)
         self.start_kind[env_ids] = self._start_kinds(entry)
+        self._start_tracking(env_ids, *self.reference.entry_clips_times(entry))
         return self._starts(qpos, qvel, history)
 
     @staticmethod
@@ -265,10 +287,11 @@ class GetupFloorTask(RiseShaping, AssistedRising, ReferenceCurriculum, TargetWit
 
     def reward(self, batch: CharacterBatch, prev_root_pos, dt: float) -> np.ndarray:
         """The get-up reward `config.reward` (`getup.getup_reward`, r^G by default) plus the rise
-        shaping (`config.rise_shaping`); with an assist, also its per-step hold tracking."""
+        shaping (`config.rise_shaping`), blended with the clip-tracking term in tracked episodes
+        (`clip_tracking.py`); with an assist, also its per-step hold tracking."""
         self._track_hold(batch)
-        return (getup_reward(self.config.reward, batch, self.target, self.config.root_height_only)
-                + self._shaping(batch))
+        task = getup_reward(self.config.reward, batch, self.target, self.config.root_height_only)
+        return self._tracked_reward(batch, task) + self._shaping(batch)
 
     @property
     def upright_head_height(self) -> float:
@@ -281,7 +304,8 @@ class GetupFloorTask(RiseShaping, AssistedRising, ReferenceCurriculum, TargetWit
 
 def _make_getup_floor(config, num_envs: int, split: str, demos) -> GetupFloorTask:
     reference, c = None, config.getup_floor
-    if demos is not None and c.clip_start_probability > 0:
+    tracks_fallen = c.tracking_weight > 0 and c.tracking_fallen
+    if demos is not None and (c.clip_start_probability > 0 or tracks_fallen):
         try:
             reference = FloorClipReference(demos.bank, c.clip_start_seconds, c.iet_radius,
                                            UPRIGHT_HEAD_HEIGHT if c.standing_phase_upright else None)

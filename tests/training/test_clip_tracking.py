@@ -1,0 +1,163 @@
+"""Clip tracking for fall recovery (`tasks/clip_tracking.py`): the tracking term by hand, which
+way up a body lies, and the getup_floor task following its clip frame by frame, failing episodes
+that leave it, tracking fallen starts with the clip lying the same way up, and never in eval."""
+
+import numpy as np
+import pytest
+
+from interscene_core.actions import pd_target_to_action
+from interscene_core.humanoid import DOF_NAMES, SPAWN_HEIGHT
+from interscene_core.motion import clip_from_qpos, save_clip
+from interscene_training import tasks
+from interscene_training.config import TrainConfig
+from interscene_training.demos import load_demos
+from interscene_training.env import TaskEnv
+from interscene_training.tasks.clip_tracking import NOT_TRACKED, facing_up, tracking_terms
+from interscene_training.tasks.getup import getup_reward
+
+STAND = pd_target_to_action(np.zeros(28))
+LYING_ROOT = 0.115  # m: the default pose lying on its back or front rests on its torso sphere
+
+
+def rising_qpos(t, face_up: bool):
+    """qpos (T, 35): the default pose lying on its back (face_up) or front for 0.5 s, then rising
+    to upright in 1.0 s, the right knee bending by up to 1 rad on the way."""
+    u = np.clip((np.asarray(t) - 0.5) / 1.0, 0.0, 1.0)
+    qpos = np.zeros((len(t), 35))
+    qpos[:, 2] = LYING_ROOT + u * (SPAWN_HEIGHT - LYING_ROOT)
+    angle = (-0.5 if face_up else 0.5) * np.pi * (1.0 - u)  # about +y
+    qpos[:, 3], qpos[:, 5] = np.cos(angle / 2), np.sin(angle / 2)
+    qpos[:, 7 + DOF_NAMES.index("right_knee")] = np.sin(np.pi * u)
+    return qpos
+
+
+@pytest.fixture(scope="module")
+def floor_clips(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("floor_clips")
+    fps = 30.0
+    t = np.arange(int(2.0 * fps)) / fps
+    for name, up in (("rise_face_up", True), ("rise_face_down", False)):
+        save_clip(clip_from_qpos(name, rising_qpos(t, up), fps, kind="getup_floor"), folder)
+    return load_demos(folder, ("getup_floor",), 10, 1 / 30, object_conditioning=False)
+
+
+def floor_config(n: int, **fields) -> TrainConfig:
+    c = TrainConfig()
+    c.task, c.motions, c.seed, c.torch_threads = "getup_floor", "", 1, 1
+    c.env.num_envs, c.env.num_threads, c.env.episode_seconds = n, 1, 2.0
+    c.getup_floor.fallen_states = 8
+    c.getup_floor.reward, c.getup_floor.root_height_only = "near", True
+    for name, value in fields.items():
+        setattr(c.getup_floor, name, value)
+    return c
+
+
+def test_tracking_terms_by_hand():
+    dof, heights = np.zeros((2, 28)), np.full((2, 15), 0.5)
+    ref_dof, ref_heights = dof.copy(), heights.copy()
+    ref_dof[1] += 0.2
+    ref_heights[1] -= 0.1
+    reward, rms = tracking_terms(dof, heights, ref_dof, ref_heights)
+    np.testing.assert_allclose(reward, [1.0, 0.5 * np.exp(-0.5 * 28 * 0.04) + 0.5 * np.exp(-20 * 0.01)])
+    np.testing.assert_allclose(rms, [0.0, 0.1], atol=1e-12)
+
+
+def test_facing_up_by_hand():
+    half = np.pi / 4  # quarter turns about +y, (w, x, y, z)
+    quats = np.array([[1, 0, 0, 0], [np.cos(half), 0, -np.sin(half), 0], [np.cos(half), 0, np.sin(half), 0]])
+    assert facing_up(quats).tolist() == [False, True, False]  # standing, on its back, on its front
+    assert facing_up(rising_qpos([0.0], True)[:, 3:7]).tolist() == [True]
+
+
+def test_clip_starts_track_their_clip_and_blend_the_reward(floor_clips):
+    n = 16
+    config = floor_config(n, clip_start_probability=1.0, clip_start_seconds=0.0, tracking_weight=0.6,
+                          tracking_fail_height=10.0)
+    task = tasks.make_task("getup_floor", config, n, "train", floor_clips)
+    env = TaskEnv(task, config.env, seed=0)
+    try:
+        env.reset()
+        clip, t0 = task._track_clip.copy(), task._track_time.copy()
+        assert (clip != NOT_TRACKED).all() and set(clip) <= set(task.reference.clip_ids)
+        lib = task.reference.library
+        start = lib.frames_at(clip, t0)  # each start is its clip's frame (yawed about the origin)
+        np.testing.assert_allclose(env.batch.root_pos[:, 2], start.root_pos[:, 2], atol=1e-6)
+        np.testing.assert_allclose(env.batch.dof_pos, start.dof_pos, atol=1e-6)
+        prev = env.batch.root_pos.copy()
+        result = env.step(np.tile(STAND, (n, 1)))
+        batch = env.batch
+        np.testing.assert_allclose(task._track_time, t0 + env.dt)
+        ref = lib.frames_at(clip, t0 + env.dt)
+        track, rms = tracking_terms(batch.dof_pos, batch.body_pos[:, :, 2], ref.dof_pos, ref.body_pos[:, :, 2])
+        plain = getup_reward("near", batch, task.target, True)
+        np.testing.assert_allclose(task.reward(batch, prev, env.dt), 0.4 * plain + 0.6 * track)
+        np.testing.assert_allclose(task._track_rms, rms)
+        assert not result.fell.any()  # 10 m never fails
+        config.getup_floor.tracking_fail_height = 1e-6  # the physics is never exactly on its clip frame
+        assert task.failed(batch).all()
+    finally:
+        env.close()
+
+
+def test_a_tracked_episode_that_leaves_its_clip_ends_like_a_fall(floor_clips):
+    config = floor_config(4, clip_start_probability=1.0, clip_start_seconds=0.2, tracking_weight=1.0,
+                          tracking_fail_height=0.25)
+    task = tasks.make_task("getup_floor", config, 4, "train", floor_clips)
+    env = TaskEnv(task, config.env, seed=0)
+    try:
+        env.reset()
+        fell_at = np.full(4, -1)
+        for step in range(45):  # the clips stand up from 0.5 s; a character holding the standing
+            result = env.step(np.tile(STAND, (4, 1)))  # targets from the floor does not follow
+            fell_at = np.where((fell_at < 0) & result.fell, step, fell_at)
+        assert (fell_at > 0).all()
+        assert (fell_at * env.dt > 0.5 - 0.2).all()  # not before its clip has begun to rise
+    finally:
+        env.close()
+
+
+def test_fallen_starts_track_the_clip_lying_the_same_way_up(floor_clips):
+    config = floor_config(16, clip_start_probability=0.0, tracking_weight=0.5, tracking_fallen=True)
+    task = tasks.make_task("getup_floor", config, 16, "train", floor_clips)
+    env = TaskEnv(task, config.env, seed=0)
+    try:
+        env.reset()
+        lib = task.reference.library
+        up_clip = {bool(facing_up(lib.frames_at([c], [0.0]).root_quat)[0]): c for c in task.reference.clip_ids}
+        assert set(up_clip) == {True, False}
+        expected = [up_clip[bool(u)] for u in facing_up(env.batch.root_quat)]
+        np.testing.assert_array_equal(task._track_clip, expected)
+        np.testing.assert_allclose(task._track_time, 0.0)
+    finally:
+        env.close()
+    config.getup_floor.tracking_fallen = False
+    task = tasks.make_task("getup_floor", config, 16, "train", floor_clips)
+    env = TaskEnv(task, config.env, seed=0)
+    try:
+        env.reset()
+        assert (task._track_clip == NOT_TRACKED).all()
+    finally:
+        env.close()
+
+
+def test_evaluation_never_tracks(floor_clips):
+    config = floor_config(4, tracking_weight=1.0, tracking_fallen=True, tracking_fail_height=1e-6)
+    task = tasks.make_task("getup_floor", config, 4, "test", floor_clips)
+    env = TaskEnv(task, config.env, seed=0, eval_mode=True)
+    try:
+        env.reset()
+        assert (task._track_clip == NOT_TRACKED).all()
+        prev = env.batch.root_pos.copy()
+        result = env.step(np.tile(STAND, (4, 1)))
+        assert not result.fell.any()
+        np.testing.assert_allclose(task.reward(env.batch, prev, env.dt),
+                                   getup_reward("near", env.batch, task.target, True))
+    finally:
+        env.close()
+
+
+def test_tracking_options_are_checked(floor_clips):
+    with pytest.raises(ValueError, match="tracking_weight"):
+        tasks.make_task("getup_floor", floor_config(2, tracking_weight=1.5), 2, "train", floor_clips)
+    with pytest.raises(ValueError, match="tracking_fail_height"):
+        tasks.make_task("getup_floor", floor_config(2, tracking_fail_height=-0.1), 2, "train", floor_clips)
