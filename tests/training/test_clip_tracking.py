@@ -1,6 +1,8 @@
-"""Clip tracking for fall recovery (`tasks/clip_tracking.py`): the tracking term by hand, which
-way up a body lies, and the getup_floor task following its clip frame by frame, failing episodes
-that leave it, tracking fallen starts with the clip lying the same way up, and never in eval."""
+"""Clip tracking for fall recovery (`tasks/clip_tracking.py`, `tasks/clip_stabiliser.py`): the
+tracking term and the stabiliser's wrench by hand, which way up a body lies, and the getup_floor
+task following its clip frame by frame, failing episodes that leave it, tracking fallen starts
+with the clip lying the same way up, stabilising clip starts on their turned clip with a
+weakening strength, and neither in eval."""
 
 import numpy as np
 import pytest
@@ -12,7 +14,13 @@ from interscene_training import tasks
 from interscene_training.config import TrainConfig
 from interscene_training.demos import load_demos
 from interscene_training.env import TaskEnv
+from interscene_training.object_pool import empty_pool
+from interscene_training.tasks.base import standing_starts
+from interscene_training.tasks.clip_stabiliser import (ROT_DAMPING, ROT_GAIN, XY_DAMPING, XY_GAIN,
+                                                        stabiliser_wrench)
 from interscene_training.tasks.clip_tracking import NOT_TRACKED, facing_up, tracking_terms
+from interscene_training.tasks.reach import FAR_AWAY
+from interscene_training.vec_env import VecPhysics
 from interscene_training.tasks.getup import getup_reward
 
 STAND = pd_target_to_action(np.zeros(28))
@@ -161,3 +169,81 @@ def test_tracking_options_are_checked(floor_clips):
         tasks.make_task("getup_floor", floor_config(2, tracking_weight=1.5), 2, "train", floor_clips)
     with pytest.raises(ValueError, match="tracking_fail_height"):
         tasks.make_task("getup_floor", floor_config(2, tracking_fail_height=-0.1), 2, "train", floor_clips)
+
+
+def test_stabiliser_wrench_by_hand():
+    half = 0.1  # a 0.2 rad turn about +x, (w, x, y, z)
+    ref = np.array([[np.cos(half), np.sin(half), 0.0, 0.0]])
+    torque, force = stabiliser_wrench(np.array([[1.0, 0, 0, 0]]), np.array([[0.0, 0.0, 1.0]]),
+                                      np.array([[0.0, 0.0]]), np.array([[0.5, 0.0]]), ref,
+                                      np.array([[1.0, 0.0]]), 0.5, 40.0)
+    np.testing.assert_allclose(torque, [[0.5 * ROT_GAIN * 0.2, 0.0, -0.5 * ROT_DAMPING]], atol=1e-9)
+    np.testing.assert_allclose(force, [[0.5 * 40.0 * (XY_GAIN * 1.0 - XY_DAMPING * 0.5), 0.0, 0.0]])
+
+
+def test_the_stabiliser_holds_clip_starts_on_their_turned_clip(floor_clips):
+    n = 16
+    config = floor_config(n, clip_start_probability=0.5, clip_start_seconds=0.0, tracking_weight=0.5,
+                          tracking_stabilise=0.8)
+    task = tasks.make_task("getup_floor", config, n, "train", floor_clips)
+    env = TaskEnv(task, config.env, seed=0)
+    try:
+        env.reset()
+        clip_started = task._clip_started.copy()
+        assert clip_started.any() and (~clip_started).any()
+        batch = env.batch
+        torque, force = task._stabiliser_wrench(batch)
+        # at the start every stabilised pelvis is on its (turned, moved) clip frame: only damping acts
+        on = clip_started
+        np.testing.assert_allclose(torque[on], -0.8 * ROT_DAMPING * batch.root_ang_vel[on], atol=1e-6)
+        np.testing.assert_allclose(force[on, :2], -0.8 * task._mass * XY_DAMPING * batch.root_lin_vel[on, :2],
+                                   atol=1e-6)
+        assert not torque[~on].any() and not force[~on].any() and not force[:, 2].any()
+        expected = task._stabiliser_wrench(batch)[0]
+        env.step(np.tile(STAND, (n, 1)))
+        np.testing.assert_allclose(env.physics.root_torque, expected)  # what the physics was given
+    finally:
+        env.close()
+    evaluation = TaskEnv(tasks.make_task("getup_floor", config, 4, "test", floor_clips), config.env,
+                         seed=0, eval_mode=True)
+    try:
+        evaluation.reset()
+        evaluation.step(np.tile(STAND, (4, 1)))
+        assert not evaluation.physics.root_torque.any() and not evaluation.physics.root_force.any()
+    finally:
+        evaluation.close()
+
+
+def test_a_root_torque_turns_the_character():
+    pool = empty_pool()
+    physics = VecPhysics(pool.models, 2, 1)
+    try:
+        qpos, qvel = standing_starts(np.zeros((2, 2)), np.zeros(2))
+        physics.reset(np.arange(2), np.zeros(2, dtype=np.int64), qpos, qvel, np.tile(FAR_AWAY, (2, 1)),
+                      np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)))
+        physics.root_torque[0] = (0.0, 0.0, 50.0)  # N m about the vertical
+        physics.step(np.zeros((2, 28)))
+        spin = physics.character_batch().root_ang_vel[:, 2]
+        assert spin[0] > 0.05 and abs(spin[1]) < 1e-3
+    finally:
+        physics.close()
+
+
+def test_the_stabiliser_weakens_as_its_episodes_hold(floor_clips):
+    config = floor_config(8, clip_start_probability=1.0, clip_start_seconds=0.0, tracking_weight=0.5,
+                          tracking_stabilise=1.0, assist_success=0.0, assist_episodes=1, assist_decay=0.5)
+    config.env.episode_seconds = 0.2
+    task = tasks.make_task("getup_floor", config, 8, "train", floor_clips)
+    env = TaskEnv(task, config.env, seed=0)
+    try:
+        env.reset()
+        for _ in range(8):
+            env.step(np.tile(STAND, (8, 1)))
+        scalars = task.observe_episodes({})
+        assert scalars["curriculum/stabilise_scale"] == 0.5 and task.stabiliser.scale == 0.5
+        assert task.curriculum_state()["stabiliser"]["scale"] == 0.5
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="tracking_stabilise"):
+        tasks.make_task("getup_floor", floor_config(2, tracking_weight=0.5, tracking_stabilise=-1.0), 2,
+                        "train", floor_clips)

@@ -319,6 +319,11 @@ class GetupFloorTaskConfig(GetupRewardConfig, BackplayConfig, AssistConfig):
                                               "error against its clip frame exceeds this (m; 0 = never)")
     tracking_fallen: bool = option(False, "clip tracking: generated fallen starts track the clip lying the same "
                                           "way up (face up / face down) from its first frame")
+    tracking_stabilise: float = option(0.0, "clip stabiliser (training only, tasks/clip_stabiliser.py): start "
+                                            "strength of a torque and horizontal force keeping the pelvis of "
+                                            "clip starts on their clip's orientation and xy (1 = the gains that "
+                                            "stand the face-down clip open-loop); decays like the assist "
+                                            "(assist_decay, assist_success, ...); 0 = off")
 
 
 @dataclass

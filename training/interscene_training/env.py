@@ -148,6 +148,8 @@ class TaskEnv:
         self.physics.root_force[:] = 0.0 if forces is None else forces
         forces = self.task.torso_forces(self.batch)
         self.physics.torso_force[:] = 0.0 if forces is None else forces
+        torques = self.task.root_torques(self.batch)
+        self.physics.root_torque[:] = 0.0 if torques is None else torques
         self.physics.step(action_to_pd_target(actions))
         batch = self.physics.character_batch()
         self.batch = batch

@@ -92,6 +92,7 @@ class VecPhysics:
         self.ctrl = np.zeros((num_envs, NUM_DOF))
         self.root_force = np.zeros((num_envs, 3))  # N, world frame, on the pelvis's centre of mass
         self.torso_force = np.zeros((num_envs, 3))  # N, world frame, on the torso's centre of mass
+        self.root_torque = np.zeros((num_envs, 3))  # N m, world frame, on the pelvis
         self.diverged = np.zeros(num_envs, dtype=bool)
         self._qpos = np.zeros((num_envs, NQ))
         self._qvel = np.zeros((num_envs, NV))
@@ -124,6 +125,7 @@ class VecPhysics:
             view.ctrl[:] = self.ctrl[i]
             view.root_force[:] = self.root_force[i]
             view.torso_force[:] = self.torso_force[i]
+            view.root_torque[:] = self.root_torque[i]
             for _ in range(substeps):
                 mujoco.mj_step(model, data)
             mujoco.mj_kinematics(model, data)
@@ -145,7 +147,8 @@ class VecPhysics:
     def step(self, pd_targets: np.ndarray) -> None:
         """One control step of every env with PD targets (num_envs, 28) in rad and the forces in
         `root_force` and `torso_force` (num_envs, 3 each; N, world frame, zero unless set) on the
-        pelvis's and the torso's centres of mass."""
+        pelvis's and the torso's centres of mass, and `root_torque` (num_envs, 3; N m, world frame)
+        on the pelvis."""
         np.copyto(self.ctrl, pd_targets)
         if self._pool is None:
             self._step_chunk(self._chunks[0])
@@ -206,6 +209,7 @@ class _DataViews:
         self.ctrl = data.ctrl
         self.root_force = data.xfrc_applied[1, :3]
         self.torso_force = data.xfrc_applied[1 + TORSO_BODY_ID, :3]
+        self.root_torque = data.xfrc_applied[1, 3:]
         self.qpos = data.qpos
         self.qvel = data.qvel
         self.xpos = data.xpos[_BODIES]

@@ -128,6 +128,11 @@ class Task(ABC):
         """As `root_forces`, on the torso's centre of mass (e.g. `lie_assist.py`); None by default."""
         return None
 
+    def root_torques(self, batch: CharacterBatch) -> np.ndarray | None:
+        """(num_envs, 3) N m, world frame: a torque on the pelvis during the next control step
+        (training help, e.g. `clip_stabiliser.py`), or None for none (the default)."""
+        return None
+
     def advance(self, dt: float) -> None:
         """One control step of `dt` s has passed in every env (called after the physics, before
         `reward`); nothing by default."""

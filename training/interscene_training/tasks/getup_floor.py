@@ -27,7 +27,8 @@ potential-based shaping towards a balanced rise (`rise_shaping.py`: CoM over the
 the standing height), as for the seated get-up. With `tracking_weight` > 0 (training only) the
 reward of clip-started episodes, and with `tracking_fallen` of fallen ones, is blended with a
 DeepMimic-style tracking term along a getup_floor clip, and `tracking_fail_height` ends the
-episodes that leave it (`clip_tracking.py`).
+episodes that leave it (`clip_tracking.py`); `tracking_stabilise` keeps the pelvis of clip
+starts upright along their clip while the policy learns (`clip_stabiliser.py`).
 Success (`target_distance`, `success_radius`): the root height within `iet_radius` (0.2 m) of the
 standing height, the scheduler's recover rule (machine.py: height distance, no fall check). The
 environment's fall check is off (`checks_falls = False`): episodes end on time-out or IET.
@@ -56,6 +57,7 @@ from ..vec_env import CharacterBatch, VecPhysics
 from .assist import AssistedRising
 from .backplay import ReferenceCurriculum
 from .base import EpisodeStarts, TargetWithIET, Task, register_task, standing_starts, turned_about_origin
+from .clip_stabiliser import ClipStabiliser
 from .clip_tracking import ClipTracking
 from .getup import getup_reward
 from .rise_shaping import RiseShaping
@@ -228,7 +230,7 @@ class FloorClipReference:
         return (*self._states.states_at(self.slots[k], row, rng), chosen)
 
 
-class GetupFloorTask(ClipTracking, RiseShaping, AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
+class GetupFloorTask(ClipStabiliser, ClipTracking, RiseShaping, AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
     name = "getup_floor"
     goal_layout = TARGET_GOAL_LAYOUT
     checks_falls = False
@@ -245,6 +247,8 @@ class GetupFloorTask(ClipTracking, RiseShaping, AssistedRising, ReferenceCurricu
         self._init_assist(num_envs)
         self._init_shaping(num_envs, config.rise_shaping)
         self._init_tracking(num_envs, self.reference)
+        self._clip_started = np.zeros(num_envs, dtype=bool)
+        self._init_stabiliser(num_envs, self._pool.models[0].body_subtreemass[1])
 
     @property
     def pool(self) -> ObjectPool:
@@ -255,6 +259,7 @@ class GetupFloorTask(ClipTracking, RiseShaping, AssistedRising, ReferenceCurricu
         starts = self._mixed_starts(env_ids, rng, self.config.clip_start_probability, self._fallen_starts)
         self._start_assisted_episodes(env_ids, rng, starts.qpos[:, 2])
         self._start_shaped_episodes(env_ids)
+        self._start_stabilised(env_ids, self._clip_started[env_ids], starts.qpos)
         n = len(env_ids)
         self.target[env_ids] = np.column_stack((starts.qpos[:, :2], np.full(n, STANDING_ROOT_HEIGHT)))
         self.iet_count[env_ids] = 0
@@ -266,6 +271,7 @@ class GetupFloorTask(ClipTracking, RiseShaping, AssistedRising, ReferenceCurricu
         qpos, qvel, _ = turned_about_origin(self.fallen.qpos[pick], self.fallen.qvel[pick],
                                             rng.uniform(-np.pi, np.pi, n))  # the root is over the origin
         self._start_tracking(env_ids, self._clips_lying_like(qpos[:, 3:7], rng), 0.0)
+        self._clip_started[env_ids] = False
         if self.reference is not None:
             self.start_kind[env_ids] = "fallen"
         return self._starts(qpos, qvel)
@@ -274,6 +280,7 @@ class GetupFloorTask(ClipTracking, RiseShaping, AssistedRising, ReferenceCurricu
         qpos, qvel, history, entry = self.reference.sample(len(env_ids), rng)
         self.start_kind[env_ids] = self._start_kinds(entry)
         self._start_tracking(env_ids, *self.reference.entry_clips_times(entry))
+        self._clip_started[env_ids] = True
         return self._starts(qpos, qvel, history)
 
     @staticmethod
@@ -290,6 +297,7 @@ class GetupFloorTask(ClipTracking, RiseShaping, AssistedRising, ReferenceCurricu
         shaping (`config.rise_shaping`), blended with the clip-tracking term in tracked episodes
         (`clip_tracking.py`); with an assist, also its per-step hold tracking."""
         self._track_hold(batch)
+        self._track_stabilised_hold(self.holding(batch))
         task = getup_reward(self.config.reward, batch, self.target, self.config.root_height_only)
         return self._tracked_reward(batch, task) + self._shaping(batch)
 
