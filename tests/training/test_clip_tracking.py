@@ -247,3 +247,19 @@ def test_the_stabiliser_weakens_as_its_episodes_hold(floor_clips):
     with pytest.raises(ValueError, match="tracking_stabilise"):
         tasks.make_task("getup_floor", floor_config(2, tracking_weight=0.5, tracking_stabilise=-1.0), 2,
                         "train", floor_clips)
+
+
+def test_open_loop_check_counts_standing_and_lying_apart(tmp_path):
+    """A clip that only lies on the floor never stands under open-loop tracking; one that only
+    stands (the default pose, which the PD targets hold for a second) always does."""
+    from interscene_training.floor_clip_check import open_loop_clip_tracking
+
+    t = np.arange(60) / 30.0
+    lying = rising_qpos(t - 10.0, True)  # before the rise for the whole clip
+    standing = rising_qpos(t + 10.0, True)  # after it
+    for name, qpos, stood in (("lying", lying, 0), ("standing", standing, 4)):
+        folder = tmp_path / name
+        folder.mkdir()
+        save_clip(clip_from_qpos(f"floor_{name}", qpos, 30.0, kind="getup_floor"), folder)
+        result = open_loop_clip_tracking(0.0, envs=4, seconds=1.0, motions=str(folder))
+        assert result == {"envs": 4, "stood": stood, "diverged": 0}, name

@@ -1,11 +1,10 @@
 """The clip stabiliser (training only): keeps the pelvis of a clip-tracking getup_floor episode
 upright along its clip while the policy learns the rise, weakened as it learns to stand alone.
 
-Why: open-loop PD tracking of the getup_floor clips' joint angles falls over from every start
-frame; with the pelvis turned towards the clip's orientation and pulled over the clip's xy (no
-vertical force, so the legs still lift the body) the face-down clip stands from every start frame
-tried, and the face-up one reaches a crouch or stands. At half that strength the open-loop
-tracking falls again. So the balance is what a tracking policy has to learn, and the stabiliser
+Why: open-loop PD tracking of the getup_floor clips' joint angles from random clip frames stands
+in none of 64 envs; with the pelvis turned towards the clip's orientation and pulled over the
+clip's xy by this wrench at strength 1 (no vertical force, so the legs still lift the body) in
+61 %, at strength 0.5 in 3 % (`floor_clip_check.py`). So the balance is what a tracking policy has to learn, and the stabiliser
 gives it the rise first and the balance step by step. (The get-ups' assist pulls the root up
 towards the target; from the floor the policy hung in it, `docs/training.md`.)
 

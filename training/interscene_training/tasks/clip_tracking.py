@@ -5,9 +5,10 @@ character leaves it.
 Why: with the get-up reward and the style reward alone no recovery run rose from the floor
 (`docs/training.md`, *Fall recovery*); the backplay frontier, a crouch 0.25-0.5 s before the clip
 stands, finished in 2-6 % of its episodes. Yet the physics can follow the clips' rise: tracking
-the face-down clip's joint angles open-loop with only the pelvis kept upright and over the clip's
-xy (a torque and a horizontal force, no lift) stands from every start frame tried. What the
-policy lacks is the path and the balance along it; the tracking term gives it the path.
+their joint angles open-loop from random clip frames with the pelvis kept on the clip's
+orientation and xy (a torque and a horizontal force, no lift; `clip_stabiliser.py`) stands in
+61 % of 64 envs, and in none without it (`floor_clip_check.py`). What the policy lacks is the
+path and the balance along it; the tracking term gives it the path.
 
 An episode *tracks* clip `c` from clip time `t0`: clip starts track their own clip from their
 frame; with `tracking_fallen`, generated fallen starts track the clip that lies the same way up at
