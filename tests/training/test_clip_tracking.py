@@ -60,6 +60,13 @@ def floor_config(n: int, **fields) -> TrainConfig:
     return c
 
 
+def floor_env(floor_clips, n: int, split: str = "train", eval_mode: bool = False, **fields):
+    """(config, task, env) of a getup_floor task on the stand-in clips with `fields` set."""
+    config = floor_config(n, **fields)
+    task = tasks.make_task("getup_floor", config, n, split, floor_clips)
+    return config, task, TaskEnv(task, config.env, seed=0, eval_mode=eval_mode)
+
+
 def test_tracking_terms_by_hand():
     dof, heights = np.zeros((2, 28)), np.full((2, 15), 0.5)
     ref_dof, ref_heights = dof.copy(), heights.copy()
@@ -79,10 +86,8 @@ def test_facing_up_by_hand():
 
 def test_clip_starts_track_their_clip_and_blend_the_reward(floor_clips):
     n = 16
-    config = floor_config(n, clip_start_probability=1.0, clip_start_seconds=0.0, tracking_weight=0.6,
-                          tracking_fail_height=10.0)
-    task = tasks.make_task("getup_floor", config, n, "train", floor_clips)
-    env = TaskEnv(task, config.env, seed=0)
+    config, task, env = floor_env(floor_clips, n, clip_start_probability=1.0, clip_start_seconds=0.0,
+                                  tracking_weight=0.6, tracking_fail_height=10.0)
     try:
         env.reset()
         clip, t0 = task._track_clip.copy(), task._track_time.copy()
@@ -108,10 +113,8 @@ def test_clip_starts_track_their_clip_and_blend_the_reward(floor_clips):
 
 
 def test_a_tracked_episode_that_leaves_its_clip_ends_like_a_fall(floor_clips):
-    config = floor_config(4, clip_start_probability=1.0, clip_start_seconds=0.2, tracking_weight=1.0,
-                          tracking_fail_height=0.25)
-    task = tasks.make_task("getup_floor", config, 4, "train", floor_clips)
-    env = TaskEnv(task, config.env, seed=0)
+    config, task, env = floor_env(floor_clips, 4, clip_start_probability=1.0, clip_start_seconds=0.2,
+                                  tracking_weight=1.0, tracking_fail_height=0.25)
     try:
         env.reset()
         fell_at = np.full(4, -1)
@@ -125,9 +128,8 @@ def test_a_tracked_episode_that_leaves_its_clip_ends_like_a_fall(floor_clips):
 
 
 def test_fallen_starts_track_the_clip_lying_the_same_way_up(floor_clips):
-    config = floor_config(16, clip_start_probability=0.0, tracking_weight=0.5, tracking_fallen=True)
-    task = tasks.make_task("getup_floor", config, 16, "train", floor_clips)
-    env = TaskEnv(task, config.env, seed=0)
+    config, task, env = floor_env(floor_clips, 16, clip_start_probability=0.0, tracking_weight=0.5,
+                                  tracking_fallen=True)
     try:
         env.reset()
         lib = task.reference.library
@@ -138,9 +140,7 @@ def test_fallen_starts_track_the_clip_lying_the_same_way_up(floor_clips):
         np.testing.assert_allclose(task._track_time, 0.0)
     finally:
         env.close()
-    config.getup_floor.tracking_fallen = False
-    task = tasks.make_task("getup_floor", config, 16, "train", floor_clips)
-    env = TaskEnv(task, config.env, seed=0)
+    config, task, env = floor_env(floor_clips, 16, clip_start_probability=0.0, tracking_weight=0.5)
     try:
         env.reset()
         assert (task._track_clip == NOT_TRACKED).all()
@@ -149,9 +149,8 @@ def test_fallen_starts_track_the_clip_lying_the_same_way_up(floor_clips):
 
 
 def test_evaluation_never_tracks(floor_clips):
-    config = floor_config(4, tracking_weight=1.0, tracking_fallen=True, tracking_fail_height=1e-6)
-    task = tasks.make_task("getup_floor", config, 4, "test", floor_clips)
-    env = TaskEnv(task, config.env, seed=0, eval_mode=True)
+    config, task, env = floor_env(floor_clips, 4, "test", eval_mode=True, tracking_weight=1.0,
+                                  tracking_fallen=True, tracking_fail_height=1e-6)
     try:
         env.reset()
         assert (task._track_clip == NOT_TRACKED).all()
@@ -183,10 +182,8 @@ def test_stabiliser_wrench_by_hand():
 
 def test_the_stabiliser_holds_clip_starts_on_their_turned_clip(floor_clips):
     n = 16
-    config = floor_config(n, clip_start_probability=0.5, clip_start_seconds=0.0, tracking_weight=0.5,
-                          tracking_stabilise=0.8)
-    task = tasks.make_task("getup_floor", config, n, "train", floor_clips)
-    env = TaskEnv(task, config.env, seed=0)
+    config, task, env = floor_env(floor_clips, n, clip_start_probability=0.5, clip_start_seconds=0.0,
+                                  tracking_weight=0.5, tracking_stabilise=0.8)
     try:
         env.reset()
         clip_started = task._clip_started.copy()
@@ -204,8 +201,8 @@ def test_the_stabiliser_holds_clip_starts_on_their_turned_clip(floor_clips):
         np.testing.assert_allclose(env.physics.root_torque, expected)  # what the physics was given
     finally:
         env.close()
-    evaluation = TaskEnv(tasks.make_task("getup_floor", config, 4, "test", floor_clips), config.env,
-                         seed=0, eval_mode=True)
+    _, _, evaluation = floor_env(floor_clips, 4, "test", eval_mode=True, clip_start_probability=0.5,
+                                 clip_start_seconds=0.0, tracking_weight=0.5, tracking_stabilise=0.8)
     try:
         evaluation.reset()
         evaluation.step(np.tile(STAND, (4, 1)))
