@@ -4,8 +4,8 @@ upright along its clip while the policy learns the rise, weakened as it learns t
 Why: open-loop PD tracking of the getup_floor clips' joint angles from random clip frames stands
 in none of 64 envs; with the pelvis turned towards the clip's orientation and pulled over the
 clip's xy by this wrench at strength 1 (no vertical force, so the legs still lift the body) in
-61 %, at strength 0.5 in 3 % (`floor_clip_check.py`). So the balance is what a tracking policy has to learn, and the stabiliser
-gives it the rise first and the balance step by step. (The get-ups' assist pulls the root up
+61 %, at strength 0.5 in 3 % (`floor_clip_check.py`). So the balance is what a tracking policy
+has to learn, and the stabiliser gives it the rise first and the balance step by step. (The get-ups' assist pulls the root up
 towards the target; from the floor the policy hung in it, `docs/training.md`.)
 
 The wrench (`stabiliser_wrench`), world frame, on the pelvis, recomputed every control step:

@@ -192,6 +192,7 @@ class FloorClipReference:
 
     @property
     def library(self):
+        """The motion library of the clips (`MotionLibrary.frames_at` gives their frames)."""
         return self.bank.library
 
     @property
@@ -230,7 +231,8 @@ class FloorClipReference:
         return (*self._states.states_at(self.slots[k], row, rng), chosen)
 
 
-class GetupFloorTask(ClipStabiliser, ClipTracking, RiseShaping, AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
+class GetupFloorTask(ClipStabiliser, ClipTracking, RiseShaping, AssistedRising, ReferenceCurriculum,
+                     TargetWithIET, Task):
     name = "getup_floor"
     goal_layout = TARGET_GOAL_LAYOUT
     checks_falls = False
