@@ -94,6 +94,16 @@ class ClipStabiliser:
         return on if on.any() else None
 
     def _stabiliser_wrench(self, batch) -> tuple[np.ndarray, np.ndarray] | None:
+        """(torque, force), each (num_envs, 3), for `batch`, or None; computed once per batch
+        (the environment asks for the forces and the torques of the same control step)."""
+        cached = getattr(self, "_wrench_cache", None)
+        if cached is not None and cached[0] is batch:
+            return cached[1]
+        wrench = self._compute_wrench(batch)
+        self._wrench_cache = (batch, wrench)
+        return wrench
+
+    def _compute_wrench(self, batch) -> tuple[np.ndarray, np.ndarray] | None:
         on = self._stabilising()
         if on is None:
             return None
