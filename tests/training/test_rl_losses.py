@@ -1,6 +1,7 @@
 """PPO and AMP loss functions against hand-derived values."""
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -133,3 +134,11 @@ def test_replay_buffer_wraps_around():
     assert sorted(buffer.data[:, 0].tolist()) == [2.0, 3.0, 4.0, 5.0]
     sample = buffer.sample(100, np.random.default_rng(0))
     assert sample.dtype == np.float32 and set(sample[:, 0].tolist()) <= {2.0, 3.0, 4.0, 5.0}
+
+
+def test_replay_buffer_clips_values_beyond_float16():
+    buffer = amp.ReplayBuffer(capacity=4, size=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the overflowing cast warned before the clip
+        buffer.insert(np.array([[1e6], [-np.inf], [np.nan], [1.5]], dtype=np.float32))
+    assert buffer.data[:, 0].tolist() == [65504.0, -65504.0, 0.0, 1.5]

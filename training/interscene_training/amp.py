@@ -75,7 +75,11 @@ def discriminator_loss(disc: Discriminator, agent: torch.Tensor, demo: torch.Ten
 
 
 class ReplayBuffer:
-    """Ring buffer of past agent discriminator samples, stored as float16 (sampling returns float32)."""
+    """Ring buffer of past agent discriminator samples, stored as float16 (sampling returns float32).
+
+    Values beyond float16's finite range (|x| > 65504, a diverging simulation) are clipped to it on
+    insert, and NaN is stored as 0, so no inf or NaN enters the buffer.
+    """
 
     def __init__(self, capacity: int, size: int):
         self.data = np.zeros((capacity, size), dtype=np.float16)
@@ -88,6 +92,8 @@ class ReplayBuffer:
 
     def insert(self, samples: np.ndarray) -> None:
         samples = np.asarray(samples)[-self.capacity:]
+        limit = float(np.finfo(np.float16).max)
+        samples = np.nan_to_num(samples, nan=0.0, posinf=limit, neginf=-limit).clip(-limit, limit)
         n = len(samples)
         end = self._next + n
         if end <= self.capacity:
