@@ -122,7 +122,9 @@ def test_planners_agree_on_feasibility(free_spaces):
 def test_start_and_goal_errors(box_room):
     settings = PlannerSettings(planner="rrtconnect")
     far = [-2.0, -2.0]
-    assert plan_path(box_room, [0.0, 0.0], far, settings).error_code == START_OCCUPIED   # 0.8 m deep
+    shallow_escape = settings.replace(escape_radius=0.5)
+    assert plan_path(box_room, [0.0, 0.0], far, shallow_escape).error_code == START_OCCUPIED   # 0.8 m deep
+    assert plan_path(box_room, [0.0, 0.0], far, settings).ok                   # the default escapes 1.2 m
     assert plan_path(box_room, far, [0.7, 0.0], settings).error_code == GOAL_OCCUPIED
     assert plan_path(box_room, far, [3.5, 0.0], settings).error_code == OUTSIDE_MAP
     assert plan_path(box_room, [math.nan, 0.0], far, settings).error_code == OUTSIDE_MAP
@@ -130,6 +132,24 @@ def test_start_and_goal_errors(box_room):
     assert plan_path(box_room, far, [2.0, 2.0], settings.replace(planner="prm")).error_code == INVALID_PLANNER
     bad_budget = settings.replace(time_budget_s=-1.0)
     assert plan_path(box_room, far, [2.0, 2.0], bad_budget).error_code == INVALID_PLANNER
+
+
+def test_every_seat_and_lie_target_of_the_bundled_scenes_escapes(scenes, free_spaces):
+    """A character still over the seat after a get-up gets a path: the first default, 0.5 m, left
+    the sit targets 0.48-0.66 m inside the inflated footprints (START_OCCUPIED mid-plan)."""
+    settings = PlannerSettings(planner="astar")
+    for name, scene in scenes.items():
+        free = free_spaces[name]
+        for info in scene.object_infos.values():
+            for target in (info.sit_target, info.lie_target):
+                if target is not None:
+                    start = np.asarray(target, dtype=float)[:2]
+                    escape = free.nearest_free(start, settings.escape_radius)
+                    assert not free.is_free(start) and escape is not None, (name, info.name)
+    chair = scenes["living_room"].object_infos["chair_1"]        # where a plan stopped so
+    result = plan_path(free_spaces["living_room"], np.asarray(chair.sit_target)[:2], chair.approach_point, settings)
+    assert result.ok and 0.5 < result.escape_distance <= settings.escape_radius
+    assert free_spaces["living_room"].path_free(result.path[1:])
 
 
 def test_start_inside_an_inflated_footprint_escapes(box_room):

@@ -205,20 +205,35 @@ class FreeSpace:
         p = np.asarray(xy, dtype=float).reshape(2)
         if self.is_free(p):
             return p.copy()
-        candidates = [self._pushed_out(p, poly) for poly in self.polygons]
         lo_x, hi_x, lo_y, hi_y = self.bounds
-        candidates = [np.clip(c, [lo_x, lo_y], [hi_x, hi_y]) for c in candidates]
-        for radius in np.arange(step, max_distance + 1e-12, step):
-            count = max(8, int(math.ceil(2 * math.pi * radius / step)))
-            angles = np.linspace(0, 2 * math.pi, count, endpoint=False)
-            candidates.append(p + radius * np.column_stack([np.cos(angles), np.sin(angles)]))
-        points = np.vstack([np.reshape(c, (-1, 2)) for c in candidates])
+        pushed = [np.clip(self._pushed_out(p, poly), [lo_x, lo_y], [hi_x, hi_y]) for poly in self.polygons]
+        best, best_distance = self._nearest_free_of(p, np.reshape(pushed, (-1, 2)), max_distance)
+        radii = np.arange(step, max_distance + 1e-12, step)
+        for first in range(0, len(radii), 16):                  # ring bands, nearest first
+            if radii[first] > best_distance:
+                break
+            rings = []
+            for radius in radii[first:first + 16]:
+                count = max(8, int(math.ceil(2 * math.pi * radius / step)))
+                angles = np.linspace(0, 2 * math.pi, count, endpoint=False)
+                rings.append(p + radius * np.column_stack([np.cos(angles), np.sin(angles)]))
+            point, distance = self._nearest_free_of(p, np.vstack(rings), max_distance)
+            if distance < best_distance:
+                best, best_distance = point, distance
+        return best
+
+    def _nearest_free_of(self, p: np.ndarray, points: np.ndarray, max_distance: float):
+        """(the free point of ``points`` (N, 2) nearest to ``p`` within ``max_distance``, its
+        distance), or (None, inf); ties go to the earlier point."""
         dist = np.linalg.norm(points - p, axis=1)
         keep = dist <= max_distance + 1e-12
         points, dist = points[keep], dist[keep]
         order = np.argsort(dist, kind="stable")
-        free = self.is_free(points[order])
-        return points[order][np.argmax(free)].copy() if free.any() else None
+        free = self.is_free(points[order]) if len(order) else np.zeros(0, dtype=bool)
+        if not free.any():
+            return None, math.inf
+        k = order[int(np.argmax(free))]
+        return points[k].copy(), float(dist[k])
 
     def _pushed_out(self, p: np.ndarray, poly: np.ndarray) -> np.ndarray:
         """``p`` moved along the direction away from ``poly``'s nearest boundary point to ``radius``."""

@@ -30,6 +30,12 @@ def _no_points() -> np.ndarray:
     return np.zeros((0, 2))
 
 
+ESCAPE_RADIUS = 1.2
+"""m: how far a start inside an inflated footprint may move to free space. A character that has
+just stood up from a seat (or failed to) still has its root near the seat target: from the bundled
+scenes' sit targets free space is 0.48-0.66 m away, from the bed's lie target 1.10 m."""
+
+
 @dataclass(frozen=True)
 class PlannerSettings:
     """How to plan one path. ``time_budget_s`` 0 = the planner's default budget."""
@@ -38,7 +44,7 @@ class PlannerSettings:
     time_budget_s: float = 0.0
     seed: int = 1                # OMPL RNG seed (> 0: reproducible when the iteration cap ends RRT*)
     max_iterations: int = 1500   # RRT* iteration cap (0 = run for the whole time budget)
-    escape_radius: float = 0.5   # m: a start inside an inflated footprint moves out by at most this
+    escape_radius: float = ESCAPE_RADIUS  # m: a start inside an inflated footprint moves at most this
     smooth: bool = True          # round the corners of the shortcut path where that stays free
     max_fillet_cut: float = 0.4  # m: longest cut-back of a corner fillet along each segment
 

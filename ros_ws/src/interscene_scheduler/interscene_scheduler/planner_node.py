@@ -31,6 +31,7 @@ from interscene_core import graph_names as names
 from interscene_core.config import option
 from interscene_core.planning import (INVALID_PLANNER, PLANNERS, UNKNOWN, UNKNOWN_SCENE, FreeSpace,
                                       PlannerSettings, PlanResult, plan_path, time_path)
+from interscene_core.planning.result import ESCAPE_RADIUS
 from interscene_core.planning.trajectory import START_ACCELERATION
 from interscene_core.scene import SceneError, bundled_scene_names, load_scene, resolve_scene_file, scene_path
 from interscene_sim.ros_common import LATCHED_QOS, apply_ros_parameters, run_scene_node
@@ -54,7 +55,7 @@ class PlannerConfig:
     slow_corners: bool = option(True, "slow down at sharp corners of the timed path")
     start_acceleration: float = option(START_ACCELERATION, "m/s^2: the timed path ramps up from the request's "
                                        "start_speed at this rate (0 = no ramp: full speed from the first pose)")
-    escape_radius: float = option(0.5, "m a start inside an inflated footprint may move to free space")
+    escape_radius: float = option(ESCAPE_RADIUS, "m a start inside an inflated footprint may move to free space")
 
 
 def check_config(config: PlannerConfig) -> None:
