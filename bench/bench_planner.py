@@ -5,6 +5,8 @@ rounding + final check; the per-scene grid and visibility graph are built before
 timed separately), and path lengths as ratios per query: vs the paper's grid A* (its final,
 shortcut path) and vs the exact reference (the visibility graph's raw shortest path, within
 ~0.01 % of the true optimum). "raw" is the back end's own path, "final" what plan_path returns.
+Then the escape: ``nearest_free`` from every sit and lie target of the scenes (a character still
+over its seat) at the default radius, as a ratio to A*'s median planning time.
 Prints a Markdown table (p50 / p90 over queries; a shared machine is noisy: read the ratios).
 
 Usage: python bench/bench_planner.py [--planners rrtstar@1500,rrtconnect,astar] [--seed 1]
@@ -18,7 +20,7 @@ import time
 
 import numpy as np
 
-from interscene_core.planning import (FreeSpace, PlannerSettings, grid_for, plan_path, polyline_length,
+from interscene_core.planning import (ESCAPE_RADIUS, FreeSpace, PlannerSettings, grid_for, plan_path, polyline_length,
                                       visibility_graph_for)
 from interscene_core.scene import bundled_scene_names, load_scene, scene_path
 
@@ -77,6 +79,28 @@ def print_table(title: str, mask: np.ndarray, rows: dict, reference: np.ndarray)
         print("| " + " | ".join(cells) + " |")
 
 
+def print_escapes(astar_ms_p50: float) -> None:
+    """``nearest_free`` at ESCAPE_RADIUS from every sit / lie target of the bundled scenes."""
+    times, distances = [], []
+    for name in bundled_scene_names():
+        scene = load_scene(scene_path(name))
+        free = FreeSpace.from_scene(scene)
+        for info in scene.object_infos.values():
+            for target in (info.sit_target, info.lie_target):
+                if target is None:
+                    continue
+                start = np.asarray(target, dtype=float)[:2]
+                t0 = time.perf_counter()
+                escape = free.nearest_free(start, ESCAPE_RADIUS)
+                times.append(1e3 * (time.perf_counter() - t0))
+                distances.append(np.linalg.norm(escape - start) if escape is not None else np.nan)
+    print(f"\nescape from {len(times)} seat targets (radius {ESCAPE_RADIUS:g} m)\n")
+    print("| found | distance min-max (m) | time p50 (ms) | time p90 (ms) | time p50 / A* plan p50 |")
+    print("|---|---|---|---|---|")
+    print(f"| {int(np.isfinite(distances).sum())}/{len(times)} | {np.nanmin(distances):.2f}-{np.nanmax(distances):.2f} "
+          f"| {percentile(times, 50):.1f} | {percentile(times, 90):.1f} | {percentile(times, 50) / astar_ms_p50:.2f} |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--planners", default=DEFAULT_PLANNERS, help="comma-separated planner specs")
@@ -102,6 +126,7 @@ def main() -> None:
     rows = {spec: run_planner(settings_for(spec, args.seed), work) for spec in specs}
     print_table(f"all {len(work)} queries ({len(spaces)} scenes)", np.ones(len(work), bool), rows, reference)
     print_table(f"the {blocked.sum()} queries without a straight line of sight", blocked, rows, reference)
+    print_escapes(percentile(rows["astar"]["time_ms"], 50))
 
 
 if __name__ == "__main__":

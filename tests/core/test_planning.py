@@ -135,8 +135,8 @@ def test_start_and_goal_errors(box_room):
 
 
 def test_every_seat_and_lie_target_of_the_bundled_scenes_escapes(scenes, free_spaces):
-    """A character still over the seat after a get-up gets a path: the first default, 0.5 m, left
-    the sit targets 0.48-0.66 m inside the inflated footprints (START_OCCUPIED mid-plan)."""
+    """A character still over the seat after a get-up gets a path: free space is 0.48-0.66 m from
+    the sit targets, and the first default, 0.5 m, ended plans there with START_OCCUPIED."""
     settings = PlannerSettings(planner="astar")
     for name, scene in scenes.items():
         free = free_spaces[name]

@@ -13,15 +13,15 @@ from .free_space import FreeSpace
 from .grid_astar import GridMap, solve_astar
 from .ompl_planner import OMPL_PLANNERS, solve_ompl
 from .planners import PLANNERS, grid_for, plan_path, register_planner, visibility_graph_for
-from .result import (ERROR_NAMES, GOAL_OCCUPIED, INVALID_PLANNER, NO_VALID_PATH, NONE, OUTSIDE_MAP,
-                     START_OCCUPIED, TIMEOUT, UNKNOWN, UNKNOWN_SCENE, PlannerOutcome, PlannerSettings,
+from .result import (ERROR_NAMES, ESCAPE_RADIUS, GOAL_OCCUPIED, INVALID_PLANNER, NO_VALID_PATH, NONE,
+                     OUTSIDE_MAP, START_OCCUPIED, TIMEOUT, UNKNOWN, UNKNOWN_SCENE, PlannerOutcome, PlannerSettings,
                      PlanResult, polyline_length)
 from .smoothing import densify, postprocess, round_corners, shortcut
 from .trajectory import TimedTrajectory, future_targets, time_path
 from .visibility_graph import VisibilityGraph
 
 __all__ = [
-    "ERROR_NAMES", "GOAL_OCCUPIED", "INVALID_PLANNER", "NO_VALID_PATH", "NONE", "OMPL_PLANNERS",
+    "ERROR_NAMES", "ESCAPE_RADIUS", "GOAL_OCCUPIED", "INVALID_PLANNER", "NO_VALID_PATH", "NONE", "OMPL_PLANNERS",
     "OUTSIDE_MAP", "PLANNERS", "START_OCCUPIED", "TIMEOUT", "UNKNOWN", "UNKNOWN_SCENE", "FreeSpace",
     "GridMap", "PlanResult", "PlannerOutcome", "PlannerSettings", "TimedTrajectory", "VisibilityGraph",
     "densify", "future_targets", "grid_for", "plan_path", "polyline_length", "postprocess",

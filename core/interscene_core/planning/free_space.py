@@ -20,6 +20,8 @@ import numpy as np
 
 from interscene_core.scene import CHARACTER_RADIUS, Scene
 
+from .result import ESCAPE_RADIUS
+
 TOLERANCE = 1e-9
 """m: a point exactly ``radius`` away from a footprint counts as free (scene-format rule)."""
 
@@ -196,7 +198,7 @@ class FreeSpace:
         return bool(np.all(self.segment_free(p[:-1], p[1:])))
 
     # --- escape ---------------------------------------------------------------------------------
-    def nearest_free(self, xy, max_distance: float = 0.5, step: float = 0.005) -> np.ndarray | None:
+    def nearest_free(self, xy, max_distance: float = ESCAPE_RADIUS, step: float = 0.005) -> np.ndarray | None:
         """The free point nearest to ``xy`` within ``max_distance`` (m), or None.
 
         Candidates: ``xy`` pushed straight out of each nearby inflated footprint (the exact answer

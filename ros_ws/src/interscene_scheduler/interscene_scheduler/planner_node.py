@@ -29,9 +29,8 @@ from rclpy.node import Node
 
 from interscene_core import graph_names as names
 from interscene_core.config import option
-from interscene_core.planning import (INVALID_PLANNER, PLANNERS, UNKNOWN, UNKNOWN_SCENE, FreeSpace,
-                                      PlannerSettings, PlanResult, plan_path, time_path)
-from interscene_core.planning.result import ESCAPE_RADIUS
+from interscene_core.planning import (ESCAPE_RADIUS, INVALID_PLANNER, PLANNERS, UNKNOWN, UNKNOWN_SCENE,
+                                      FreeSpace, PlannerSettings, PlanResult, plan_path, time_path)
 from interscene_core.planning.trajectory import START_ACCELERATION
 from interscene_core.scene import SceneError, bundled_scene_names, load_scene, resolve_scene_file, scene_path
 from interscene_sim.ros_common import LATCHED_QOS, apply_ros_parameters, run_scene_node
