@@ -422,3 +422,46 @@ def test_clip_starts_follow_the_backplay_window_and_stand_at_the_seated_root(tmp
     assert set(task.start_kind) == {"database"}
     config.getup.rsi_probability = 0.0
     assert GetupTask(config.getup, 4, "train", demos.getup_reference).reference is None
+
+
+def test_database_object_curriculum_draws_the_objects_not_held_more(tmp_path):
+    """Even rows sit on object 0, odd rows on object 1 (small_database). With share 1 and decay 1,
+    two held episodes on object 0 and two not held on object 1 give rates (2.5/3, 0.5/3), weights
+    1 - rate + 0.05 = (0.2167, 0.8833), so object 1 is drawn with p = 0.8833 / 1.1 = 0.803."""
+    config, database = config_on_small_database(tmp_path)
+    config.getup.object_curriculum, config.getup.object_curriculum_decay = 1.0, 1.0
+    task = GetupTask(config.getup, 4, "train")
+    envs = np.arange(4)
+    task._count_database_episodes(envs, np.array([0, 2, 1, 3]))
+    holding = np.array([True, True, False, True])
+    task.holding = lambda batch: holding
+    for step in range(task.hold_steps):
+        if step == task.hold_steps - 1:  # env 3's streak breaks on the last step: not held
+            holding = np.array([True, True, False, False])
+        task._track_database_hold(None)
+    task._end_database_episodes(envs)
+    curriculum = task.database_curriculum
+    np.testing.assert_allclose(curriculum.successes, [2.0, 0.0])
+    np.testing.assert_allclose(curriculum.counts, [2.0, 2.0])
+    np.testing.assert_allclose(curriculum.probabilities(), [0.2166667 / 1.1, 0.8833333 / 1.1], atol=1e-6)
+    rows = task._database_rows(4000, np.random.default_rng(0))
+    assert set(rows.tolist()) == set(range(6))
+    assert np.mean(database.object_index[rows] == 1) == pytest.approx(0.803, abs=0.03)
+    task._end_database_episodes(envs)  # nothing counted since: nothing recorded again
+    np.testing.assert_allclose(curriculum.counts, [2.0, 2.0])
+    assert task.observe_episodes({})["curriculum/object_success_mean"] == pytest.approx(0.5)
+    # the state carries over; a state saved for another database's objects starts afresh
+    fresh = GetupTask(config.getup, 4, "train")
+    fresh.restore_curriculum_state(task.curriculum_state())
+    np.testing.assert_allclose(fresh.database_curriculum.counts, [2.0, 2.0])
+    other = {"database_objects": {"successes": [1.0, 2.0, 3.0], "counts": [3.0, 3.0, 3.0]}}
+    fresh.restore_curriculum_state(task.curriculum_state() | other)
+    np.testing.assert_allclose(fresh.database_curriculum.counts, [2.0, 2.0])
+    # evaluation draws the rows evenly and counts nothing
+    task.eval_mode = True
+    np.testing.assert_array_equal(np.sort(task._database_rows(6, np.random.default_rng(1))), np.arange(6))
+    task._count_database_episodes(envs, np.array([0, 2, 1, 3]))
+    assert not task._database_counted.any()
+    # without the option the task has no curriculum and draws rows as before
+    config.getup.object_curriculum = 0.0
+    assert GetupTask(config.getup, 4, "train").database_curriculum is None

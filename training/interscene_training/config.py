@@ -252,6 +252,12 @@ class GetupTaskConfig(GetupRewardConfig, BackplayConfig, AssistConfig):
                                                "body-origin height, m) are at most this high, leaving out sitting "
                                                "with the legs stretched out on a deep seat; 0 = every state "
                                                "(evaluation always uses the whole test database)")
+    object_curriculum: float = option(0.0, "share of the database starts whose object is drawn by failure to "
+                                           "hold the stand (tasks/database_curriculum.py: weight 1 - the "
+                                           "object's recent held rate + 0.05), then a uniform row of it; the "
+                                           "rest uniform over rows; 0 = uniform rows; training only")
+    object_curriculum_decay: float = option(0.9, "object curriculum: factor on an object's counts at each of its "
+                                                 "episodes (a window of ~1 / (1 - decay) episodes)")
 
 
 @dataclass

@@ -43,6 +43,10 @@ grows, so that standing up from low seats is seen before the policy can do it al
 `assist_probability` of the episodes (with `assist_below_height`, of those starting lower) are
 helped, drawn per episode and not observed, for their first `assist_seconds`.
 
+Prioritised objects (training only, `object_curriculum` > 0; `database_curriculum.py`): a share
+of the database starts draws its object by how rarely the policy held the stand from it, then a
+row of that object.
+
 Rise shaping (training only, `rise_shaping` > 0; `rise_shaping.py`): a potential-based term that
 pays for moving the centre of mass over the feet and the root up to the target's height, the
 preparation a rise from a low seat needs before the gated rewards pay anything.
@@ -77,7 +81,8 @@ from ..seated_poses import SeatedPoseDatabase, object_from_record
 from ..vec_env import CharacterBatch
 from .assist import AssistedRising
 from .backplay import ReferenceCurriculum
-from .base import EpisodeStarts, TargetWithIET, Task, draw_rows, register_task, turned_about_origin
+from .base import EpisodeStarts, TargetWithIET, Task, register_task, turned_about_origin
+from .database_curriculum import DatabaseCurriculum
 from .rise_shaping import RiseShaping
 
 
@@ -150,7 +155,7 @@ def getup_reward(kind: str, batch: CharacterBatch, target: np.ndarray, root_heig
     return stand_up_reward(root_pos, head_height, batch.body_pos[:, FEET, 2], target, head, foot, root_gate=gate)
 
 
-class GetupTask(RiseShaping, AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
+class GetupTask(DatabaseCurriculum, RiseShaping, AssistedRising, ReferenceCurriculum, TargetWithIET, Task):
     name = "getup"
     posture = "sit"  # of the database states
     goal_layout = SIT_GOAL_LAYOUT
@@ -184,6 +189,7 @@ class GetupTask(RiseShaping, AssistedRising, ReferenceCurriculum, TargetWithIET,
         self._allocate_object_goals(num_envs)
         self._init_assist(num_envs)
         self._init_shaping(num_envs, config.rise_shaping)
+        self._init_database_curriculum(num_envs, config.object_curriculum, config.object_curriculum_decay)
 
     @property
     def pool(self) -> ObjectPool:
@@ -191,6 +197,7 @@ class GetupTask(RiseShaping, AssistedRising, ReferenceCurriculum, TargetWithIET,
 
     def sample_starts(self, env_ids, rng) -> EpisodeStarts:
         env_ids = np.asarray(env_ids)
+        self._end_database_episodes(env_ids)
         starts = self._mixed_starts(env_ids, rng, self.config.rsi_probability, self._database_starts)
         self._start_assisted_episodes(env_ids, rng, starts.qpos[:, 2])
         self._start_shaped_episodes(env_ids)
@@ -217,7 +224,8 @@ class GetupTask(RiseShaping, AssistedRising, ReferenceCurriculum, TargetWithIET,
 
     def _database_starts(self, env_ids, rng) -> EpisodeStarts:
         n = len(env_ids)
-        pick = self.start_rows[draw_rows(len(self.start_rows), n, rng, self.eval_mode)]
+        pick = self._database_rows(n, rng)
+        self._count_database_episodes(env_ids, pick)
         index = self.database.object_index[pick]
         yaw = rng.uniform(-np.pi, np.pi, n)
         qpos, qvel, turn = turned_about_origin(self.database.qpos[pick], self.database.qvel[pick], yaw)
@@ -253,6 +261,7 @@ class GetupTask(RiseShaping, AssistedRising, ReferenceCurriculum, TargetWithIET,
         """The task reward (`config.reward`) plus the rise shaping (`config.rise_shaping`,
         `rise_shaping.py`); with an assist, also its per-step hold tracking."""
         self._track_hold(batch)
+        self._track_database_hold(batch)
         return self._base_reward(batch) + self._shaping(batch)
 
     def _base_reward(self, batch: CharacterBatch) -> np.ndarray:
