@@ -16,7 +16,7 @@ from interscene_core.planning import time_path
 from interscene_core.scene import load_scene, scene_path
 from interscene_core.scheduling import (ACTION_RULES, CONTINUE, FELL, REPLAN, RETRY_GETUP_BELOW, RETRY_RETREAT,
                                         STALLED, SUCCEEDED, TIMED_OUT, ExecStep, InstructionError, Seat, Step,
-                                        StepRules, codes, evaluate, expand, parse_text_instruction,
+                                        StepRules, codes, evaluate, expand, getup_again, parse_text_instruction,
                                         policy_silence_reason, resume_after_fall, retry_interaction, seat_after,
                                         skill_for, standing_point, start_progress)
 from interscene_core.scheduling.skills import (ALL_SKILLS, SKILL_OF_ACTION, checkpoint_dir,
@@ -317,6 +317,27 @@ def test_a_stalled_sit_is_retried_from_beyond_its_approach_point(living):
     assert summary(seated)[2] == ("getup", "getup", "chair_1", True, 0)
     np.testing.assert_allclose(seated[2].target, standing_point(living["chair_1"], living["chair_1"].sit_target))
     assert summary(seated)[3:] == summary(retried)[2:]
+
+
+def test_a_getup_is_engaged_again_after_its_tuck(living):
+    out = expand([Step("sit", "chair_1"), Step("getup"), Step("walk_to", point=(0.0, -1.0))], living,
+                 tuck_before_getup=True)
+    assert [s.action for s in out] == ["follow", "sit", "tuck", "getup", "follow"]
+    getup = out[3]
+    # after the failed get-up (index 3): its tuck and a copy of it, marked inserted, then the rest
+    again = getup_again(out, 4, getup, tuck_before_getup=True)
+    assert summary(again) == summary(out)[:4] + [("tuck", "tuck", "chair_1", True, 1),
+                                                  ("getup", "getup", "chair_1", True, 1)] + summary(out)[4:]
+    np.testing.assert_allclose(again[5].target, getup.target)
+    # before a follow (index 4) that would start from the seat; no tuck where the scheduler tucks none
+    assert summary(getup_again(out, 4, getup)) == summary(out)[:4] + [("getup", "getup", "chair_1", True, 1)] \
+        + summary(out)[4:]
+    # from lying: the getup_lying skill, never a tuck
+    lying = expand([Step("getup")], living, Seat("sofa_1", "lie"), tuck_before_getup=True)
+    assert summary(getup_again(lying, 1, lying[0], tuck_before_getup=True)) == [
+        ("getup", "getup_lying", "sofa_1", False, 0), ("getup", "getup_lying", "sofa_1", True, 0)]
+    with pytest.raises(ValueError, match="needs a getup step"):
+        getup_again(out, 1, out[0])
 
 
 def test_a_fall_is_detected_except_while_recovering(living):

@@ -381,3 +381,94 @@ def test_asked_to_tuck_the_scheduler_runs_the_tuck_node_before_a_get_up_from_sit
         assert tuck_targets[0][list(KNEE_DOFS)].min() < TUCK_KNEE - 0.3  # it starts from the seated knees (1.25 rad)
     finally:
         graph.close()
+
+
+class SeatedGetup:
+    """A 'getup' policy that holds the joint angles of the first state it sees: the character stays
+    seated, so every get-up times out."""
+
+    skill = "getup"
+
+    def __init__(self):
+        self.hold = None
+
+    def reset(self) -> None:
+        self.hold = None
+
+    def pd_targets(self, state, goal):
+        if self.hold is None:
+            self.hold = np.asarray(state.dof_pos, dtype=float).copy()
+        return self.hold
+
+
+def test_a_getup_that_times_out_is_engaged_again_after_a_tuck(monkeypatch):
+    """Seated on stool_2 with a get-up policy that never rises: the get-up times out after 15 s,
+    the scheduler inserts the tuck (done at once: the seated root is above 0.6 m) and the get-up
+    once more (max_getup_retries 1), and the second time-out ends the instruction."""
+    monkeypatch.setitem(controllers._REGISTRY, "getup", lambda checkpoint: SeatedGetup())
+    graph = InProcessGraph()
+    try:
+        context = graph.context
+        graph.add(SimNode(SimConfig(scene="living_room", mode="lockstep", start_on="stool_2"),
+                          {"scene", "mode", "start_on"}, context=context))
+        for skill in ("stand", "tuck", "getup"):
+            graph.add(PolicyNode(PolicyConfig(skill=skill), {"skill"}, context=context))
+        graph.add(SchedulerNode(SchedulerConfig(scene="living_room", start_on="stool_2", discovery_timeout=1.0,
+                                                tuck_before_getup=True, max_getup_retries=1),
+                                {"scene", "start_on", "discovery_timeout", "tuck_before_getup", "max_getup_retries"},
+                                context=context))
+        probe = graph.add(Probe(context))
+        assert probe.action.wait_for_server(timeout_sec=10.0)
+        result = probe.result(probe.send("get up", instruction_id="again"), timeout_s=240.0).result
+    finally:
+        graph.close()
+    rows = [(r.step.action, r.success, r.error_code) for r in result.step_results]
+    assert rows == [("tuck", True, codes.NONE), ("getup", False, codes.STEP_TIMEOUT),
+                    ("tuck", True, codes.NONE), ("getup", False, codes.STEP_TIMEOUT)], result.error_msg
+    assert result.step_results[2].duration < 0.1  # perched: the tuck is not needed
+    assert result.error_code == codes.STEP_TIMEOUT and "not done after 15.0 s" in result.error_msg
+    recovering = [s.reason for s in probe.feedback if s.state == "recovering"]
+    assert len(recovering) == 1 and recovering[0].endswith("getting up again (get-up retry 1 of 1)"), recovering
+    getup_goals = [g.step_index for g in probe.goals if g.instruction_id == "again" and g.skill == "getup"]
+    assert getup_goals == [1, 3]
+
+
+def test_a_follow_that_would_start_from_the_seat_gets_the_getup_first():
+    """After a get-up counted as done, the character can sink back onto the seat before the next
+    follow starts; with the root under RETRY_GETUP_BELOW the runner inserts the tuck and the get-up
+    again before the follow, while it has get-up retries left."""
+    from types import SimpleNamespace
+
+    from interscene_core.scheduling import RETRY_GETUP_BELOW, Seat, Step, StepRules, expand
+    from interscene_scheduler.instruction_runner import InstructionRun
+
+    living = load_scene(scene_path("living_room")).object_infos
+    steps = expand([Step("getup"), Step("walk_to", point=(0.0, -1.0))], living, Seat("chair_1", "sit"),
+                   tuck_before_getup=True)
+    assert [s.action for s in steps] == ["tuck", "getup", "follow"]
+    reports = []
+    graph = SimpleNamespace(rules=StepRules(max_getup_retries=1), state=None, report=lambda run: reports.append(run.reason))
+    graph.latest_state = lambda: graph.state
+
+    def run_at(index: int, root_height: float) -> InstructionRun:
+        run = InstructionRun(graph, Instruction(), "sank", Seat("chair_1", "sit"))
+        run.exec_steps, run.index = list(steps), index
+        graph.state = SimpleNamespace(root_pos=np.array([1.6, 1.2, root_height]))
+        return run
+
+    standing = run_at(2, 0.85)
+    assert not standing._sank_back_before(steps[2]) and standing.exec_steps == steps
+    seated = run_at(2, RETRY_GETUP_BELOW - 0.1)
+    assert seated._sank_back_before(steps[2])
+    assert [(s.action, s.inserted) for s in seated.exec_steps] == [
+        ("tuck", True), ("getup", False), ("tuck", True), ("getup", True), ("follow", False)]
+    assert seated.index == 2 and seated.getup_retries == 1 and seated.state == "recovering"
+    assert "back on the seat, getting up again (get-up retry 1 of 1)" in reports[-1]
+    seated.index = 4  # the follow again, still low: no retry left, it runs as it is
+    assert not seated._sank_back_before(seated.exec_steps[4]) and len(seated.exec_steps) == 5
+    first = run_at(0, 0.5)  # a tuck is no follow; a follow without a get-up before it is left alone
+    assert not first._sank_back_before(steps[0])
+    walk = expand([Step("walk_to", point=(0.0, -1.0))], living)
+    alone = run_at(0, 0.5)
+    alone.exec_steps = walk
+    assert not alone._sank_back_before(walk[0])

@@ -8,8 +8,8 @@ World frame (origin on the floor at the room centre, +z up), metres, simulation 
 from . import codes
 from .codes import InstructionError, error_name
 from ..standing_targets import GETUP_STEP_OUT, STANDING_ROOT_HEIGHT
-from .expansion import (RETRY_GETUP_BELOW, RETRY_RETREAT, anchored_to_feet, expand, recover_step, resume_after_fall,
-                        retry_interaction, seat_after, standing_point)
+from .expansion import (RETRY_GETUP_BELOW, RETRY_RETREAT, anchored_to_feet, expand, getup_again, recover_step,
+                        resume_after_fall, retry_interaction, seat_after, standing_point)
 from .machine import (ACTION_RULES, CONTINUE, FELL, REPLAN, STALLED, SUCCEEDED, TIMED_OUT, ActionRule, Decision,
                       StepProgress, StepRules, evaluate, path_deviation, policy_silence_reason,
                       start_progress, time_limit)
@@ -23,7 +23,7 @@ __all__ = [
     "FELL", "GETUP_STEP_OUT", "InstructionError", "RECOVER_SKILL", "REPLAN", "RETRY_GETUP_BELOW", "RETRY_RETREAT", "STALLED",
     "STANDING_ROOT_HEIGHT", "STAND_SKILL", "SUCCEEDED", "Seat", "Step", "StepProgress", "StepRules",
     "TIMED_OUT", "USER_ACTIONS", "anchored_to_feet", "checkpoint_dir", "codes", "deployable_skills",
-    "error_name", "evaluate", "expand", "has_checkpoint", "parse_text_instruction", "path_deviation",
+    "error_name", "evaluate", "expand", "getup_again", "has_checkpoint", "parse_text_instruction", "path_deviation",
     "policy_silence_reason", "recover_step", "resume_after_fall", "retry_interaction", "seat_after",
     "skill_for", "standing_point", "start_progress", "time_limit",
 ]

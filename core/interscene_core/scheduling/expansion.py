@@ -26,7 +26,9 @@ World frame, metres. Rules, applied in order while tracking where the character 
 A fall (machine.py) interrupts a step: :func:`resume_after_fall` inserts a recover step and
 re-expands the rest of the instruction from a standing character. A sit that stalls in front of
 its seat is tried again: :func:`retry_interaction` inserts a retreat, the walk back to the
-approach point and the sit again.
+approach point and the sit again. A get-up that timed out, or one that counted as done but left
+the character back on the seat when the next follow step starts (the root under
+``RETRY_GETUP_BELOW``), is engaged again: :func:`getup_again` inserts its tuck and the get-up.
 """
 
 from __future__ import annotations
@@ -243,6 +245,20 @@ def resume_after_fall(steps: Sequence[Step], objects: Mapping[str, ObjectInfo],
         source += 1
     resumed = expand(tail, objects, None, source, tuck_before_getup) if tail else []
     return list(exec_steps[:index + 1]) + [recover_step(root_xy, exec_steps[index].source_index)] + resumed
+
+
+def getup_again(exec_steps: Sequence[ExecStep], at: int, getup: ExecStep,
+                tuck_before_getup: bool = False) -> list[ExecStep]:
+    """``exec_steps`` with a copy of the getup step ``getup`` inserted at position ``at`` (marked
+    inserted), after a tuck step where it gets up from sitting and ``tuck_before_getup`` (the tuck
+    ends at once for a perched root, machine.py). The runner anchors the copy's target to the feet
+    again when it starts (:func:`anchored_to_feet`)."""
+    if getup.action != "getup":
+        raise ValueError(f"getup_again needs a getup step, got {getup.describe()}")
+    again = [dataclasses.replace(getup, inserted=True)]
+    if tuck_before_getup and getup.skill == GETUP_SKILL_OF_POSTURE["sit"]:
+        again.insert(0, tuck_step(getup.object_name, getup.source_index))
+    return list(exec_steps[:at]) + again + list(exec_steps[at:])
 
 
 def retry_interaction(exec_steps: Sequence[ExecStep], index: int, info: ObjectInfo, root_height: float,

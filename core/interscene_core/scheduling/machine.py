@@ -63,6 +63,8 @@ class StepRules:
     stall_s: float = 8.0               # sit: this long without stall_progress towards the target -> stalled
     stall_progress: float = 0.05       # (0 s: never stalled, the step runs to its time limit)
     max_retries: int = 1               # stalled sits backed off from and tried again per instruction
+    max_getup_retries: int = 2         # get-ups engaged again per instruction: after a time-out, or
+                                       # where the next follow would start from the seat
     follow_time_factor: float = 2.0    # follow time limit = factor x path duration + margin
     follow_time_margin_s: float = 10.0
     wait_time_margin_s: float = 5.0

@@ -22,6 +22,10 @@ from the character states; service time-outs are wall time.
   back to the approach point and the sit again are inserted (expansion.retry_interaction), at most ``max_retries`` times per
   instruction; the last try has no stall rule and runs to its time limit. A skippable step (the
   retreat) whose path cannot be planned is left out.
+* A get-up engaged again (expansion.getup_again, at most ``max_getup_retries`` times per
+  instruction): one that timed out is followed by its tuck and the get-up once more; a follow step
+  that would start right after a get-up with the root under expansion.RETRY_GETUP_BELOW (the
+  character sank back onto the seat once the get-up counted as done) gets them before it.
 """
 
 from __future__ import annotations
@@ -38,10 +42,10 @@ from interscene_msgs.srv import PlanPath
 
 from interscene_core.planning import time_path
 from interscene_core.scene import ObjectInfo, Scene
-from interscene_core.scheduling import (ALL_SKILLS, CONTINUE, FELL, REPLAN, STALLED, SUCCEEDED, ExecStep,
-                                        InstructionError, Seat, Step, StepRules, anchored_to_feet, codes,
-                                        error_name, evaluate, expand, policy_silence_reason, resume_after_fall,
-                                        retry_interaction, seat_after, start_progress)
+from interscene_core.scheduling import (ALL_SKILLS, CONTINUE, FELL, REPLAN, RETRY_GETUP_BELOW, STALLED, SUCCEEDED,
+                                        ExecStep, InstructionError, Seat, Step, StepRules, anchored_to_feet, codes,
+                                        error_name, evaluate, expand, getup_again, policy_silence_reason,
+                                        resume_after_fall, retry_interaction, seat_after, start_progress)
 from interscene_core.state import CharacterState
 
 from .async_tools import call, wait_until
@@ -116,6 +120,7 @@ class InstructionRun:
         self._reported_index = -1
         self.fall_reason = ""
         self.retries = 0
+        self.getup_retries = 0
 
     # --- reporting ------------------------------------------------------------------------------
     def set_status(self, state: str, code: int = codes.NONE, reason: str = "") -> None:
@@ -164,6 +169,8 @@ class InstructionRun:
         recoveries = 0
         while self.index < len(self.exec_steps):
             step = self.exec_steps[self.index]
+            if self._sank_back_before(step):
+                continue
             outcome = await self._run_step(step, scene.object_infos)
             step = self.exec_steps[self.index]
             skipped = step.skippable and not outcome.success and _planning_failure(outcome.code)
@@ -188,6 +195,11 @@ class InstructionRun:
                 self.set_status(SchedulerStatus.STATE_RECOVERING, outcome.code, f"{outcome.reason}: backing off "
                                 f"to try again (retry {self.retries} of {rules.max_retries})")
                 continue
+            if (step.action == "getup" and outcome.code == codes.STEP_TIMEOUT
+                    and self.getup_retries < rules.max_getup_retries):
+                self._getup_again(self.index + 1, step, f"{outcome.reason}: getting up again")
+                self.index += 1
+                continue
             recoverable = outcome.code == codes.FELL and step.action != "recover"
             if recoverable and recoveries < self.graph.rules.max_recoveries:
                 recoveries += 1
@@ -202,6 +214,26 @@ class InstructionRun:
                 return self._finish(False, codes.FELL, f"{self.fall_reason}; could not recover: {outcome.reason}")
             return self._finish(False, outcome.code, outcome.reason)
         return self._finish(True, codes.NONE, f"all {len(self.exec_steps)} steps succeeded")
+
+    def _getup_again(self, at: int, getup: ExecStep, why: str) -> None:
+        self.getup_retries += 1
+        self.exec_steps = getup_again(self.exec_steps, at, getup, self.graph.rules.tuck_before_getup)
+        self.set_status(SchedulerStatus.STATE_RECOVERING, codes.NONE, f"{why} (get-up retry {self.getup_retries} "
+                        f"of {self.graph.rules.max_getup_retries})")
+
+    def _sank_back_before(self, step: ExecStep) -> bool:
+        """Whether the follow ``step`` would start from the seat its preceding get-up left: then the
+        get-up is engaged again before it (True; the step list changed, the index did not)."""
+        previous = self.exec_steps[self.index - 1] if self.index > 0 else None
+        if (step.action != "follow" or previous is None or previous.action != "getup"
+                or self.getup_retries >= self.graph.rules.max_getup_retries):
+            return False
+        height = float(self.graph.latest_state().root_pos[2])
+        if not height < RETRY_GETUP_BELOW:
+            return False
+        self._getup_again(self.index, previous, f"{step.describe()}: the root is {height:.2f} m high (under "
+                          f"{RETRY_GETUP_BELOW:.2f} m) after {previous.describe()}: back on the seat, getting up again")
+        return True
 
     # --- one step -------------------------------------------------------------------------------
     async def _run_step(self, step: ExecStep, objects: Mapping[str, ObjectInfo]) -> StepOutcome:

@@ -70,6 +70,7 @@ class EvalConfig:
     discovery_timeout: float = option(2.0, "the scheduler's wall s for a policy node's services to appear (every "
                                            "node the evaluation starts is up before the first trial)")
     max_retries: int = option(1, "the scheduler's retries of stalled sits per instruction (0: none)")
+    max_getup_retries: int = option(2, "the scheduler's get-ups engaged again per instruction (0: none)")
     tuck_before_getup: bool = option(True, "the scheduler tucks before each get-up from sitting "
                                            "(scheduler --tuck-before-getup, its default)")
 
@@ -178,7 +179,8 @@ def header(config: EvalConfig, commit: dict, used: dict, trials: int, wall_s: fl
             f"gated lockstep, {config.workers} workers, {wall_s:.0f} s wall.",
             f"{start_text(scenes)} Policies: {policies}."
             + (" The scheduler tucks before each get-up from sitting." if config.tuck_before_getup
-               else " The scheduler does not tuck before the get-ups (--no-tuck-before-getup).")]
+               else " The scheduler does not tuck before the get-ups (--no-tuck-before-getup).")
+            + f" Retries per instruction: {config.max_retries} of stalled sits, {config.max_getup_retries} of get-ups."]
 
 
 def run(config: EvalConfig, argv: list[str]) -> int:
@@ -195,7 +197,7 @@ def run(config: EvalConfig, argv: list[str]) -> int:
           f"{config.trials}), {workers} workers, policies: {', '.join(skills)} -> {out}", flush=True)
     worker_args = ["--skills", ",".join(skills), "--policies-dir", config.policies_dir,
                    "--seed", str(config.seed), "--discovery-timeout", str(config.discovery_timeout),
-                   "--max-retries", str(config.max_retries)]
+                   "--max-retries", str(config.max_retries), "--max-getup-retries", str(config.max_getup_retries)]
     worker_args += ["--record"] if config.record else []
     worker_args += ["--tuck-before-getup" if config.tuck_before_getup else "--no-tuck-before-getup"]
     started, started_at, code = time.monotonic(), datetime.now(), 0

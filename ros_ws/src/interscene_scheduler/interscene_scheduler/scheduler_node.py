@@ -82,6 +82,8 @@ class SchedulerConfig:
     policy_restart_timeout: float = option(20.0, "wall s to wait for a lost policy node to come back")
     max_recoveries: int = option(2, "falls recovered per instruction")
     max_retries: int = option(1, "stalled sits backed off from and tried again per instruction")
+    max_getup_retries: int = option(2, "get-ups engaged again per instruction (after a time-out, or before a "
+                                       "follow that would start with the character back on the seat)")
     tuck_before_getup: bool = option(True, "insert a tuck step (the knees bent to draw the feet back on a low "
                                            "seat) before each get-up from sitting, as the committed get-up policy "
                                            "was trained on tucked states (tuck-seated)")
@@ -102,6 +104,7 @@ class SchedulerNode(Node):
                                arrival_radius=self.config.arrival_radius, drift_radius=self.config.drift_radius,
                                policy_silence_s=self.config.policy_silence, policy_start_s=self.config.policy_start,
                                max_recoveries=self.config.max_recoveries, max_retries=self.config.max_retries,
+                               max_getup_retries=self.config.max_getup_retries,
                                stall_s=self.config.stall_seconds, tuck_before_getup=self.config.tuck_before_getup)
         self.switcher = SkillSwitcher(self, SwitchTimeouts(discovery_s=self.config.discovery_timeout))
         self.scene: Scene | None = None
