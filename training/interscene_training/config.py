@@ -64,6 +64,20 @@ class BackplayConfig:
 
 
 @dataclass
+class ObjectCurriculumConfig:
+    """Prioritised objects (training only): the sit and lie tasks' standing starts
+    (`tasks/object_curriculum.py`), the get-ups' database starts (`tasks/database_curriculum.py`)."""
+
+    object_curriculum: float = option(0.0, "share of the starts whose object is drawn by failure (weight 1 - "
+                                           "the object's recent success rate + 0.05; sit and lie: standing "
+                                           "starts, success = the root reached the target; get-ups: database "
+                                           "starts, then a uniform row of the object, success = the stand "
+                                           "held), the rest uniformly; 0 = uniform; training only")
+    object_curriculum_decay: float = option(0.9, "object curriculum: factor on an object's counts at each of its "
+                                                 "episodes (a window of ~1 / (1 - decay) episodes)")
+
+
+@dataclass
 class AssistConfig:
     """Assisted rising for the get-up tasks (training only; `tasks/assist.py`)."""
 
@@ -88,7 +102,7 @@ class AssistConfig:
 
 
 @dataclass
-class SitTaskConfig(BackplayConfig):
+class SitTaskConfig(BackplayConfig, ObjectCurriculumConfig):
     """The sit task: move the root onto a target above the seat centre."""
 
     categories: str = option("chair,stool,sofa", "comma-separated furniture categories to sit on")
@@ -111,12 +125,6 @@ class SitTaskConfig(BackplayConfig):
     iet_radius: float = option(0.2, "root-target distance (m) counted by IET and by success")
     target_speed: float = option(1.5, "speed (m/s) towards the object rewarded by the far term")
     near_distance_sq: float = option(0.5, "squared xy distance (m^2) under which the far reward is 1")
-    object_curriculum: float = option(0.0, "share of the standing starts (approach, ring) whose object is drawn "
-                                           "by failure (tasks/object_curriculum.py: weight 1 - the object's "
-                                           "recent success rate + 0.05), the rest uniformly; 0 = uniform; "
-                                           "training only")
-    object_curriculum_decay: float = option(0.9, "object curriculum: factor on an object's counts at each of its "
-                                                 "episodes (a window of ~1 / (1 - decay) episodes)")
 
 
 @dataclass
@@ -222,7 +230,7 @@ class GetupRewardConfig:
 
 
 @dataclass
-class GetupTaskConfig(GetupRewardConfig, BackplayConfig, AssistConfig):
+class GetupTaskConfig(GetupRewardConfig, BackplayConfig, AssistConfig, ObjectCurriculumConfig):
     """The get-up task: from a seated state, stand at the point in front of the seat."""
 
     rsi_probability: float = option(0.0, "share of training resets from a get-up clip frame with its object "
@@ -252,12 +260,6 @@ class GetupTaskConfig(GetupRewardConfig, BackplayConfig, AssistConfig):
                                                "body-origin height, m) are at most this high, leaving out sitting "
                                                "with the legs stretched out on a deep seat; 0 = every state "
                                                "(evaluation always uses the whole test database)")
-    object_curriculum: float = option(0.0, "share of the database starts whose object is drawn by failure to "
-                                           "hold the stand (tasks/database_curriculum.py: weight 1 - the "
-                                           "object's recent held rate + 0.05), then a uniform row of it; the "
-                                           "rest uniform over rows; 0 = uniform rows; training only")
-    object_curriculum_decay: float = option(0.9, "object curriculum: factor on an object's counts at each of its "
-                                                 "episodes (a window of ~1 / (1 - decay) episodes)")
 
 
 @dataclass
