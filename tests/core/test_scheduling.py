@@ -4,6 +4,7 @@ Hand-derived values use the living_room scene: chair_1 stands at (1.6, 2.4) faci
 box's front face at y = 2.17, its approach point (1.6, 1.57), its sit target (1.6, 2.38, 0.55).
 """
 
+import dataclasses
 import math
 import pathlib
 import re
@@ -336,6 +337,12 @@ def test_a_getup_is_engaged_again_after_its_tuck(living):
     lying = expand([Step("getup")], living, Seat("sofa_1", "lie"), tuck_before_getup=True)
     assert summary(getup_again(lying, 1, lying[0], tuck_before_getup=True)) == [
         ("getup", "getup_lying", "sofa_1", False, 0), ("getup", "getup_lying", "sofa_1", True, 0)]
+    # a follow interrupted by sitting back down (index 4): the tuck, the get-up, the follow again, unplanned
+    planned = dataclasses.replace(out[4], path=time_path(np.array([[0.0, 0.0], [1.0, 0.0]]), 1.0))
+    resumed = getup_again(out[:4] + [planned], 5, getup, tuck_before_getup=True, then=planned)
+    assert [(s.action, s.inserted) for s in resumed[4:]] == [("follow", False), ("tuck", True), ("getup", True),
+                                                             ("follow", True)]
+    assert resumed[7].path is None and np.allclose(resumed[7].goal_xy, out[4].goal_xy)
     with pytest.raises(ValueError, match="needs a getup step"):
         getup_again(out, 1, out[0])
 

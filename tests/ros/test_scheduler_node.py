@@ -433,42 +433,56 @@ def test_a_getup_that_times_out_is_engaged_again_after_a_tuck(monkeypatch):
     assert getup_goals == [1, 3]
 
 
-def test_a_follow_that_would_start_from_the_seat_gets_the_getup_first():
-    """After a get-up counted as done, the character can sink back onto the seat before the next
-    follow starts; with the root under RETRY_GETUP_BELOW the runner inserts the tuck and the get-up
-    again before the follow, while it has get-up retries left."""
+def test_a_follow_after_a_getup_is_interrupted_when_the_character_sits_back_down():
+    """After a get-up counted as done, the character can sink back onto the seat during the next
+    follow; with the root under RETRY_GETUP_BELOW for SAT_BACK_S the runner's monitor ends the
+    follow as interrupted (sat_back), while the instruction has a get-up retry left."""
+    import asyncio
     from types import SimpleNamespace
 
+    from interscene_core.humanoid import BODY_NAMES, NUM_BODIES, NUM_DOF
     from interscene_core.scheduling import RETRY_GETUP_BELOW, Seat, Step, StepRules, expand
-    from interscene_scheduler.instruction_runner import InstructionRun
+    from interscene_core.state import CharacterState
+    from interscene_scheduler.instruction_runner import SAT_BACK_S, InstructionRun
+
+    def state(t: float, root_height: float) -> CharacterState:
+        body_pos = np.tile([1.6, 1.2, 0.5], (NUM_BODIES, 1))
+        body_pos[0, 2] = root_height
+        body_pos[BODY_NAMES.index("head"), 2] = root_height + 0.5
+        for foot in ("right_foot", "left_foot"):
+            body_pos[BODY_NAMES.index(foot), 2] = 0.05
+        quat, zeros = np.tile([1.0, 0, 0, 0], (NUM_BODIES, 1)), np.zeros((NUM_BODIES, 3))
+        return CharacterState(t, int(round(t * 30)), body_pos[0].copy(), np.array([1.0, 0, 0, 0]), np.zeros(3),
+                              np.zeros(3), np.zeros(NUM_DOF), np.zeros(NUM_DOF), body_pos, quat, zeros, zeros.copy())
+
+    def monitor(index: int, heights, retries: int = 0):
+        """Run the monitor on exec_steps[index] over states 1/30 s apart with root heights ``heights(t)``."""
+        clock = {"t": 0.0}
+
+        async def next_state(stop, skill=""):
+            clock["t"] += 1 / 30
+            return state(clock["t"], heights(clock["t"])), ""
+
+        graph = SimpleNamespace(rules=StepRules(max_getup_retries=1), report=lambda run: None,
+                                next_state=next_state, last_target_time=lambda skill: clock["t"])
+        run = InstructionRun(graph, Instruction(), "sat", Seat("chair_1", "sit"))
+        run.exec_steps, run.index, run.getup_retries = list(steps), index, retries
+        return asyncio.run(run._monitor(steps[index], 0.0))
 
     living = load_scene(scene_path("living_room")).object_infos
     steps = expand([Step("getup"), Step("walk_to", point=(0.0, -1.0))], living, Seat("chair_1", "sit"),
                    tuck_before_getup=True)
     assert [s.action for s in steps] == ["tuck", "getup", "follow"]
-    reports = []
-    graph = SimpleNamespace(rules=StepRules(max_getup_retries=1), state=None, report=lambda run: reports.append(run.reason))
-    graph.latest_state = lambda: graph.state
-
-    def run_at(index: int, root_height: float) -> InstructionRun:
-        run = InstructionRun(graph, Instruction(), "sank", Seat("chair_1", "sit"))
-        run.exec_steps, run.index = list(steps), index
-        graph.state = SimpleNamespace(root_pos=np.array([1.6, 1.2, root_height]))
-        return run
-
-    standing = run_at(2, 0.85)
-    assert not standing._sank_back_before(steps[2]) and standing.exec_steps == steps
-    seated = run_at(2, RETRY_GETUP_BELOW - 0.1)
-    assert seated._sank_back_before(steps[2])
-    assert [(s.action, s.inserted) for s in seated.exec_steps] == [
-        ("tuck", True), ("getup", False), ("tuck", True), ("getup", True), ("follow", False)]
-    assert seated.index == 2 and seated.getup_retries == 1 and seated.state == "recovering"
-    assert "back on the seat, getting up again (get-up retry 1 of 1)" in reports[-1]
-    seated.index = 4  # the follow again, still low: no retry left, it runs as it is
-    assert not seated._sank_back_before(seated.exec_steps[4]) and len(seated.exec_steps) == 5
-    first = run_at(0, 0.5)  # a tuck is no follow; a follow without a get-up before it is left alone
-    assert not first._sank_back_before(steps[0])
-    walk = expand([Step("walk_to", point=(0.0, -1.0))], living)
-    alone = run_at(0, 0.5)
-    alone.exec_steps = walk
-    assert not alone._sank_back_before(walk[0])
+    sinks = lambda t: 0.85 if t < 1.0 else RETRY_GETUP_BELOW - 0.15  # noqa: E731 (standing, then back on the seat)
+    outcome = monitor(2, sinks)
+    assert outcome.sat_back and not outcome.success and outcome.code == codes.NONE
+    assert outcome.duration_s == pytest.approx(1.0 + SAT_BACK_S, abs=2 / 30)
+    assert "interrupted: the root under 0.69 m (0.54 m) for 0.5 s after getup chair_1: back on the seat" \
+        in outcome.reason, outcome.reason
+    # a dip shorter than SAT_BACK_S, no retry left, or a follow not after a get-up: the step runs on
+    # (here to its 10 s time limit: a follow without a path)
+    dip = lambda t: RETRY_GETUP_BELOW - 0.15 if 1.0 < t < 1.0 + SAT_BACK_S - 0.1 else 0.85  # noqa: E731
+    for outcome in (monitor(2, dip), monitor(2, sinks, retries=1)):
+        assert not outcome.sat_back and outcome.code == codes.STEP_TIMEOUT, outcome.reason
+    steps = expand([Step("walk_to", point=(0.0, -1.0))], living)
+    assert not monitor(0, sinks).sat_back

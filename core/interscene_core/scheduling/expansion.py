@@ -26,9 +26,10 @@ World frame, metres. Rules, applied in order while tracking where the character 
 A fall (machine.py) interrupts a step: :func:`resume_after_fall` inserts a recover step and
 re-expands the rest of the instruction from a standing character. A sit that stalls in front of
 its seat is tried again: :func:`retry_interaction` inserts a retreat, the walk back to the
-approach point and the sit again. A get-up that timed out, or one that counted as done but left
-the character back on the seat when the next follow step starts (the root under
-``RETRY_GETUP_BELOW``), is engaged again: :func:`getup_again` inserts its tuck and the get-up.
+approach point and the sit again. A get-up that timed out, or one that counted as done before the
+character sank back onto the seat during the next follow step (the root under
+``RETRY_GETUP_BELOW``), is engaged again: :func:`getup_again` inserts its tuck and the get-up (and
+the follow again).
 """
 
 from __future__ import annotations
@@ -247,17 +248,20 @@ def resume_after_fall(steps: Sequence[Step], objects: Mapping[str, ObjectInfo],
     return list(exec_steps[:index + 1]) + [recover_step(root_xy, exec_steps[index].source_index)] + resumed
 
 
-def getup_again(exec_steps: Sequence[ExecStep], at: int, getup: ExecStep,
-                tuck_before_getup: bool = False) -> list[ExecStep]:
+def getup_again(exec_steps: Sequence[ExecStep], at: int, getup: ExecStep, tuck_before_getup: bool = False,
+                then: ExecStep | None = None) -> list[ExecStep]:
     """``exec_steps`` with a copy of the getup step ``getup`` inserted at position ``at`` (marked
     inserted), after a tuck step where it gets up from sitting and ``tuck_before_getup`` (the tuck
-    ends at once for a perched root, machine.py). The runner anchors the copy's target to the feet
-    again when it starts (:func:`anchored_to_feet`)."""
+    ends at once for a perched root, machine.py), and before a copy of ``then`` where given (the
+    interrupted follow step, planned again from where the character stands). The runner anchors
+    the get-up's target to the feet again when it starts (:func:`anchored_to_feet`)."""
     if getup.action != "getup":
         raise ValueError(f"getup_again needs a getup step, got {getup.describe()}")
     again = [dataclasses.replace(getup, inserted=True)]
     if tuck_before_getup and getup.skill == GETUP_SKILL_OF_POSTURE["sit"]:
         again.insert(0, tuck_step(getup.object_name, getup.source_index))
+    if then is not None:
+        again.append(dataclasses.replace(then, inserted=True, path=None))
     return list(exec_steps[:at]) + again + list(exec_steps[at:])
 
 

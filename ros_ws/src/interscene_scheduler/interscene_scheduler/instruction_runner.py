@@ -24,8 +24,9 @@ from the character states; service time-outs are wall time.
   retreat) whose path cannot be planned is left out.
 * A get-up engaged again (expansion.getup_again, at most ``max_getup_retries`` times per
   instruction): one that timed out is followed by its tuck and the get-up once more; a follow step
-  that would start right after a get-up with the root under expansion.RETRY_GETUP_BELOW (the
-  character sank back onto the seat once the get-up counted as done) gets them before it.
+  right after a get-up during which the root stays under expansion.RETRY_GETUP_BELOW for
+  ``SAT_BACK_S`` (the character sank back onto the seat once the get-up counted as done) is
+  interrupted and followed by the tuck, the get-up and the follow again.
 """
 
 from __future__ import annotations
@@ -82,6 +83,12 @@ class StepOutcome:
     final_error: float = math.nan
     root_xy: np.ndarray | None = None
     stalled: bool = False
+    sat_back: bool = False  # a follow after a get-up found the character back on the seat
+
+
+SAT_BACK_S = 0.5
+"""Simulation s the root must stay under RETRY_GETUP_BELOW during a follow right after a get-up
+before the follow counts as interrupted by sitting back down."""
 
 
 _RESTART = StepOutcome(False, reason="restart")
@@ -169,8 +176,6 @@ class InstructionRun:
         recoveries = 0
         while self.index < len(self.exec_steps):
             step = self.exec_steps[self.index]
-            if self._sank_back_before(step):
-                continue
             outcome = await self._run_step(step, scene.object_infos)
             step = self.exec_steps[self.index]
             skipped = step.skippable and not outcome.success and _planning_failure(outcome.code)
@@ -195,6 +200,11 @@ class InstructionRun:
                 self.set_status(SchedulerStatus.STATE_RECOVERING, outcome.code, f"{outcome.reason}: backing off "
                                 f"to try again (retry {self.retries} of {rules.max_retries})")
                 continue
+            if outcome.sat_back:
+                self._getup_again(self.index + 1, self.exec_steps[self.index - 1], f"{outcome.reason}: getting up "
+                                  "again", then=step)
+                self.index += 1
+                continue
             if (step.action == "getup" and outcome.code == codes.STEP_TIMEOUT
                     and self.getup_retries < rules.max_getup_retries):
                 self._getup_again(self.index + 1, step, f"{outcome.reason}: getting up again")
@@ -215,25 +225,18 @@ class InstructionRun:
             return self._finish(False, outcome.code, outcome.reason)
         return self._finish(True, codes.NONE, f"all {len(self.exec_steps)} steps succeeded")
 
-    def _getup_again(self, at: int, getup: ExecStep, why: str) -> None:
+    def _getup_again(self, at: int, getup: ExecStep, why: str, then: ExecStep | None = None) -> None:
         self.getup_retries += 1
-        self.exec_steps = getup_again(self.exec_steps, at, getup, self.graph.rules.tuck_before_getup)
+        self.exec_steps = getup_again(self.exec_steps, at, getup, self.graph.rules.tuck_before_getup, then)
         self.set_status(SchedulerStatus.STATE_RECOVERING, codes.NONE, f"{why} (get-up retry {self.getup_retries} "
                         f"of {self.graph.rules.max_getup_retries})")
 
-    def _sank_back_before(self, step: ExecStep) -> bool:
-        """Whether the follow ``step`` would start from the seat its preceding get-up left: then the
-        get-up is engaged again before it (True; the step list changed, the index did not)."""
+    def _watches_sitting_back(self, step: ExecStep) -> bool:
+        """Whether the running ``step`` is a follow right after a get-up, with a get-up retry left:
+        then sitting back down interrupts it (``SAT_BACK_S``)."""
         previous = self.exec_steps[self.index - 1] if self.index > 0 else None
-        if (step.action != "follow" or previous is None or previous.action != "getup"
-                or self.getup_retries >= self.graph.rules.max_getup_retries):
-            return False
-        height = float(self.graph.latest_state().root_pos[2])
-        if not height < RETRY_GETUP_BELOW:
-            return False
-        self._getup_again(self.index, previous, f"{step.describe()}: the root is {height:.2f} m high (under "
-                          f"{RETRY_GETUP_BELOW:.2f} m) after {previous.describe()}: back on the seat, getting up again")
-        return True
+        return (step.action == "follow" and previous is not None and previous.action == "getup"
+                and self.getup_retries < self.graph.rules.max_getup_retries)
 
     # --- one step -------------------------------------------------------------------------------
     async def _run_step(self, step: ExecStep, objects: Mapping[str, ObjectInfo]) -> StepOutcome:
@@ -311,6 +314,8 @@ class InstructionRun:
         progress = start_progress(step, start)
         active_since = start
         silence_seen = False
+        watch_sitting = self._watches_sitting_back(step)
+        low_since = None  # sim time since which the root has been under RETRY_GETUP_BELOW
         self.set_status(SchedulerStatus.STATE_EXECUTING, reason=step.describe())
         while True:
             state, problem = await self.graph.next_state(self.stop, step.skill)
@@ -334,6 +339,15 @@ class InstructionRun:
                 continue
             decision = evaluate(step, progress, state, now, rules)
             progress = decision.progress
+            if decision.verdict == CONTINUE and watch_sitting:
+                height = float(state.root_pos[2])
+                low_since = (now if low_since is None else low_since) if height < RETRY_GETUP_BELOW else None
+                if low_since is not None and now - low_since >= SAT_BACK_S - 1e-9:
+                    getup = self.exec_steps[self.index - 1]
+                    return StepOutcome(False, codes.NONE, f"{step.describe()}: interrupted: the root under "
+                                       f"{RETRY_GETUP_BELOW:.2f} m ({height:.2f} m) for {SAT_BACK_S:g} s after "
+                                       f"{getup.describe()}: back on the seat", now - start, decision.distance,
+                                       sat_back=True)
             if decision.verdict == CONTINUE:
                 continue
             elapsed = now - start
