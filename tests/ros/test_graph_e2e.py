@@ -146,8 +146,15 @@ def test_plan_command_starts_seated_and_runs_the_getup_policy(child_env, tmp_pat
     assert (tuck["action"], tuck["target"], tuck["success"]) == ("tuck", "stool_2", True), tuck
     assert (step["action"], step["target"], step["not_run"]) == ("getup", "stool_2", False)
     assert step["success"] or step["error_name"] in ("STEP_TIMEOUT", "FELL"), step
-    # a fall inserts a recovery, which fails here: no getup_floor checkpoint in this policies folder
-    assert [s["action"] for s in after] == (["recover"] if step["error_name"] == "FELL" else []), after
+    # a fall inserts a recovery, which fails here: no getup_floor checkpoint in this policies folder;
+    # a time-out, the tuck and the get-up again (up to the scheduler's two get-up retries)
+    actions = [s["action"] for s in after]
+    if step["error_name"] == "FELL":
+        assert actions == ["recover"], after
+    elif step["error_name"] == "STEP_TIMEOUT":
+        assert actions[:2] == ["tuck", "getup"] and len(actions) <= 5, after
+    else:
+        assert actions == [], after
     bag = (tmp_path / "latest").resolve() / "bag"
     track = read_character_states(bag)
     stool = load_scene(scene_path("living_room")).object_infos["stool_2"]

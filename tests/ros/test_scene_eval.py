@@ -273,3 +273,18 @@ def test_evaluate_exits_3_with_the_log_tail_when_a_graph_does_not_come_up(child_
     assert "could not bring up the graph of scene 'office'" in result.stderr
     assert "node(s) exited during start-up" in result.stderr and "fake ros2: cannot start run" in result.stderr
     assert json.loads((tmp_path / "eval" / "results.json").read_text())["aborted"]["scene"] == "office"
+
+
+def test_a_step_counts_as_not_run_only_with_the_runners_not_run_reason():
+    from interscene_core.scheduling import codes
+    from interscene_scheduler.step_runner import StepResult
+
+    def result(success, code, reason):
+        return StepResult("follow", "(0.00, -1.00)", success, 1.0, code, reason, float("nan"))
+
+    assert result(False, codes.NONE, "not run: an earlier step failed").not_run
+    assert result(False, codes.NONE, "not run (skipped): planning follow to (0.00, -1.00) failed").not_run
+    interrupted = "follow to (0.00, -1.00): interrupted: the root under 0.69 m (0.52 m) for 0.5 s after getup"
+    assert not result(False, codes.NONE, interrupted).not_run
+    assert not result(False, codes.STEP_TIMEOUT, "not done after 20.0 s").not_run
+    assert not result(True, codes.NONE, "within 0.3 m").not_run

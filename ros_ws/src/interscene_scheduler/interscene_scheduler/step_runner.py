@@ -47,7 +47,9 @@ class StepResult:
 
     @property
     def not_run(self) -> bool:
-        return not self.success and self.error_code == codes.NONE
+        """Never reached, or skipped: the runner's "not run" results (code 0). A follow interrupted
+        because the character sat back down also has code 0, but it ran."""
+        return not self.success and self.error_code == codes.NONE and self.reason.startswith("not run")
 
     @classmethod
     def from_msg(cls, msg: PlanStepResult) -> "StepResult":
