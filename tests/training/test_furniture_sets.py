@@ -94,3 +94,17 @@ def test_the_sit_task_takes_a_furniture_list(stool_file):
     config.sit.categories = "table"
     with pytest.raises(ValueError, match="without a sit target"):
         tasks.make_task("sit", config, 3, "test", None)
+
+
+def test_a_database_object_from_a_mesh_file_is_read_back_from_the_user_library(stool_file):
+    from interscene_training.seated_poses import object_from_record, object_record
+
+    stool = furniture_objects(f"stool:{stool_file}", ("stool",), 1, "test")[0]
+    record = object_record(stool)
+    assert record["item_id"] == "user_stool" and "parts" not in record
+    rebuilt = object_from_record(record)  # not in the furniture library: the user library has it
+    assert isinstance(rebuilt.geometry, MeshFurnitureGeometry)
+    assert rebuilt.geometry.seat_height == pytest.approx(stool.geometry.seat_height)
+    np.testing.assert_allclose(rebuilt.geometry.bbox_corners(), stool.geometry.bbox_corners())
+    with pytest.raises(ValueError, match="no library item 'user_nothing'"):
+        object_from_record(record | {"item_id": "user_nothing"})

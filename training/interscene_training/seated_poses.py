@@ -92,19 +92,36 @@ def object_record(obj: PoolObject) -> dict:
 
 
 def object_from_record(record: dict, library=None) -> PoolObject:
-    """Inverse of `object_record` (mesh items are read from `library`, default the library)."""
+    """Inverse of `object_record`. Mesh items are read from `library`; by default from the furniture
+    library, or, for an item it lacks, from the user library that `<category>:<mesh file>` furniture
+    entries import into (furniture_sets.USER_LIBRARY_DIR), so a database sampled on a user's mesh
+    loads like any other."""
     if "item_id" in record:
-        if library is None:
-            from interscene_core.furniture_lib import FurnitureLibrary
-
-            library = FurnitureLibrary()
-        return PoolObject(record["category"], dict(record["dimensions"]), library.geometry(record["item_id"]))
+        item_id = record["item_id"]
+        return PoolObject(record["category"], dict(record["dimensions"]),
+                          (library if library is not None else _library_holding(item_id)).geometry(item_id))
     parts = tuple(BoxPart(f"part{k}", tuple(p[:3]), tuple(p[3:])) for k, p in enumerate(record["parts"]))
     target = None if record["sit_target"] is None else tuple(record["sit_target"])
     lie_target = None if record.get("lie_target") is None else tuple(record["lie_target"])
     return PoolObject(record["category"], dict(record["dimensions"]),
                       FurnitureGeometry(parts, seat_height=record["seat_height"], sit_target=target,
                                         lie_target=lie_target))
+
+
+def _library_holding(item_id: str):
+    """The furniture library if it has `item_id`, else the user library if that has it; else the
+    furniture library, whose lookup error names the item and the library."""
+    from interscene_core.furniture_lib import FurnitureLibrary
+    from interscene_core.furniture_lib.library import MANIFEST_NAME
+
+    from .furniture_sets import USER_LIBRARY_DIR
+
+    main = FurnitureLibrary()
+    if item_id not in main.items and (USER_LIBRARY_DIR / MANIFEST_NAME).is_file():
+        user = FurnitureLibrary(USER_LIBRARY_DIR)
+        if item_id in user.items:
+            return user
+    return main
 
 
 def to_object_frame(qpos: np.ndarray, qvel: np.ndarray, object_pos: np.ndarray, object_yaw: np.ndarray):
