@@ -465,3 +465,40 @@ def test_database_object_curriculum_draws_the_objects_not_held_more(tmp_path):
     # without the option the task has no curriculum and draws rows as before
     config.getup.object_curriculum = 0.0
     assert GetupTask(config.getup, 4, "train").database_curriculum is None
+
+
+def test_perturbed_starts_by_hand_and_only_in_training(tmp_path):
+    from interscene_core.humanoid import DOF_NAMES, DOF_RANGE_HIGH, DOF_RANGE_LOW
+    from interscene_training.tasks.start_noise import perturbed_starts
+
+    qpos = np.zeros((40, 35))
+    qpos[:, 2], qpos[:, 3], qpos[:, 7:] = 0.5, 1.0, (DOF_RANGE_LOW + DOF_RANGE_HIGH) / 2
+    knee = DOF_NAMES.index("right_knee")
+    qpos[:, 7 + knee] = DOF_RANGE_HIGH[knee]  # at its limit: noise must not push it past
+    original = qpos.copy()
+    np.testing.assert_array_equal(perturbed_starts(qpos, np.random.default_rng(0), 0.0, 0.0), qpos)
+    lifted = perturbed_starts(qpos, np.random.default_rng(0), 0.0, 0.02)
+    assert (lifted[:, 2] > 0.5).all() and (lifted[:, 2] <= 0.52).all()
+    np.testing.assert_array_equal(np.delete(lifted, 2, axis=1), np.delete(qpos, 2, axis=1))
+    noisy = perturbed_starts(qpos, np.random.default_rng(1), 0.05, 0.0)
+    np.testing.assert_array_equal(noisy[:, :7], qpos[:, :7])  # the root is left alone
+    change = np.delete(noisy[:, 7:] - qpos[:, 7:], knee, axis=1)
+    assert 0.045 < change.std() < 0.055 and abs(change.mean()) < 0.005  # 1080 draws of N(0, 0.05^2)
+    assert (noisy[:, 7 + knee] <= DOF_RANGE_HIGH[knee]).all() and (noisy[:, 7 + knee] < DOF_RANGE_HIGH[knee]).any()
+    np.testing.assert_array_equal(qpos, original)
+    with pytest.raises(ValueError, match="negative"):
+        perturbed_starts(qpos, np.random.default_rng(0), -0.01, 0.0)
+
+    config, database = config_on_small_database(tmp_path)
+    config.getup.start_dof_noise, config.getup.start_lift = 0.05, 0.01
+    task = GetupTask(config.getup, 6, "train")
+    stored = database.qpos[:, 7:]
+
+    def matches_a_row(hinges):
+        return np.isclose(np.abs(stored - hinges).max(axis=1), 0.0, atol=1e-12).any()
+
+    starts = task.sample_starts(np.arange(6), np.random.default_rng(2))
+    assert not any(matches_a_row(h) for h in starts.qpos[:, 7:])
+    task.eval_mode = True
+    starts = task.sample_starts(np.arange(6), np.random.default_rng(2))
+    assert all(matches_a_row(h) for h in starts.qpos[:, 7:])
