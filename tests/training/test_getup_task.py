@@ -502,3 +502,27 @@ def test_perturbed_starts_by_hand_and_only_in_training(tmp_path):
     task.eval_mode = True
     starts = task.sample_starts(np.arange(6), np.random.default_rng(2))
     assert all(matches_a_row(h) for h in starts.qpos[:, 7:])
+    task.perturb_in_eval = True  # the evaluation diagnostic (eval --start-dof-noise / --start-lift)
+    starts = task.sample_starts(np.arange(6), np.random.default_rng(2))
+    assert not any(matches_a_row(h) for h in starts.qpos[:, 7:])
+
+
+def test_evaluation_perturbs_database_starts_only_when_asked_and_says_so(tmp_path):
+    from interscene_training.checkpointing import export_policy
+    from interscene_training.evaluate import eval_command
+    from interscene_training.networks import ActorCritic
+
+    config, _ = config_on_small_database(tmp_path)
+    policy = export_policy(tmp_path / "getup", "getup", ActorCritic(252, 28, (16,), (8,), log_std=-2.9),
+                           {"env_steps": 1})
+    common = ["--policy", str(policy), "--trials", "6", "--episode-seconds", "0.1", "--num-threads", "1",
+              "--database", config.getup.database]
+    out, md, plain = tmp_path / "eval.json", tmp_path / "eval.md", tmp_path / "plain.json"
+    eval_command(common + ["--start-dof-noise", "0.05", "--start-lift", "0.01", "--json", str(out), "--md", str(md)])
+    report = json.loads(out.read_text())
+    assert report["perturbed_starts"]["dof_noise_rad"] == 0.05 and report["perturbed_starts"]["lift_m"] == 0.01
+    assert md.read_text().lstrip("# ").startswith("PERTURBED STARTS (diagnostic")
+    eval_command(common + ["--json", str(plain)])
+    assert "perturbed_starts" not in json.loads(plain.read_text())
+    with pytest.raises(SystemExit, match="below 0"):
+        eval_command(common + ["--start-lift", "-0.01"])

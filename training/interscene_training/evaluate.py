@@ -83,12 +83,15 @@ class EvalResult:
 
 def evaluate(act: Callable[[np.ndarray], np.ndarray], config: TrainConfig, trials: int, seed: int,
              episode_seconds: float = 20.0, split: str = "test", video_trials: int = 0,
-             video_path: str | Path | None = None, assist_in_eval: bool = False) -> EvalResult:
+             video_path: str | Path | None = None, assist_in_eval: bool = False,
+             perturb_in_eval: bool = False) -> EvalResult:
     """Run `trials` episodes of `config.task` with `act(obs (n, O)) -> actions (n, 28)`; with
     `video_trials` and `video_path`, the first trials are also rendered to that MP4. With
-    `assist_in_eval` the task's training assist (its config's) acts too: a diagnostic only."""
+    `assist_in_eval` the task's training assist (its config's) acts too, with `perturb_in_eval`
+    the get-up tasks perturb their database starts as in training (tasks/start_noise.py): diagnostics only."""
     task = tasks.make_task(config.task, config, trials, split, None)
     task.assist_in_eval = assist_in_eval
+    task.perturb_in_eval = perturb_in_eval
     env = TaskEnv(task, config.env, seed=seed, eval_mode=True, episode_seconds=episode_seconds)
     tracks: list[TrialTrack] = []
     try:
@@ -230,6 +233,13 @@ def eval_command(argv) -> None:
                              "on the torso, seated starts); the report says so")
     parser.add_argument("--assist-seconds", type=float, default=0.0,
                         help="with --assist: seconds from the start it acts (0 = the whole trial)")
+    parser.add_argument("--start-dof-noise", type=float, default=0.0,
+                        help="diagnostic, not the skill's evaluation: get-up tasks perturb each database start's "
+                             "hinge angles with Gaussian noise of this standard deviation (rad; tasks/start_noise.py); "
+                             "the report says so")
+    parser.add_argument("--start-lift", type=float, default=0.0,
+                        help="diagnostic: get-up tasks raise each database start by up to this much (m, uniform) "
+                             "and drop it onto the seat")
     parser.add_argument("--json", default="", help="also write the results to this file")
     parser.add_argument("--md", default="", help="also write a markdown table to this file")
     parser.add_argument("--trials-csv", default="", help="also write one row per trial (all seeds) to this CSV")
@@ -266,6 +276,14 @@ def eval_command(argv) -> None:
         if not hasattr(section, "assist"):
             raise SystemExit(f"--assist: the {policy.skill} task has no assist")
         section.assist, section.assist_probability, section.assist_seconds = args.assist, 1.0, args.assist_seconds
+    perturbed = args.start_dof_noise != 0 or args.start_lift != 0
+    if perturbed:
+        if not hasattr(section, "start_dof_noise"):
+            raise SystemExit(f"--start-dof-noise / --start-lift: the {policy.skill} task has no database starts to perturb")
+        if args.start_dof_noise < 0 or args.start_lift < 0:
+            raise SystemExit(f"--start-dof-noise {args.start_dof_noise} --start-lift {args.start_lift}: "
+                             "neither may be below 0")
+        section.start_dof_noise, section.start_lift = args.start_dof_noise, args.start_lift
     database = (section.seated_test_database if args.starts == "seated"  # lie from sitting
                 else getattr(section, "test_database", None))  # the get-up tasks start from one
     starts = ("seated" if args.starts == "seated" else "database" if database is not None else
@@ -274,7 +292,8 @@ def eval_command(argv) -> None:
     for k, seed in enumerate(int(s) for s in args.seeds.split(",")):
         video = args.video if (args.video and k == 0) else None
         result = evaluate(policy.action_mean, config, args.trials, seed, args.episode_seconds, args.split,
-                          video_trials=args.video_trials, video_path=video, assist_in_eval=args.assist > 0)
+                          video_trials=args.video_trials, video_path=video, assist_in_eval=args.assist > 0,
+                          perturb_in_eval=perturbed)
         records += [r | {"seed": seed} for r in result.trial_records or []]
         row = {k: (None if isinstance(v, float) and np.isnan(v) else v) for k, v in asdict(result).items()
                if k != "trial_records"}
@@ -292,6 +311,9 @@ def eval_command(argv) -> None:
     if args.assist > 0:
         report["assist"] = {"scale": args.assist, "seconds": args.assist_seconds,
                             "note": "diagnostic: the training assist acted in every trial"}
+    if perturbed:
+        report["perturbed_starts"] = {"dof_noise_rad": args.start_dof_noise, "lift_m": args.start_lift,
+                                      "note": "diagnostic: every database start was perturbed"}
     print(json.dumps({"summary": total}))
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=1))
@@ -302,4 +324,7 @@ def eval_command(argv) -> None:
         title = f"{policy.skill}: {args.furniture} furniture, {args.split} split, {where}, {total['trials']} trials"
         if args.assist > 0:
             title = f"ASSISTED (diagnostic, {args.assist} body weights for {args.assist_seconds or 'all'} s) {title}"
+        if perturbed:
+            title = (f"PERTURBED STARTS (diagnostic, hinge noise {args.start_dof_noise} rad, lift up to "
+                     f"{args.start_lift} m) {title}")
         Path(args.md).write_text(markdown_table(results, total, title))
