@@ -505,6 +505,9 @@ def test_perturbed_starts_by_hand_and_only_in_training(tmp_path):
     task.perturb_in_eval = True  # the evaluation diagnostic (eval --start-dof-noise / --start-lift)
     starts = task.sample_starts(np.arange(6), np.random.default_rng(2))
     assert not any(matches_a_row(h) for h in starts.qpos[:, 7:])
+    config.getup.start_dof_noise = -0.01  # refused when a start is drawn, not ignored
+    with pytest.raises(ValueError, match="negative"):
+        GetupTask(config.getup, 6, "train").sample_starts(np.arange(6), np.random.default_rng(2))
 
 
 def test_evaluation_perturbs_database_starts_only_when_asked_and_says_so(tmp_path):

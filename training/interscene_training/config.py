@@ -260,10 +260,11 @@ class GetupTaskConfig(GetupRewardConfig, BackplayConfig, AssistConfig, ObjectCur
                                                "body-origin height, m) are at most this high, leaving out sitting "
                                                "with the legs stretched out on a deep seat; 0 = every state "
                                                "(evaluation always uses the whole test database)")
-    start_dof_noise: float = option(0.0, "training only: standard deviation (rad) of Gaussian noise on the hinge "
-                                         "angles of database starts (tasks/start_noise.py); 0 = as stored")
-    start_lift: float = option(0.0, "training only: database starts are raised by up to this much (m, uniform) "
-                                    "so that perturbed limbs settle onto the seat")
+    start_dof_noise: float = option(0.0, "training only (eval --start-dof-noise: a diagnostic): standard deviation "
+                                         "(rad) of Gaussian noise on the hinge angles of database starts "
+                                         "(tasks/start_noise.py); 0 = as stored; negative values are refused")
+    start_lift: float = option(0.0, "training only (eval --start-lift: a diagnostic): database starts are raised by "
+                                    "up to this much (m, uniform) so that perturbed limbs settle onto the seat")
 
 
 @dataclass

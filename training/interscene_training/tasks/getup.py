@@ -231,8 +231,8 @@ class GetupTask(DatabaseCurriculum, RiseShaping, AssistedRising, ReferenceCurric
         index = self.database.object_index[pick]
         yaw = rng.uniform(-np.pi, np.pi, n)
         qpos, qvel, turn = turned_about_origin(self.database.qpos[pick], self.database.qvel[pick], yaw)
-        if (not self.eval_mode or self.perturb_in_eval) and (self.config.start_dof_noise > 0
-                                                             or self.config.start_lift > 0):
+        if (not self.eval_mode or self.perturb_in_eval) and (self.config.start_dof_noise != 0
+                                                             or self.config.start_lift != 0):
             qpos = perturbed_starts(qpos, rng, self.config.start_dof_noise, self.config.start_lift)
         position = np.zeros((n, 3))
         self._set_object(env_ids, index, position, yaw, self._seat_points(index, position, yaw, qpos), qpos)

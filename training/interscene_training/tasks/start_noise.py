@@ -2,13 +2,13 @@
 
 A get-up policy trained on a database of seated states sees the scheduler hand over states the
 database does not hold exactly: the sit step there starts from a walking character, not a standing
-one, and leaves the pelvis a little lower and further back. Measured on one scene sofa, states a
-centimetre or a few degrees apart decided between standing up and staying seated
+one, and leaves the pelvis a little lower and further back. Measured on one scene sofa, states about
+a centimetre apart decided between standing up and staying seated
 (docs/training.md, *Perturbed starts*). With ``start_dof_noise`` > 0 every training start from the
 database gets Gaussian noise of that standard deviation (rad) on its 28 hinge angles, clamped to
 the joint ranges, and its root raised by up to ``start_lift`` (m, uniform), so the perturbed limbs
-settle onto the seat rather than start inside it. Velocities are kept. Evaluation starts are never
-perturbed.
+settle onto the seat rather than start inside it. Velocities are kept. Evaluation starts are
+perturbed only for the diagnostic ``eval --start-dof-noise / --start-lift``.
 """
 
 from __future__ import annotations
