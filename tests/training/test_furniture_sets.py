@@ -108,3 +108,29 @@ def test_a_database_object_from_a_mesh_file_is_read_back_from_the_user_library(s
     np.testing.assert_allclose(rebuilt.geometry.bbox_corners(), stool.geometry.bbox_corners())
     with pytest.raises(ValueError, match="no library item 'user_nothing'"):
         object_from_record(record | {"item_id": "user_nothing"})
+
+
+def test_a_scene_object_brings_the_geometry_the_scene_simulates():
+    from interscene_training.seated_poses import object_from_record, object_record
+
+    sofa = furniture_objects("scene:living_room/sofa_2", ("chair",), 1, "test")[0]
+    # living_room.yaml: sofa_2 seat_height 0.40, width 1.7, depth 0.85 (primitive: box parts)
+    assert sofa.category == "sofa" and sofa.dimensions["width"] == pytest.approx(1.7)
+    corners = sofa.geometry.bbox_corners()
+    assert np.ptp(corners[:, 1]) == pytest.approx(1.7) and np.ptp(corners[:, 0]) == pytest.approx(0.85)
+    model = build_pool([sofa]).models[0]
+    tops = [model.geom_pos[g, 2] + model.geom_size[g, 2] for g in range(model.ngeom)
+            if model.geom(g).name.startswith("object/") and model.geom_contype[g]]
+    assert len(tops) == len(sofa.geometry.parts) and min(tops) == pytest.approx(0.40)  # the seat box
+    rebuilt = object_from_record(object_record(sofa))  # a database sampled on it loads back
+    assert rebuilt.geometry.parts == tuple(type(p)(f"part{k}", p.center, p.half_size)
+                                           for k, p in enumerate(sofa.geometry.parts))
+
+
+def test_bad_scene_entries_are_named():
+    with pytest.raises(ValueError, match="has no object 'throne'.*sofa_2"):
+        furniture_objects("scene:living_room/throne", ("chair",), 1, "test")
+    with pytest.raises(ValueError, match="no bundled scene 'castle'"):
+        furniture_objects("scene:castle/sofa_1", ("chair",), 1, "test")
+    with pytest.raises(ValueError, match="expected 'scene:<scene>/<object>'"):
+        furniture_objects("scene:sofa_1", ("chair",), 1, "test")

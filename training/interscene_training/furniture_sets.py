@@ -10,7 +10,11 @@ Entries (object frame of every item: origin on the floor at the footprint centre
   and the library's procedural fill alike;
 * ``lib:<item id>``: one library item, whatever its split (e.g. for held-out evaluation);
 * ``<category>:<mesh file>``: a user's OBJ / GLB / STL in metres, +x its front, +z up, imported
-  with its convex decomposition into ``data/furniture_user`` (cached by content).
+  with its convex decomposition into ``data/furniture_user`` (cached by content);
+* ``scene:<scene>/<object>``: one object of a scene (a bundled scene name or a scene file, then
+  the object's name), with exactly the collision geometry the scene graph simulates: box parts
+  for primitive assets, the library item's hulls for library assets. It lets a scene's failure be
+  reproduced and measured in the training environment (its split is the scene's, not ours).
 
 Several entries add up: ``procedural,library`` trains on both. Unknown items, categories or files
 raise ValueError naming the entry.
@@ -54,6 +58,24 @@ def _mesh_file_object(category: str, path: Path) -> PoolObject:
     return _library_object(_library(USER_LIBRARY_DIR), record["id"])
 
 
+def _scene_object(entry: str) -> PoolObject:
+    from interscene_core.scene.format import load_scene, resolve_scene_file
+
+    scene_name, sep, object_name = entry[len("scene:"):].rpartition("/")
+    if not sep or not scene_name or not object_name:
+        raise ValueError(f"furniture {entry!r}: expected 'scene:<scene>/<object>'")
+    try:
+        scene = load_scene(resolve_scene_file(scene_name))
+    except KeyError as error:
+        raise ValueError(f"furniture {entry!r}: {error.args[0]}") from None
+    by_name = {obj.name: obj for obj in scene.objects}
+    if object_name not in by_name:
+        raise ValueError(f"furniture {entry!r}: scene {scene_name!r} has no object {object_name!r} "
+                         f"(it has: {', '.join(sorted(by_name))})")
+    return PoolObject(by_name[object_name].category, dict(by_name[object_name].dimensions),
+                      scene.object_infos[object_name].geometry)
+
+
 def furniture_objects(spec: str, categories: tuple[str, ...], count: int, split: str) -> list[PoolObject]:
     """The objects of `spec` (see the module docstring) for `categories` and `split`."""
     entries = [e.strip() for e in spec.split(",") if e.strip()] or ["procedural"]
@@ -72,10 +94,12 @@ def furniture_objects(spec: str, categories: tuple[str, ...], count: int, split:
         elif entry.startswith("lib:"):
             library = library or _library()
             objects.append(_library_object(library, entry[4:]))
+        elif entry.startswith("scene:"):
+            objects.append(_scene_object(entry))
         elif ":" in entry and entry.split(":", 1)[0] in CATEGORIES:
             category, path = entry.split(":", 1)
             objects.append(_mesh_file_object(category, Path(path)))
         else:
             raise ValueError(f"furniture entry {entry!r}: expected 'procedural', 'library', "
-                             f"'lib:<item id>' or '<category>:<mesh file>' (categories: {', '.join(CATEGORIES)})")
+                             f"'lib:<item id>', '<category>:<mesh file>' or 'scene:<scene>/<object>' (categories: {', '.join(CATEGORIES)})")
     return objects
