@@ -179,6 +179,34 @@ def test_adaptive_learning_rate_moves_with_the_kl_and_survives_a_resume(tmp_path
         t.env.close()
 
 
+def test_a_frozen_observation_normaliser_keeps_its_statistics_while_ppo_learns(tmp_path):
+    """ppo.freeze_obs_norm: the warm-up sets the statistics, the updates then leave them (and a
+    resume restores them) while the actor moves; without it every rollout is folded in."""
+    runs = {}
+    for frozen in (False, True):
+        config = small_config(freeze_obs_norm=frozen)
+        config.env.num_envs, config.ppo.horizon = 8, 8
+        trainer = Trainer(config, tmp_path / str(frozen))
+        trainer.iterate()  # warm-up, then the first update
+        norm = trainer.model.obs_norm
+        before = (norm.mean.clone(), norm.var.clone(), float(norm.count))
+        actor = [p.detach().clone() for p in trainer.model.actor.parameters()]
+        trainer.iterate()
+        moved = not all(torch.equal(a, b) for a, b in zip(actor, trainer.model.actor.parameters()))
+        runs[frozen] = (before, (norm.mean.clone(), norm.var.clone(), float(norm.count)), moved)
+        if frozen:
+            checkpointing.save_training_state(tmp_path / str(frozen), trainer)
+            resumed = Trainer(config, tmp_path / str(frozen))
+            assert torch.equal(resumed.model.obs_norm.mean, norm.mean)
+            resumed.env.close()
+        trainer.env.close()
+    (before, after, moved) = runs[True]
+    assert moved and torch.equal(before[0], after[0]) and torch.equal(before[1], after[1])
+    assert before[2] == after[2] == 8 * 8  # the warm-up's one rollout of 8 envs x 8 steps
+    (before, after, moved) = runs[False]
+    assert moved and after[2] == before[2] + 8 * 8 and not torch.equal(before[0], after[0])
+
+
 def test_command_line_train_export_and_eval(tmp_path, capsys):
     run = tmp_path / "run"
     args = ["train", "--run-dir", str(run), "--no-progress", "--task", "reach", "--motions", "",

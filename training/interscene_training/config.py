@@ -373,6 +373,11 @@ class PPOConfig:
     actor_freeze_iterations: int = option(0, "the first this many iterations of a run update the critic (and "
                                              "the discriminator) only, e.g. to fit a fresh critic to an actor "
                                              "from --actor-from before PPO moves it")
+    freeze_obs_norm: bool = option(False, "keep the policy's observation normaliser as the run starts (a "
+                                          "resume: the checkpoint's; --actor-from / --transfer-from: the "
+                                          "source's, new goal slices from the warm-up) instead of folding "
+                                          "every rollout into it, to fine-tune a policy on new starts "
+                                          "without moving its inputs")
     task_weight: float = option(0.5, "weight of the task reward")
     style_weight: float = option(0.5, "weight of the discriminator (style) reward; 0 disables AMP")
 

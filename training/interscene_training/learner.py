@@ -109,7 +109,8 @@ class Learner:
                     for k, v in self._disc_step(agent_amp, idx).items():
                         stats["amp/" + k].append(v)
                 self.minibatch_count += 1
-        model.obs_norm.update(obs)
+        if not cfg.ppo.freeze_obs_norm:
+            model.obs_norm.update(obs)
         if use_amp:
             self._after_epochs(agent_amp)
         out = {k: float(torch.stack([torch.as_tensor(x, dtype=torch.float32) for x in v]).mean())
