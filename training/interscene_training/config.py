@@ -403,6 +403,23 @@ class AMPConfig:
 
 
 @dataclass
+class ValidationConfig:
+    """Deterministic evaluation of a run's own checkpoints while it trains (validation.py): the `eval`
+    command's protocol on the same held-out trials every time, so that a checkpoint can be chosen by
+    what it does there, not by the training share of its stochastic episodes."""
+
+    every: int = option(0, "validate every k-th checkpoint (0 = off); the best so far is kept in <run>/best")
+    trials: int = option(256, "trials per validation (one per environment; eval --trials)")
+    seed: int = option(0, "seed of the validation trials (eval --seeds; the same trials every time)")
+    starts: str = option("ring", "sit / lie: where trials start (eval --starts)", ("ring", "approach", "seated"))
+    database: str = option("", "start database of the get-ups, and of lie with seated starts (eval --database; "
+                               "'' = the task's default test database)")
+    furniture: str = option("procedural", "furniture list (eval --furniture)")
+    episode_seconds: float = option(20.0, "seconds per trial (eval --episode-seconds)")
+    num_threads: int = option(0, "environment threads of the validation (0 = env.num_threads)")
+
+
+@dataclass
 class TrainConfig:
     """Everything one training run needs; saved as JSON in the run directory."""
 
@@ -443,11 +460,13 @@ class TrainConfig:
     net: NetworkConfig = section(NetworkConfig)
     ppo: PPOConfig = section(PPOConfig)
     amp: AMPConfig = section(AMPConfig)
+    validation: ValidationConfig = section(ValidationConfig)
 
 
 RESUME_OVERRIDABLE = frozenset({
     "device", "torch_threads", "max_env_steps", "max_minutes", "checkpoint_minutes", "log_every",
-    "env.num_threads",
+    "env.num_threads", "validation.every", "validation.trials", "validation.seed", "validation.starts",
+    "validation.database", "validation.furniture", "validation.episode_seconds", "validation.num_threads",
 })
 """Fields that may differ between a saved run and the command line that resumes it."""
 

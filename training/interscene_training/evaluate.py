@@ -207,6 +207,37 @@ def _trial_objects(task) -> list[tuple[int, object]] | None:
     return [(int(i), pool.objects[int(i)]) for i in index]
 
 
+def evaluation_config(skill: str, starts: str = "ring", database: str = "", furniture: str = "procedural",
+                      num_threads: int = 2) -> tuple[TrainConfig, str | None, str]:
+    """The configuration `eval` runs a `skill` policy's trials with: the task's defaults (not a training
+    run's options), `furniture`, the start kind (`starts`: ring, approach, seated) and a start database
+    (the get-ups; lie with seated starts). Returns (config, the start database or None, the start label
+    of the report); SystemExit names an option the task does not have."""
+    config = TrainConfig()
+    config.task, config.env.num_threads = skill, num_threads
+    section = getattr(config, skill, None)
+    if section is not None and hasattr(section, "furniture"):
+        section.furniture = furniture
+    if starts == "approach":
+        if not hasattr(section, "approach_share"):
+            raise SystemExit(f"--starts approach: the {skill} task has no approach starts")
+        section.approach_share = 1.0
+    if starts == "seated":
+        if not hasattr(section, "seated_test_database"):
+            raise SystemExit(f"--starts seated: the {skill} task has no seated starts")
+        section.seated_test_database = database or section.seated_test_database
+        section.seated_database = section.seated_test_database
+    elif database:
+        if not hasattr(section, "test_database"):
+            raise SystemExit(f"--database: the {skill} task starts from no database")
+        section.database = section.test_database = database
+    used = (section.seated_test_database if starts == "seated"  # lie from sitting
+            else getattr(section, "test_database", None))  # the get-up tasks start from one
+    label = ("seated" if starts == "seated" else "database" if used is not None else
+             starts if hasattr(section, "approach_share") else "default")
+    return config, used, label
+
+
 def eval_command(argv) -> None:
     parser = argparse.ArgumentParser(prog="python -m interscene_training eval",
                                      description=__doc__.splitlines()[0])
@@ -251,24 +282,9 @@ def eval_command(argv) -> None:
         from .evaluate_follow import follow_eval_command
 
         return follow_eval_command(policy, args)
-    config = TrainConfig()
-    config.task, config.env.num_threads = policy.skill, args.num_threads
+    config, database, starts = evaluation_config(policy.skill, args.starts, args.database, args.furniture,
+                                                 args.num_threads)
     section = getattr(config, policy.skill, None)
-    if section is not None and hasattr(section, "furniture"):
-        section.furniture = args.furniture
-    if args.starts == "approach":
-        if not hasattr(section, "approach_share"):
-            raise SystemExit(f"--starts approach: the {policy.skill} task has no approach starts")
-        section.approach_share = 1.0
-    if args.starts == "seated":
-        if not hasattr(section, "seated_test_database"):
-            raise SystemExit(f"--starts seated: the {policy.skill} task has no seated starts")
-        section.seated_test_database = args.database or section.seated_test_database
-        section.seated_database = section.seated_test_database
-    elif args.database:
-        if not hasattr(section, "test_database"):
-            raise SystemExit(f"--database: the {policy.skill} task starts from no database")
-        section.database = section.test_database = args.database
     if args.assist < 0 or args.assist_seconds < 0 or (args.assist_seconds > 0 and args.assist == 0):
         raise SystemExit(f"--assist {args.assist} --assist-seconds {args.assist_seconds}: need --assist > 0 for "
                          f"--assist-seconds, and neither below 0")
@@ -284,10 +300,6 @@ def eval_command(argv) -> None:
             raise SystemExit(f"--start-dof-noise {args.start_dof_noise} --start-lift {args.start_lift}: "
                              "neither may be below 0")
         section.start_dof_noise, section.start_lift = args.start_dof_noise, args.start_lift
-    database = (section.seated_test_database if args.starts == "seated"  # lie from sitting
-                else getattr(section, "test_database", None))  # the get-up tasks start from one
-    starts = ("seated" if args.starts == "seated" else "database" if database is not None else
-              args.starts if hasattr(section, "approach_share") else "default")
     results, records = [], []
     for k, seed in enumerate(int(s) for s in args.seeds.split(",")):
         video = args.video if (args.video and k == 0) else None

@@ -34,6 +34,7 @@ from .env import TaskEnv
 from .learner import Learner
 from .networks import ActorCritic, Discriminator
 from .rollout import RolloutCollector
+from .validation import Validator, check_validation_config
 from .vec_env import route_mujoco_warnings_to_logging
 
 log = logging.getLogger("interscene_training")
@@ -119,6 +120,7 @@ class Trainer:
                    config.transfer_from), ("--actor-from", config.actor_from)) if value]
         if len(sources) > 1:
             raise SystemExit(f"{' and '.join(sources)} exclude each other")
+        check_validation_config(config.validation)
         # the run's own checkpoint, else (checked before anything is built) the --init-from source's
         latest = None if self.run_dir is None else checkpointing.latest_checkpoint(self.run_dir)
         if self.run_dir is not None and latest is None and config.init_from:
@@ -151,6 +153,7 @@ class Trainer:
         self.cpu_seconds = 0.0  # process CPU time (all threads) spent in iterations
         self.last_stats: dict[str, float] = {}
         self._writer = None
+        self.validator = None if self.run_dir is None else Validator(config, self.run_dir)
         self._shared_statistics = None  # a transfer's normaliser statistics, put back after the warm-up
         self.transferred_from: dict | None = None  # transfer.source_record of the transfer source
         if transfer_source is not None:
@@ -232,9 +235,15 @@ class Trainer:
                 writer.add_scalar(k, v, self.env_steps)
         return stats
 
+    def _validate(self, folder: Path) -> None:
+        """Validation of the checkpoint just written, when due (validation.py); its time is not
+        counted in the run's wall or CPU hours."""
+        if self.validator is not None:
+            self.validator.after_checkpoint(folder, self.iteration, self.env_steps, self.writer())
+
     def train(self, progress: bool = True) -> dict[str, float]:
         """Iterate until a limit (max_env_steps / max_minutes) or SIGTERM/SIGINT; checkpoints every
-        `checkpoint_minutes` and at the end."""
+        `checkpoint_minutes` and at the end, validating those that `--validation.every` asks for."""
         from tqdm import tqdm
 
         cfg = self.config
@@ -244,6 +253,7 @@ class Trainer:
             stop["now"] = True
 
         previous = {s: signal.signal(s, request_stop) for s in (signal.SIGTERM, signal.SIGINT)}
+        completed = False
         began, last_checkpoint = time.monotonic(), time.monotonic()
         bar = tqdm(total=cfg.max_env_steps or None, initial=self.env_steps, unit="step",
                    disable=not progress, smoothing=0.05, dynamic_ncols=True)
@@ -265,14 +275,17 @@ class Trainer:
                              ", ".join(f"{k} {v}" for k, v in summary.items()))
                 due = time.monotonic() - last_checkpoint >= 60 * cfg.checkpoint_minutes
                 if self.run_dir is not None and due:
-                    checkpointing.save_training_state(self.run_dir, self)
+                    self._validate(checkpointing.save_training_state(self.run_dir, self))
                     last_checkpoint = time.monotonic()
+            completed = True
         finally:
             bar.close()
             for s, handler in previous.items():
                 signal.signal(s, handler)
             if self.run_dir is not None and self.iteration > 0:
-                checkpointing.save_training_state(self.run_dir, self)
+                folder = checkpointing.save_training_state(self.run_dir, self)
+                if completed:  # not after an error: the checkpoint is what matters then
+                    self._validate(folder)
             if self._writer is not None:
                 self._writer.close()
             self.env.close()
