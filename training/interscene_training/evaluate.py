@@ -44,6 +44,7 @@ import numpy as np
 
 from interscene_core.checkpoint import load_policy
 from interscene_core.rotations import heading_angle
+from interscene_core.scheduling.expansion import LIE_ON_BED_AT_SIT_TARGET
 
 from . import tasks
 from .config import TrainConfig
@@ -210,14 +211,17 @@ def _trial_objects(task) -> list[tuple[int, object]] | None:
 def evaluation_config(skill: str, starts: str = "ring", database: str = "", furniture: str = "procedural",
                       num_threads: int = 2) -> tuple[TrainConfig, str | None, str]:
     """The configuration `eval` runs a `skill` policy's trials with: the task's defaults (not a training
-    run's options), `furniture`, the start kind (`starts`: ring, approach, seated) and a start database
-    (the get-ups; lie with seated starts). Returns (config, the start database or None, the start label
-    of the report); SystemExit names an option the task does not have."""
+    run's options; lie aims on a bed where the scheduler's lie step does), `furniture`, the start kind
+    (`starts`: ring, approach, seated) and a start database (the get-ups; lie with seated starts).
+    Returns (config, the start database or None, the start label of the report); SystemExit names an
+    option the task does not have."""
     config = TrainConfig()
     config.task, config.env.num_threads = skill, num_threads
     section = getattr(config, skill, None)
     if section is not None and hasattr(section, "furniture"):
         section.furniture = furniture
+    if hasattr(section, "bed_target"):  # lie: aim on a bed where the scheduler's lie step does
+        section.bed_target = "sit" if LIE_ON_BED_AT_SIT_TARGET else "lie"
     if starts == "approach":
         if not hasattr(section, "approach_share"):
             raise SystemExit(f"--starts approach: the {skill} task has no approach starts")
