@@ -324,6 +324,8 @@ def eval_command(argv) -> None:
                                                ("env_steps", "iterations", "wall_hours", "cpu_hours", "seed")}}
     if database is not None:
         report["database"] = database
+    if hasattr(section, "bed_target"):
+        report["bed_target"] = section.bed_target  # lie: where it aims on a bed (evaluation_config)
     if args.assist > 0:
         report["assist"] = {"scale": args.assist, "seconds": args.assist_seconds,
                             "note": "diagnostic: the training assist acted in every trial"}
