@@ -164,7 +164,7 @@ def test_sitting_elsewhere_first_gets_up_and_lying_uses_its_own_getup(living):
                             ("lie", "lie", "sofa_2", False, 1)]
 
 
-def test_a_lie_on_a_bed_aims_at_its_sit_target_and_a_lie_on_a_sofa_at_its_lie_target(living):
+def test_a_lie_on_a_bed_aims_at_its_sit_target_and_on_a_sofa_in_front_of_its_lie_target(living):
     bedroom = load_scene(scene_path("bedroom_suite")).object_infos
     bed = bedroom["bed_1"]
     assert np.linalg.norm(bed.lie_target[:2] - bed.sit_target[:2]) > 0.5  # the mattress middle, the foot end
@@ -173,8 +173,11 @@ def test_a_lie_on_a_bed_aims_at_its_sit_target_and_a_lie_on_a_sofa_at_its_lie_ta
     np.testing.assert_allclose(out[1].target, bed.sit_target)
     np.testing.assert_allclose(out[2].target, bed.sit_target)  # lies back from where it sat
     np.testing.assert_allclose(out[3].target, standing_point(bed, bed.sit_target))
-    lie_on_sofa = expand([Step("lie", "sofa_2")], living)[2]
-    np.testing.assert_allclose(lie_on_sofa.target, living["sofa_2"].lie_target)
+    sofa = living["sofa_2"]
+    lie_on_sofa = expand([Step("lie", "sofa_2"), Step("getup")], living)
+    np.testing.assert_allclose(lie_on_sofa[2].target, sofa.lie_target + 0.10 * np.append(sofa.facing, 0.0))
+    # the get-up leaves where it lay: level with the lie target sideways, in front of the sofa
+    np.testing.assert_allclose(lie_on_sofa[3].target, standing_point(sofa, sofa.lie_target))
 
 
 def test_waits_use_stand_or_hold_the_posture(living):

@@ -15,6 +15,7 @@ from interscene_core.actions import pd_target_to_action
 from interscene_core.controllers import Goal, make_controller
 from interscene_core.humanoid import BODY_NAMES, SPAWN_HEIGHT
 from interscene_core.learned_controllers import sit_goal, target_goal
+from interscene_core.lie_step_target import LIE_STEP_SOFA_FORWARD
 from interscene_core.motion import clip_from_qpos, load_clip, save_clip
 from interscene_core.rotations import quat_mul, quat_rotate
 from interscene_core.scene.furniture import PRIMITIVE_BUILDERS, place_furniture
@@ -204,22 +205,24 @@ def test_stand_up_reward_by_hand():
 
 # -- lie task -----------------------------------------------------------------------------------
 
-def test_on_a_bed_the_lie_task_can_aim_where_the_scheduler_does_and_eval_does_so():
+def test_the_lie_task_can_aim_where_the_scheduler_does_and_eval_does_so():
     from interscene_training.evaluate import evaluation_config
 
     config = tiny_config("lie")
     config.lie.num_objects = 4
     plain = LieTask(config.lie, 8, "train")
-    config.lie.bed_target = "sit"
-    at_sit = LieTask(config.lie, 8, "train")
-    for k, obj in enumerate(at_sit.pool.objects):
-        expected = obj.geometry.sit_target if obj.category == "bed" else obj.geometry.lie_target
-        np.testing.assert_allclose(at_sit.pool.lie_target[k], expected)
-        np.testing.assert_allclose(plain.pool.lie_target[k], obj.geometry.lie_target)
-    beds = [k for k, o in enumerate(at_sit.pool.objects) if o.category == "bed"]
-    assert beds and all(np.linalg.norm(plain.pool.lie_target[k] - at_sit.pool.lie_target[k]) > 0.5 for k in beds)
-    assert evaluation_config("lie", "seated")[0].lie.bed_target == "sit"  # expansion.LIE_ON_BED_AT_SIT_TARGET
-    assert TrainConfig().lie.bed_target == "lie"  # training keeps the clips' target unless asked
+    config.lie.target = "step"
+    step = LieTask(config.lie, 8, "train")
+    for k, obj in enumerate(step.pool.objects):
+        geometry = obj.geometry
+        expected = (geometry.sit_target if obj.category == "bed"  # object frame: the sofa faces +x
+                    else np.add(geometry.lie_target, (LIE_STEP_SOFA_FORWARD, 0.0, 0.0)))
+        np.testing.assert_allclose(step.pool.lie_target[k], expected)
+        np.testing.assert_allclose(plain.pool.lie_target[k], geometry.lie_target)
+    beds = [k for k, o in enumerate(step.pool.objects) if o.category == "bed"]
+    assert beds and all(np.linalg.norm(plain.pool.lie_target[k] - step.pool.lie_target[k]) > 0.5 for k in beds)
+    assert evaluation_config("lie", "seated")[0].lie.target == "step"
+    assert TrainConfig().lie.target == "object"  # training keeps the clips' target unless asked
 
 
 def test_the_lie_pool_has_lie_targets_and_the_task_aims_at_them():

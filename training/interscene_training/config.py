@@ -143,10 +143,10 @@ class LieTaskConfig(SitTaskConfig, AssistConfig):
     seated_max_depth: float = option(0.0, "training only: seated-database starts only on sofas at most this "
                                           "deep (m, the sofa's 'depth'; beds and deeper sofas left out), e.g. "
                                           "those where reclining against the backrest does not lie; 0 = all")
-    bed_target: str = option("lie", "the root target on a bed: 'lie' (its lie target over the middle of the "
-                                    "mattress, where the lie clips lie) or 'sit' (its sit target on the foot "
-                                    "end, where the scheduler's lie step aims: expansion.LIE_ON_BED_AT_SIT_TARGET; "
-                                    "eval uses the scheduler's)", choices=("lie", "sit"))
+    target: str = option("object", "the root target: 'object' (the object's lie target, where the lie clips "
+                                   "lie) or 'step' (where the scheduler's lie step aims: a bed's sit target, "
+                                   "0.10 m in front of a sofa's lie target; interscene_core.lie_step_target; "
+                                   "eval uses it)", choices=("object", "step"))
     iet_lying: bool = option(True, "IET counts only steps with the head lying as well (at most "
                                    "standing_targets.LYING_HEAD_CLEARANCE above the target)")
     head_goal: str = option("height", "the near term's head goal: 'height' (the paper: the head at the "

@@ -44,7 +44,6 @@ import numpy as np
 
 from interscene_core.checkpoint import load_policy
 from interscene_core.rotations import heading_angle
-from interscene_core.scheduling.expansion import LIE_ON_BED_AT_SIT_TARGET
 
 from . import tasks
 from .config import TrainConfig
@@ -211,7 +210,7 @@ def _trial_objects(task) -> list[tuple[int, object]] | None:
 def evaluation_config(skill: str, starts: str = "ring", database: str = "", furniture: str = "procedural",
                       num_threads: int = 2) -> tuple[TrainConfig, str | None, str]:
     """The configuration `eval` runs a `skill` policy's trials with: the task's defaults (not a training
-    run's options; lie aims on a bed where the scheduler's lie step does), `furniture`, the start kind
+    run's options; lie aims where the scheduler's lie step does), `furniture`, the start kind
     (`starts`: ring, approach, seated) and a start database (the get-ups; lie with seated starts).
     Returns (config, the start database or None, the start label of the report); SystemExit names an
     option the task does not have."""
@@ -220,8 +219,8 @@ def evaluation_config(skill: str, starts: str = "ring", database: str = "", furn
     section = getattr(config, skill, None)
     if section is not None and hasattr(section, "furniture"):
         section.furniture = furniture
-    if hasattr(section, "bed_target"):  # lie: aim on a bed where the scheduler's lie step does
-        section.bed_target = "sit" if LIE_ON_BED_AT_SIT_TARGET else "lie"
+    if skill == "lie":  # aim where the scheduler's lie step does
+        section.target = "step"
     if starts == "approach":
         if not hasattr(section, "approach_share"):
             raise SystemExit(f"--starts approach: the {skill} task has no approach starts")
@@ -324,8 +323,8 @@ def eval_command(argv) -> None:
                                                ("env_steps", "iterations", "wall_hours", "cpu_hours", "seed")}}
     if database is not None:
         report["database"] = database
-    if hasattr(section, "bed_target"):
-        report["bed_target"] = section.bed_target  # lie: where it aims on a bed (evaluation_config)
+    if policy.skill == "lie":
+        report["target"] = section.target  # where it aims (evaluation_config)
     if args.assist > 0:
         report["assist"] = {"scale": args.assist, "seconds": args.assist_seconds,
                             "note": "diagnostic: the training assist acted in every trial"}

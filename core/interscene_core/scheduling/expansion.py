@@ -6,8 +6,9 @@ World frame, metres. Rules, applied in order while tracking where the character 
 * ``sit X`` / ``lie X``: X must exist and afford the action. If the character is on another object,
   a getup from it is inserted; then a follow step to X's approach point (ObjectInfo.approach_point,
   in front of the object) is inserted unless the previous step already ends there; then the sit /
-  lie step with the root target X.sit_target / X.lie_target (a lie on a bed: X.sit_target, see
-  :data:`LIE_ON_BED_AT_SIT_TARGET`). A lie on an object that also affords
+  lie step with the root target X.sit_target / where a lie step aims on X
+  (:func:`interscene_core.lie_step_target.lie_step_target`: a bed's sit target, in front of a sofa's
+  lie target). A lie on an object that also affords
   sit (sofas, beds) lies down from sitting: a sit step on X is inserted before it (none when the
   character already sits on X), so the lie policy starts seated, as it is trained
   (``--lie.seated-database``).
@@ -42,6 +43,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from ..scene import ObjectInfo
+from ..lie_step_target import lie_step_target
 from ..seated_tuck import TUCK_SECONDS
 from ..standing_targets import STANDING_ROOT_HEIGHT, feet_standing_points, standing_points
 from . import codes
@@ -94,19 +96,12 @@ def recover_step(root_xy, source_index: int = -1) -> ExecStep:
                     target=np.array([x, y, STANDING_ROOT_HEIGHT]))
 
 
-LIE_ON_BED_AT_SIT_TARGET = True
-"""A lie step on a bed aims at the bed's sit target, on its foot end, not at its lie target over
-the middle of the mattress: the lie policy lies back from where its sit step sat, along the
-mattress with the legs over the foot end, and aiming there it holds lying on bedroom_suite's bed in
-31 of 32 trials from the sitter's hand-over states, against none aiming at the mattress middle,
-which it does not move towards (docs/scene-evaluation.md, *Lying back on a bed*). The lie target
-stays where the lying clips lie (`synthesis.lying`)."""
-
-
 def _seat_target(info: ObjectInfo, posture: str) -> np.ndarray:
-    """(3,) world root target of a sit or lie step on `info` (and the seat a get-up from it leaves)."""
-    at_sit = posture == "sit" or (LIE_ON_BED_AT_SIT_TARGET and info.category == "bed")
-    return np.asarray(info.sit_target if at_sit else info.lie_target, dtype=float)
+    """(3,) world root target of a sit or lie step on `info` (and the seat a get-up from it leaves):
+    its sit target, or where a lie step aims (`lie_step_target`)."""
+    if posture == "sit":
+        return np.asarray(info.sit_target, dtype=float)
+    return lie_step_target(info.category, info.sit_target, info.lie_target, info.facing)
 
 
 class _Expander:

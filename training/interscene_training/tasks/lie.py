@@ -1,8 +1,8 @@
 """The lie task (`LieTask`): the sit task's machinery for the posture "lie". Bring the root onto the
 lie target of a sofa or bed with the head down at the target's height, from the sit task's
 standing starts or, with a seated database, from seated states (lying down from sitting). With
-``bed_target`` "sit" a bed's target is its sit target on the foot end, where the scheduler's lie
-step aims (`expansion.LIE_ON_BED_AT_SIT_TARGET`), instead of its lie target.
+``target`` "step" the target is where the scheduler's lie step aims (`interscene_core.lie_step_target`:
+a bed's sit target, in front of a sofa's lie target) instead of the object's lie target.
 
 World frame per environment as in the sit task (`tasks/sit.py`); reward `lie_task_reward` (with
 `head_goal` "along" also the head where the lie clips put it, `lying_head_error`).
@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from interscene_core.humanoid import HEAD_BODY_ID as HEAD
+from interscene_core.lie_step_target import lie_step_target
 from interscene_core.standing_targets import LYING_HEAD_CLEARANCE
 
 from ..config import LieTaskConfig
@@ -44,9 +45,10 @@ class LieTask(AssistedLying, SitTask):
                 config.seated_max_depth if split == "train" else 0.0)
         self.head_dirs = np.full((num_envs, 2, 2), np.nan)  # world pelvis-to-head directions of lying
         super().__init__(config, num_envs, split, reference, extra_objects=objects)
-        if config.bed_target == "sit":  # where the scheduler's lie step aims on a bed
-            beds = np.array([o.category == "bed" for o in self._pool.objects])
-            self._pool.lie_target[beds] = self._pool.sit_target[beds]
+        if config.target == "step":  # where the scheduler's lie step aims (object frame: facing +x)
+            for k, o in enumerate(self._pool.objects):
+                self._pool.lie_target[k] = lie_step_target(o.category, self._pool.sit_target[k],
+                                                           self._pool.lie_target[k], (1.0, 0.0))
         if (config.head_goal == "along" or config.assist > 0) and np.isnan(self.pool.lie_head_dirs).any():
             raise ValueError("lie task: --lie.head-goal along and --lie.assist need a lying axis on every "
                              "object of the pool")
