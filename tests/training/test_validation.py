@@ -78,3 +78,23 @@ def test_unusable_validation_options_are_refused_before_anything_is_built(tmp_pa
     with pytest.raises(SystemExit, match=message):
         Trainer(config, tmp_path / "run")
     assert not (tmp_path / "run").exists()
+
+
+def test_a_follow_policy_is_validated_on_both_path_sets_as_eval_reports_them(tmp_path, capsys):
+    from interscene_core.actions import STANDING_POSE_TARGETS, pd_target_to_action
+    from interscene_training.checkpointing import export_policy
+    from interscene_training.config import ValidationConfig
+    from interscene_training.networks import ActorCritic
+    from interscene_training.validation import validate_policy
+
+    net = ActorCritic(243, 28, (16,), (8,), log_std=-2.9, initial_action=pd_target_to_action(STANDING_POSE_TARGETS))
+    export_policy(tmp_path / "follow", "follow", net, {"env_steps": 1})
+    options = ValidationConfig(every=1, trials=2, seed=1, episode_seconds=0.5, num_threads=1)
+    summary = validate_policy(tmp_path / "follow.json", options, num_threads=2)
+    assert [row["paths"] for row in summary["paths"]] == ["random", "polyline"] and summary["trials"] == 4
+    main(["eval", "--policy", str(tmp_path / "follow.json"), "--trials", "2", "--seeds", "1",
+          "--episode-seconds", "0.5", "--num-threads", "1"])
+    totals = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["summary"]
+    for key in ("mean_error_m", "arrived_rate", "fall_rate"):
+        assert summary[key] == pytest.approx((totals[0][key] + totals[1][key]) / 2, abs=1e-12)
+    assert validation_score(summary) == summary["arrived_rate"]
