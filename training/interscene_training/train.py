@@ -243,7 +243,8 @@ class Trainer:
 
     def train(self, progress: bool = True) -> dict[str, float]:
         """Iterate until a limit (max_env_steps / max_minutes) or SIGTERM/SIGINT; checkpoints every
-        `checkpoint_minutes` and at the end, validating those that `--validation.every` asks for."""
+        `checkpoint_minutes` and at the end, validating those that `--validation.every` asks for (not
+        the last one after an error or SIGTERM/SIGINT)."""
         from tqdm import tqdm
 
         cfg = self.config
@@ -277,14 +278,14 @@ class Trainer:
                 if self.run_dir is not None and due:
                     self._validate(checkpointing.save_training_state(self.run_dir, self))
                     last_checkpoint = time.monotonic()
-            completed = True
+            completed = not stop["now"]  # a signal asks to stop soon: no validation then
         finally:
             bar.close()
             for s, handler in previous.items():
                 signal.signal(s, handler)
             if self.run_dir is not None and self.iteration > 0:
                 folder = checkpointing.save_training_state(self.run_dir, self)
-                if completed:  # not after an error: the checkpoint is what matters then
+                if completed:  # not after an error or a signal: the checkpoint is what matters then
                     self._validate(folder)
             if self._writer is not None:
                 self._writer.close()

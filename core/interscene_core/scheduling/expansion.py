@@ -42,8 +42,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from ..scene import ObjectInfo
 from ..lie_step_target import lie_step_target
+from ..scene import ObjectInfo
 from ..seated_tuck import TUCK_SECONDS
 from ..standing_targets import STANDING_ROOT_HEIGHT, feet_standing_points, standing_points
 from . import codes
