@@ -469,9 +469,8 @@ class TrainConfig:
 
 RESUME_OVERRIDABLE = frozenset({
     "device", "torch_threads", "max_env_steps", "max_minutes", "checkpoint_minutes", "log_every",
-    "env.num_threads", "validation.every", "validation.trials", "validation.seed", "validation.starts",
-    "validation.database", "validation.furniture", "validation.episode_seconds", "validation.num_threads",
-})
+    "env.num_threads",
+} | {f"validation.{f.name}" for f in dataclasses.fields(ValidationConfig)})
 """Fields that may differ between a saved run and the command line that resumes it."""
 
 INIT_FROM_MUST_MATCH = frozenset({"task", "env.disc_frames", "amp.object_conditioning"})

@@ -129,8 +129,9 @@ def markdown_table(rows: list[dict], totals: list[dict], title: str) -> str:
 def follow_eval_command(policy, args) -> None:
     """`eval` for a follow policy (`args` from evaluate.eval_command: trials, seeds, num_threads,
     episode_seconds, split, json, md)."""
-    config = TrainConfig()
-    config.task, config.env.num_threads = "follow", args.num_threads
+    from .evaluate import evaluation_config  # evaluate imports this module lazily, for its follow policies
+
+    config, _, _ = evaluation_config("follow", num_threads=args.num_threads)
     rows = []
     seeds = [int(s) for s in args.seeds.split(",")]
     video_stem = Path(args.video) if getattr(args, "video", "") else None
