@@ -228,6 +228,25 @@ def test_start_ramp_accelerates_from_the_start_speed():
         time_path(path, 1.0, start_speed=0.0, start_acceleration=0.0)
 
 
+def test_stop_ramp_brings_the_path_to_rest_at_its_end():
+    path = [[0.0, 0.0], [3.0, 0.0]]
+    # At 1.5 m/s^2 a 1 m/s path slows over its last 1/3 m, which takes 2/3 s instead of 1/3 s.
+    stop = time_path(path, speed=1.0, dt=0.1, stop_deceleration=1.5)
+    assert math.isclose(stop.duration, 8 / 3 + 2 / 3, rel_tol=1e-3)
+    assert stop.speeds[-1] == pytest.approx(0.0, abs=1e-9)
+    # Position 2/3 - 0.75 (t_stop - t)^2 from the end during the ramp: 0.2 s before the end, 0.03 m short.
+    assert math.isclose(stop.position_at(stop.duration - 0.2)[0], 3.0 - 0.75 * 0.2 ** 2, abs_tol=2e-3)
+    np.testing.assert_allclose(stop.position_at(2.0), [2.0, 0.0], atol=1e-6)  # full speed before the ramp
+    # Both ramps on a path too short to reach full speed: a triangle, peak sqrt(1.5 * 0.4) at the middle.
+    short = time_path([[0.0, 0.0], [0.4, 0.0]], 1.0, start_speed=0.0, stop_deceleration=1.5)
+    assert math.isclose(short.duration, 2 * math.sqrt(2 * 0.2 / 1.5), rel_tol=2e-2)
+    assert max(short.speeds) <= math.sqrt(1.5 * 0.4) + 1e-6
+    with pytest.raises(ValueError, match="stop_deceleration"):
+        time_path(path, 1.0, stop_deceleration=0.0)
+    with pytest.raises(ValueError, match="stop_deceleration"):
+        time_path(path, 1.0, stop_deceleration=math.inf)
+
+
 def test_corner_slowdown_halves_speed_at_a_right_angle():
     path = [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]]
     plain = time_path(path, speed=1.0, slow_corners=False)

@@ -40,8 +40,9 @@ def office():
     return load_scene(scene_path("office")).object_infos
 
 
-def state_at(root, t: float = 0.0, head_height: float = 1.34) -> CharacterState:
-    """A standing-like state: root at ``root`` (3,), other bodies 0.5 m up, feet on the floor."""
+def state_at(root, t: float = 0.0, head_height: float = 1.34, root_vel=(0.0, 0.0, 0.0)) -> CharacterState:
+    """A standing-like state: root at ``root`` (3,) moving at ``root_vel`` (3,) m/s, other bodies 0.5 m
+    up, feet on the floor."""
     root = np.asarray(root, dtype=float)
     body_pos = np.tile(root, (NUM_BODIES, 1))
     body_pos[:, 2] = 0.5
@@ -51,7 +52,8 @@ def state_at(root, t: float = 0.0, head_height: float = 1.34) -> CharacterState:
         body_pos[BODY_NAMES.index(foot), 2] = 0.05
     quat = np.tile([1.0, 0, 0, 0], (NUM_BODIES, 1))
     zeros3 = np.zeros((NUM_BODIES, 3))
-    return CharacterState(t, int(round(t * 30)), root, np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3),
+    return CharacterState(t, int(round(t * 30)), root, np.array([1.0, 0, 0, 0]), np.asarray(root_vel, dtype=float),
+                          np.zeros(3),
                           np.zeros(NUM_DOF), np.zeros(NUM_DOF), body_pos, quat, zeros3, zeros3.copy())
 
 
@@ -434,6 +436,24 @@ def test_follow_arrives_within_its_own_radius(living):
     sit = sit_step(living)
     decision, _ = run_rules(sit, lambda t: sit.target + [0.0, 0.25, 0.0], rules=NO_STALL)
     assert decision.verdict == TIMED_OUT
+
+
+def test_follow_arrives_only_once_the_root_has_slowed_down():
+    """Inside the radius a root faster than arrival_speed (0.3 m/s) has not arrived yet: the sit or
+    lie after the follow step is trained to start near rest."""
+    step = straight_follow()
+
+    def verdict_at(t, speed, rules=StepRules()):
+        progress = start_progress(step, 0.0)
+        for k in range(int(round(t / DT))):
+            now = (k + 1) * DT
+            decision = evaluate(step, progress, state_at([2.9, 0.0, 0.88], now, root_vel=(0.0, speed, 0.0)), now, rules)
+            progress = decision.progress
+        return decision.verdict
+
+    assert verdict_at(3.0, 0.31) == CONTINUE              # walking through the end at 0.31 m/s
+    assert verdict_at(0.5, 0.29) == SUCCEEDED             # 0.29 m/s: arrived after the 0.3 s dwell
+    assert verdict_at(0.5, 1.0, StepRules(arrival_speed=0.0)) == SUCCEEDED  # 0: no speed bound
 
 
 def test_drifting_from_the_timed_path_asks_for_a_replan():

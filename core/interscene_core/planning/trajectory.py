@@ -18,6 +18,13 @@ Start ramp (``start_speed`` given): the speed is also capped at
 ramp of the follow policy's training paths) a 1 m/s path is 0.33 m long after its first 0.67 s
 instead of 0.67 m. Without ``start_speed`` (None) the path is at full speed from its first sample.
 
+Stop ramp (``stop_deceleration`` given): the speed is also capped at
+``sqrt(2 * stop_deceleration * (length - s))``, so the path comes to rest at its end instead of
+arriving at walking speed: at 1.5 m/s^2 (the default of the planner, the ramp of the follow
+policy's training stops) a 1 m/s path slows over its last 0.33 m and takes 0.33 s longer. The
+skill a follow step hands over to (sit, lie) starts from rest in training. Without it (None) the
+path keeps its speed to the end.
+
 :func:`future_targets` gives the navigation controller's goal: 10 root xy points 0.1 s apart
 starting at the query time (the paper's {p_t, ..., p_t+9}), interpolated in time and holding
 the final point beyond the end.
@@ -37,6 +44,9 @@ ARC_STEP = 0.01
 
 START_ACCELERATION = 1.5
 """m/s^2: default start ramp (the follow task's `acceleration` between speeds)."""
+
+STOP_DECELERATION = 1.5
+"""m/s^2: the planner's default stop ramp (the follow task's `acceleration`, which also ramps its stops)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,15 +95,19 @@ def _point_at(points: np.ndarray, arc: np.ndarray, s: np.ndarray) -> tuple[np.nd
 
 def time_path(path, speed: float = 1.0, dt: float = 0.1, slow_corners: bool = True,
               corner_window: float = 0.6, min_speed_fraction: float = 0.3, start_speed: float | None = None,
-              start_acceleration: float = START_ACCELERATION) -> TimedTrajectory:
+              start_acceleration: float = START_ACCELERATION,
+              stop_deceleration: float | None = None) -> TimedTrajectory:
     """Time a polyline (K, 2) at ``speed`` m/s with samples every ``dt`` s; ``start_speed`` (m/s,
-    None = no ramp) starts it with a ramp at ``start_acceleration`` m/s^2 (see module doc)."""
+    None = no ramp) starts it with a ramp at ``start_acceleration`` m/s^2, ``stop_deceleration``
+    (m/s^2, None = no ramp) brings it to rest at its end (see module doc)."""
     if not (speed > 0 and dt > 0 and math.isfinite(speed) and math.isfinite(dt)):
         raise ValueError(f"speed and dt must be positive and finite, got {speed}, {dt}")
     if start_speed is not None and not (start_speed >= 0 and start_acceleration > 0
                                         and math.isfinite(start_speed) and math.isfinite(start_acceleration)):
         raise ValueError(f"start_speed must be >= 0 and start_acceleration > 0, both finite, "
                          f"got {start_speed}, {start_acceleration}")
+    if stop_deceleration is not None and not (stop_deceleration > 0 and math.isfinite(stop_deceleration)):
+        raise ValueError(f"stop_deceleration must be > 0 and finite, got {stop_deceleration}")
     points = np.asarray(path, dtype=float).reshape(-1, 2)
     if len(points) == 0:
         raise ValueError("empty path")
@@ -112,6 +126,8 @@ def time_path(path, speed: float = 1.0, dt: float = 0.1, slow_corners: bool = Tr
         v = speed * np.clip(1.0 - turn / math.pi, min_speed_fraction, 1.0)
     if start_speed is not None:
         v = np.minimum(v, np.sqrt(start_speed ** 2 + 2.0 * start_acceleration * s))
+    if stop_deceleration is not None:
+        v = np.minimum(v, np.sqrt(2.0 * stop_deceleration * (total - s)))
     t_of_s = np.concatenate([[0.0], np.cumsum(np.diff(s) / (0.5 * (v[1:] + v[:-1])))])
     duration = float(t_of_s[-1])
     times = np.arange(0.0, duration, dt)

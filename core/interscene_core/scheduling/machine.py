@@ -13,7 +13,9 @@ being executed, :func:`evaluate` applies, in this order:
    ``standing_targets.UPRIGHT_HEAD_HEIGHT`` high), so an arched pose with the root at the target
    is not a get-up; lie only while it is lying (head at most
    ``standing_targets.LYING_HEAD_CLEARANCE`` above the target), so sitting on the sofa's edge at
-   the lie target is not lying down;
+   the lie target is not lying down; follow only while the root's horizontal speed is at most
+   ``StepRules.arrival_speed`` (0.3 m/s), so the sit or lie after it starts near rest, as both are
+   trained to;
 3. **stall** (sit, while ``StepRules.stall_s`` > 0): the root came no ``stall_progress`` closer
    to the target than its best mark for ``stall_s`` and is not inside -> STALLED (the runner backs
    off and tries again, expansion.retry_interaction, while it has retries left; with none left it
@@ -54,6 +56,9 @@ class StepRules:
     success_radius: float = 0.2        # the paper's success threshold
     arrival_radius: float = 0.3        # follow: the follow policy's arrival radius (training and
                                        # evaluation) and the disc the sit policy is trained to start from
+    arrival_speed: float = 0.3         # follow: m/s the root's horizontal speed must be under to count as
+                                       # arrived (0: no bound), so the skill after it starts near rest,
+                                       # as it is trained to
     drift_radius: float = 0.6          # follow: distance from the timed path that triggers a re-plan
     min_replan_interval_s: float = 1.0  # follow: a new path gets this long before it can be replaced
     policy_silence_s: float = 0.5      # the active policy published no PD targets this long -> lost
@@ -127,6 +132,7 @@ class ActionRule:
     needs_upright: bool = False
     needs_lying: bool = False
     radius: str = "success_radius"  # the StepRules field that bounds "inside"
+    speed_bound: str | None = None  # the StepRules field (m/s, 0 = none) the root's xy speed must be under inside
     stalls: bool = False            # the stall rule applies
     # (start root height m) -> whether the step is needed at all; not needed: it succeeds at once
     needed: Callable[[float], bool] | None = None
@@ -150,7 +156,7 @@ ACTION_RULES: dict[str, ActionRule] = {
     "lie": ActionRule(_distance_xyz, dwell_s=1.0, time_limit_s=_fixed(20.0), needs_lying=True),
     "getup": ActionRule(_distance_xyz, dwell_s=1.0, time_limit_s=_fixed(15.0), needs_upright=True),
     "follow": ActionRule(_distance_xy, dwell_s=0.3, time_limit_s=_follow_limit, tracks_path=True,
-                         radius="arrival_radius"),
+                         radius="arrival_radius", speed_bound="arrival_speed"),
     "wait": ActionRule(_distance_none, dwell_s=0.0, time_limit_s=_wait_limit),
     "tuck": ActionRule(_distance_none, dwell_s=0.0, time_limit_s=_wait_limit, needed=needs_tuck),
     "recover": ActionRule(_distance_height, dwell_s=1.0, time_limit_s=_fixed(15.0), checks_fall=False,
@@ -164,6 +170,11 @@ recover also need the head upright, lie the head down; sit may stall. Inside mea
 
 def head_height(state: CharacterState) -> float:
     return float(np.asarray(state.body_pos)[HEAD_BODY_ID, 2])
+
+
+def horizontal_speed(state: CharacterState) -> float:
+    """m/s of the root in the world xy plane."""
+    return float(np.linalg.norm(np.asarray(state.root_lin_vel, dtype=float)[:2]))
 
 
 def start_progress(step: ExecStep, now: float) -> StepProgress:
@@ -208,6 +219,8 @@ def evaluate(step: ExecStep, progress: StepProgress, state: CharacterState, now:
         if inside and rule.needs_lying and head_height(state) > step.target[2] + LYING_HEAD_CLEARANCE:
             inside = False
             progress = dataclasses.replace(progress, reached_not_lying=True)
+        if inside and rule.speed_bound is not None and getattr(rules, rule.speed_bound) > 0:
+            inside = horizontal_speed(state) <= getattr(rules, rule.speed_bound)
         inside_since = (inside_since if inside_since is not None else now) if inside else None
         progress = dataclasses.replace(progress, inside_since=inside_since,
                                        best_distance=min(progress.best_distance, distance))

@@ -89,6 +89,7 @@ class Worker:
                               scheduler_args=("--discovery-timeout", str(self.args.discovery_timeout),
                                               "--max-retries", str(self.args.max_retries),
                                               "--max-getup-retries", str(self.args.max_getup_retries),
+                                              "--arrival-speed", str(self.args.arrival_speed),
                                               "--tuck-before-getup" if self.args.tuck_before_getup else "--no-tuck-before-getup"),
                               start_on=start_on)
         started = time.monotonic()
@@ -230,6 +231,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--discovery-timeout", type=float, default=3.0)
     parser.add_argument("--max-retries", type=int, default=1)
     parser.add_argument("--max-getup-retries", type=int, default=2)
+    parser.add_argument("--arrival-speed", type=float, default=0.3)
     parser.add_argument("--record", action="store_true")
     parser.add_argument("--tuck-before-getup", action=argparse.BooleanOptionalAction, default=True)
     args = parser.parse_args(argv)

@@ -42,6 +42,7 @@ from interscene_msgs.msg import Instruction, PlanStepResult, SchedulerStatus
 from interscene_msgs.srv import PlanPath
 
 from interscene_core.planning import time_path
+from interscene_core.planning.trajectory import STOP_DECELERATION
 from interscene_core.scene import ObjectInfo, Scene
 from interscene_core.scheduling import (ALL_SKILLS, CONTINUE, FELL, REPLAN, RETRY_GETUP_BELOW, STALLED, SUCCEEDED,
                                         ExecStep, InstructionError, Seat, Step, StepRules, anchored_to_feet, codes,
@@ -268,7 +269,8 @@ class InstructionRun:
         start_speed = min(start_speed, SPEED_RANGE[1]) if math.isfinite(start_speed) else 0.0
         planner, speed = self.graph.plan_settings()
         if step.waypoints is not None:
-            path = time_path(np.vstack([start, step.waypoints]), speed or 1.0, start_speed=start_speed)
+            path = time_path(np.vstack([start, step.waypoints]), speed or 1.0, start_speed=start_speed,
+                             stop_deceleration=STOP_DECELERATION)
             return step.with_path(path), None
         client = self.graph.plan_client
         if not await wait_until(client.service_is_ready, self.graph.timing("plan_discovery"), self.stop):

@@ -31,7 +31,7 @@ from interscene_core import graph_names as names
 from interscene_core.config import option
 from interscene_core.planning import (ESCAPE_RADIUS, INVALID_PLANNER, PLANNERS, UNKNOWN, UNKNOWN_SCENE,
                                       FreeSpace, PlannerSettings, PlanResult, plan_path, time_path)
-from interscene_core.planning.trajectory import START_ACCELERATION
+from interscene_core.planning.trajectory import START_ACCELERATION, STOP_DECELERATION
 from interscene_core.scene import SceneError, bundled_scene_names, load_scene, resolve_scene_file, scene_path
 from interscene_sim.ros_common import LATCHED_QOS, apply_ros_parameters, run_scene_node
 
@@ -54,6 +54,8 @@ class PlannerConfig:
     slow_corners: bool = option(True, "slow down at sharp corners of the timed path")
     start_acceleration: float = option(START_ACCELERATION, "m/s^2: the timed path ramps up from the request's "
                                        "start_speed at this rate (0 = no ramp: full speed from the first pose)")
+    stop_deceleration: float = option(STOP_DECELERATION, "m/s^2: the timed path slows to rest at its end at "
+                                      "this rate (0 = no ramp: it arrives at walking speed)")
     escape_radius: float = option(ESCAPE_RADIUS, "m a start inside an inflated footprint may move to free space")
 
 
@@ -70,6 +72,8 @@ def check_config(config: PlannerConfig) -> None:
         (config.escape_radius >= 0, f"escape_radius must be >= 0 m, got {config.escape_radius}"),
         (math.isfinite(config.start_acceleration) and config.start_acceleration >= 0,
          f"start_acceleration must be >= 0 m/s^2, got {config.start_acceleration}"),
+        (math.isfinite(config.stop_deceleration) and config.stop_deceleration >= 0,
+         f"stop_deceleration must be >= 0 m/s^2, got {config.stop_deceleration}"),
     ]
     for ok, message in problems:
         if not ok:
@@ -165,7 +169,8 @@ class PlannerNode(Node):
             return
         traj = time_path(result.path, speed or self.config.speed, self.config.dt, self.config.slow_corners,
                          start_speed=start_speed if self.config.start_acceleration > 0 else None,
-                         start_acceleration=self.config.start_acceleration)
+                         start_acceleration=self.config.start_acceleration,
+                         stop_deceleration=self.config.stop_deceleration or None)
         response.path = path_msg(traj.times, traj.positions, traj.headings)
         response.length = result.length
         self.pub_path.publish(response.path)

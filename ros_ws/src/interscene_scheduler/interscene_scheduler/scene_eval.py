@@ -28,6 +28,7 @@ import contextlib
 import dataclasses
 import hashlib
 import json
+import math
 import os
 import signal
 import subprocess
@@ -71,6 +72,8 @@ class EvalConfig:
                                            "node the evaluation starts is up before the first trial)")
     max_retries: int = option(1, "the scheduler's retries of stalled sits per instruction (0: none)")
     max_getup_retries: int = option(2, "the scheduler's get-ups engaged again per instruction (0: none)")
+    arrival_speed: float = option(0.3, "m/s: the scheduler's follow steps arrive only under this root speed "
+                                       "(scheduler --arrival-speed, its default; 0: no bound)")
     tuck_before_getup: bool = option(True, "the scheduler tucks before each get-up from sitting "
                                            "(scheduler --tuck-before-getup, its default)")
 
@@ -80,6 +83,8 @@ def build_trials(config: EvalConfig) -> tuple[list[TrialSpec], dict]:
     steps. SceneError / KeyError / FileNotFoundError / ValueError for bad input."""
     if config.trials < 1 or config.workers < 1 or config.first_trial < 0 or not config.trial_timeout > 0:
         raise ValueError("--trials and --workers must be >= 1, --first-trial >= 0, --trial-timeout > 0")
+    if not (math.isfinite(config.arrival_speed) and config.arrival_speed >= 0):
+        raise ValueError(f"--arrival-speed must be >= 0 m/s, got {config.arrival_speed}")
     if config.plan and config.plans:
         raise ValueError("give either --plans or --plan, not both")
     scenes: dict[str, dict] = {}
@@ -180,7 +185,9 @@ def header(config: EvalConfig, commit: dict, used: dict, trials: int, wall_s: fl
             f"{start_text(scenes)} Policies: {policies}."
             + (" The scheduler tucks before each get-up from sitting." if config.tuck_before_getup
                else " The scheduler does not tuck before the get-ups (--no-tuck-before-getup).")
-            + f" Retries per instruction: {config.max_retries} of stalled sits, {config.max_getup_retries} of get-ups."]
+            + f" Retries per instruction: {config.max_retries} of stalled sits, {config.max_getup_retries} of get-ups."
+            + (f" Follow steps arrive under {config.arrival_speed:g} m/s." if config.arrival_speed > 0
+               else " Follow steps arrive at any speed (--arrival-speed 0).")]
 
 
 def run(config: EvalConfig, argv: list[str]) -> int:
@@ -197,7 +204,8 @@ def run(config: EvalConfig, argv: list[str]) -> int:
           f"{config.trials}), {workers} workers, policies: {', '.join(skills)} -> {out}", flush=True)
     worker_args = ["--skills", ",".join(skills), "--policies-dir", config.policies_dir,
                    "--seed", str(config.seed), "--discovery-timeout", str(config.discovery_timeout),
-                   "--max-retries", str(config.max_retries), "--max-getup-retries", str(config.max_getup_retries)]
+                   "--max-retries", str(config.max_retries), "--max-getup-retries", str(config.max_getup_retries),
+                   "--arrival-speed", str(config.arrival_speed)]
     worker_args += ["--record"] if config.record else []
     worker_args += ["--tuck-before-getup" if config.tuck_before_getup else "--no-tuck-before-getup"]
     started, started_at, code = time.monotonic(), datetime.now(), 0

@@ -76,6 +76,8 @@ class SchedulerConfig:
     walk_speed: float = option(0.0, "m/s of planned paths (0: the planner's default)")
     success_radius: float = option(0.2, "m: root-target distance that counts as reached (sit, lie, getup)")
     arrival_radius: float = option(0.3, "m: root-path end xy distance at which a follow step has arrived")
+    arrival_speed: float = option(0.3, "m/s: a follow step has arrived only with the root's horizontal speed "
+                                       "under this (0: no bound), so the sit or lie after it starts near rest")
     drift_radius: float = option(0.6, "m from the timed path before a follow step is re-planned")
     policy_silence: float = option(0.5, "simulation s without PD targets from the active policy: lost")
     policy_start: float = option(8.0, "simulation s an activated policy may take to send its first PD target")
@@ -101,7 +103,8 @@ class SchedulerNode(Node):
         super().__init__(names.SCHEDULER_NODE, context=context)
         self.config = apply_ros_parameters(self, config, explicit)
         self.rules = StepRules(success_radius=self.config.success_radius,
-                               arrival_radius=self.config.arrival_radius, drift_radius=self.config.drift_radius,
+                               arrival_radius=self.config.arrival_radius, arrival_speed=self.config.arrival_speed,
+                               drift_radius=self.config.drift_radius,
                                policy_silence_s=self.config.policy_silence, policy_start_s=self.config.policy_start,
                                max_recoveries=self.config.max_recoveries, max_retries=self.config.max_retries,
                                max_getup_retries=self.config.max_getup_retries,
