@@ -1,7 +1,10 @@
 """A compiled scene → SceneDescription and a MarkerArray of its static geometry (world frame, m, rad).
 
 Markers are built from the compiled MuJoCo model itself (every geom of a non-character body), so what
-RViz / Foxglove show is exactly what the physics collides with.
+RViz / Foxglove show is exactly what the physics collides with. Each object that affords sitting
+gets a green sphere at its sit target (namespace ``sit_targets``) and each one that affords lying
+a blue sphere where the scheduler's lie step aims (``lie_targets``,
+:func:`interscene_core.lie_step_target.lie_step_target`; on a bed that is its sit target).
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from interscene_core.graph_names import WORLD_FRAME
 from interscene_core.humanoid import BODY_NAMES
+from interscene_core.lie_step_target import lie_step_target
 from interscene_core.scene import CompiledScene
 
 from .conversions import point_msg
@@ -100,13 +104,18 @@ def scene_markers_msg(compiled: CompiledScene) -> MarkerArray:
         label.color.r = label.color.g = label.color.b = label.color.a = 1.0
         label.text = info.name
         markers.append(label)
-        for target in (info.sit_target, info.lie_target):
+        lie_step = None
+        if info.lie_target is not None:
+            lie_step = lie_step_target(info.category, info.sit_target, info.lie_target, info.facing)
+        for namespace, target, rgb in (("sit_targets", info.sit_target, (0.0, 1.0, 0.0)),
+                                       ("lie_targets", lie_step, (0.2, 0.4, 1.0))):
             if target is None:
                 continue
-            dot = _base_marker("targets", len(markers), Marker.SPHERE)
+            dot = _base_marker(namespace, len(markers), Marker.SPHERE)
             dot.pose.position = point_msg(target)
             dot.scale.x = dot.scale.y = dot.scale.z = 0.08
-            dot.color.g, dot.color.a = 1.0, 1.0
+            dot.color.r, dot.color.g, dot.color.b = rgb
+            dot.color.a = 1.0
             markers.append(dot)
     return MarkerArray(markers=markers)
 
