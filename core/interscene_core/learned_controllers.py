@@ -17,7 +17,9 @@ standing point of the object the character lies on (the scheduler takes the lie 
 seat point).
 The getup_floor controller (fall recovery) reads only ``target`` (3,): the standing root height
 above where the character fell (`scheduling.expansion.recover_step`); its goal is
-`features.target_goal_features`.
+`features.target_goal_features`. A getup_floor checkpoint may instead be a floor-rise checkpoint
+(`floor_rise`: keyframes that lift the character, then the follow policy to stand), which ignores
+the goal.
 The follow controller reads ``path_xy`` (N, 2) (the timed root path, world m) with its sample
 times: ``extra["path_times"]`` (N,) s from the path's start (the policy node fills them from the
 PolicyGoal's pose stamps), else ``k * path_dt``; and ``extra["path_start_time"]`` (simulation s at
@@ -35,6 +37,7 @@ import numpy as np
 
 from .checkpoint import Policy, load_policy
 from .controllers import Goal, available_skills, register_controller
+from .floor_rise import FloorRiseController, is_floor_rise
 from .features import (FOLLOW_TARGET_DT, FOLLOW_TARGETS, follow_goal_features,
                        policy_features_from_state, sit_goal_features, target_goal_features)
 from .state import CharacterState
@@ -128,6 +131,8 @@ def _factory(skill: str):
     def make(checkpoint: str | None) -> LearnedController:
         if not checkpoint:
             raise ValueError(f"skill '{skill}' needs a policy checkpoint path")
+        if skill == "getup_floor" and is_floor_rise(checkpoint):
+            return FloorRiseController(checkpoint)
         return LearnedController(load_policy(checkpoint, skill=skill), GOAL_BUILDERS[skill])
 
     return make

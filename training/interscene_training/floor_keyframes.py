@@ -1,0 +1,271 @@
+"""Optimising and measuring the keyframe schedules of the floor-rise controller
+(`interscene_core.floor_rise`, skill getup_floor: the scheduler's recover step).
+
+    python -m interscene_training.floor_keyframes optimise --clip facedown --balance policies/follow/policy.json \
+        --generations 30 --population 16 --starts 8 --out runs/floor_keyframes/facedown.json
+    python -m interscene_training.floor_keyframes export \
+        --schedules runs/floor_keyframes/facedown.json,runs/floor_keyframes/faceup.json --out policies/getup_floor
+    python -m interscene_training.floor_keyframes evaluate --checkpoint policies/getup_floor --states 128
+
+*optimise*: the starting schedule is a getup_floor clip (face down or face up, DeepMimic): K+1 = 6
+frames evenly spaced over the clip, its timing stretched by ``STRETCH``, the first frame the arrange
+pose (or ``--init``, a saved schedule). CMA-ES (the ``cma`` package) optimises offsets of the K
+keyframes (clipped to the joint ranges) and log-factors of their durations on a fixed set of
+training fallen states lying the clip's way up (``orientation``), maximising, averaged over them,
+``stood + 0.5 mean(heights) + 0.3 max(head) / 1.4`` per rollout (stood: the share of the last 1 s
+upright, root above 0.7 m and head above 1.2 m; heights: root / 0.9 m plus head / 1.4 m, capped,
+averaged over the rollout). With ``--balance`` the rollouts hand over to that follow policy as the
+controller does (``Rollouts``, batched); without, the schedule holds its last keyframe.
+*export* writes the checkpoint; *evaluate* runs its controller itself, one per env with per-state
+calls as in the policy node, on test fallen states. Fallen states: `tasks.getup_floor`'s generator,
+the training split for optimising, the test split for evaluating (distinct random streams).
+World frame, m, s; quaternions w, x, y, z.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from interscene_core.floor_rise import (CLIPS, SWITCH_HEAD, SWITCH_ROOT, FloorRiseController, KeyframeSchedule,
+                                        forward_up, orientation, save_floor_rise, schedule_targets)
+from interscene_core.humanoid import DOF_RANGE_HIGH, DOF_RANGE_LOW, HEAD_BODY_ID, NUM_DOF, PhysicsConfig
+from interscene_core.motion.clip_io import load_clip
+from interscene_core.motion.library import MotionLibrary
+from interscene_core.standing_targets import UPRIGHT_HEAD_HEIGHT
+
+from .config import GetupFloorTaskConfig
+from .object_pool import empty_pool
+from .tasks.getup_floor import SPLIT_STREAMS, generate_fallen_states
+from .tasks.reach import FAR_AWAY
+from .vec_env import VecPhysics
+
+KEYFRAMES = 5
+STRETCH = 1.5
+"""The clip's timing is slowed by this factor in the starting schedule."""
+STOOD_ROOT_HEIGHT = 0.7
+
+
+def clip_schedule(clip: str, motions: str = "data/motions/clips", keyframes: int = KEYFRAMES) -> KeyframeSchedule:
+    """The starting schedule: `keyframes` + 1 frames of the clip, evenly spaced, timing x STRETCH."""
+    library = MotionLibrary([load_clip(Path(motions) / f"getup_{clip}.npz")])
+    times = np.linspace(0.0, float(library.durations[0]), keyframes + 1)
+    dof = library.frames_at(np.zeros(keyframes + 1, dtype=np.int64), times).dof_pos
+    return KeyframeSchedule(clip, dof[0].tolist(), dof[1:].tolist(), (np.diff(times) * STRETCH).tolist())
+
+
+def perturbed(base: KeyframeSchedule, theta: np.ndarray) -> KeyframeSchedule:
+    """`base` with keyframe offsets theta[:K*28] (rad, clipped to the joint ranges) and duration
+    log-factors theta[K*28:] (clipped to +-1.5)."""
+    keys = np.asarray(base.keys)
+    k = len(keys)
+    moved = np.clip(keys + theta[:k * NUM_DOF].reshape(k, NUM_DOF), DOF_RANGE_LOW, DOF_RANGE_HIGH)
+    durations = np.asarray(base.durations) * np.exp(np.clip(theta[k * NUM_DOF:], -1.5, 1.5))
+    return KeyframeSchedule(base.clip, base.arrange_pose, moved.tolist(), durations.tolist(), base.arrange_s)
+
+
+class Rollouts:
+    """Batched open-loop rollouts of schedules from fallen states, with an optional balance policy."""
+
+    def __init__(self, envs: int, num_threads: int = 1, balance: str = "", switch_head: float = SWITCH_HEAD):
+        self.envs, self.switch_head = envs, switch_head
+        self.sim = VecPhysics(empty_pool(PhysicsConfig()).models, envs, num_threads, PhysicsConfig())
+        self.balance = None
+        if balance:
+            from interscene_core.checkpoint import load_policy
+            self.balance = load_policy(balance, skill="follow")
+
+    def close(self) -> None:
+        self.sim.close()
+
+    def run(self, schedules: list[KeyframeSchedule], qpos: np.ndarray, qvel: np.ndarray, seconds: float) -> dict:
+        """Each schedule from every state: (len(schedules), len(qpos)) arrays "stood" (share of the
+        last 1 s upright), "score" (module docstring), "switched_s" (hand-over time, -1: none)."""
+        from interscene_core.features import follow_goal_features, policy_character_features
+
+        per = len(qpos)
+        m = per * len(schedules)
+        if m > self.envs:
+            raise ValueError(f"{m} rollouts need {m} envs, the simulator has {self.envs}")
+        ids = np.arange(m)
+        self.sim.reset(ids, np.zeros(m, dtype=np.int64), np.tile(qpos, (len(schedules), 1)),
+                       np.tile(qvel, (len(schedules), 1)), np.tile(FAR_AWAY, (m, 1)), np.tile([1.0, 0, 0, 0], (m, 1)))
+        start = self.sim.character_batch().dof_pos[:m].copy()
+        dt = 1.0 / PhysicsConfig().control_hz
+        steps = int(round(seconds / dt))
+        last = max(1, int(round(1.0 / dt)))
+        switched, hold_xy = np.full(m, -1.0), np.zeros((m, 2))
+        upright, heights, best_head = np.zeros(m), np.zeros(m), np.zeros(m)
+        targets = np.zeros((self.envs, NUM_DOF))
+        for step in range(steps):
+            batch = self.sim.character_batch()
+            root, head = batch.root_pos[:m, 2], batch.body_pos[:m, HEAD_BODY_ID, 2]
+            for i, schedule in enumerate(schedules):
+                rows = slice(i * per, (i + 1) * per)
+                targets[rows] = schedule_targets(schedule, start[rows], step * dt)
+            if self.balance is not None:
+                new = (switched < 0) & (head > self.switch_head) & (root > SWITCH_ROOT)
+                switched[new], hold_xy[new] = step * dt, batch.root_pos[:m, :2][new]
+                on = np.flatnonzero(switched >= 0)
+                if len(on):
+                    b = batch.take(on)
+                    obs = np.concatenate((policy_character_features(b.root_pos, b.root_quat, b.body_pos, b.body_quat,
+                                                                    b.body_lin_vel, b.body_ang_vel),
+                                          follow_goal_features(b.root_pos, b.root_quat,
+                                                               np.repeat(hold_xy[on][:, None, :], 10, axis=1))), axis=-1)
+                    targets[on] = self.balance.pd_targets(obs)
+            self.sim.step(targets)
+            heights += (np.minimum(root, 0.9) / 0.9 + np.minimum(head, 1.4) / 1.4) / steps
+            best_head = np.maximum(best_head, np.minimum(head, 1.4))
+            if step >= steps - last:
+                upright += (root > STOOD_ROOT_HEIGHT) & (head > UPRIGHT_HEAD_HEIGHT)
+        batch = self.sim.character_batch()
+        stood = upright / last
+        score = np.where(self.sim.diverged[:m], 0.0, stood + 0.5 * heights + 0.3 * best_head / 1.4)
+        shape = (len(schedules), per)
+        return {"stood": stood.reshape(shape), "score": score.reshape(shape), "switched_s": switched.reshape(shape)}
+
+
+def fallen_of(clip: str, split: str, count: int, num_threads: int) -> tuple[np.ndarray, np.ndarray]:
+    """Up to `count` fallen states of `split` lying the clip's way up (qpos, qvel)."""
+    c = GetupFloorTaskConfig()
+    states = generate_fallen_states(256, c, [c.fallen_seed, SPLIT_STREAMS[split]], num_threads)
+    keep = np.flatnonzero(orientation(states.qpos[:, 3:7]) == clip)[:count]
+    return states.qpos[keep], states.qvel[keep]
+
+
+def optimise(args) -> int:
+    import cma
+
+    base = KeyframeSchedule.load(args.init) if args.init else clip_schedule(args.clip, args.motions)
+    if base.clip != args.clip:
+        raise SystemExit(f"--init {args.init} is a schedule of the {base.clip} clip, not {args.clip}")
+    qpos, qvel = fallen_of(args.clip, "train", args.starts, args.num_threads)
+    rollouts = Rollouts(args.population * len(qpos), args.num_threads, args.balance, args.switch_head)
+    dims = len(base.keys) * NUM_DOF + len(base.keys)
+    es = cma.CMAEvolutionStrategy(np.zeros(dims), args.sigma, {"popsize": args.population, "seed": args.seed,
+                                                               "verbose": -9})
+    started, log = time.perf_counter(), []
+    try:
+        for generation in range(args.generations):
+            thetas = es.ask()
+            result = rollouts.run([perturbed(base, np.asarray(t)) for t in thetas], qpos, qvel, args.seconds)
+            scores = result["score"].mean(axis=1)
+            es.tell(thetas, list(-scores))
+            best = int(np.argmax(scores))
+            log.append({"generation": generation, "best_score": float(scores[best]),
+                        "best_stood": float(result["stood"][best].mean()), "seconds": time.perf_counter() - started})
+            print(json.dumps(log[-1]), flush=True)
+    finally:
+        rollouts.close()
+    perturbed(base, np.asarray(es.result.xbest)).save(args.out)
+    Path(args.out).with_suffix(".log.json").write_text(json.dumps(log))
+    print(f"schedule: {args.out}")
+    return 0
+
+
+def evaluate_checkpoint(checkpoint: str, states: int, seconds: float, num_threads: int = 1) -> dict:
+    """The deployed controller (:class:`FloorRiseController`, one per env, per-state calls as in the
+    policy node) on the first `states` test fallen states: stood = upright (root above 0.7 m, head
+    above 1.2 m) for the whole last 1 s of `seconds`; by orientation too."""
+    from interscene_core.state import CharacterState
+
+    c = GetupFloorTaskConfig()
+    fallen = generate_fallen_states(max(states, 16), c, [c.fallen_seed, SPLIT_STREAMS["test"]], num_threads)
+    qpos, qvel = fallen.qpos[:states], fallen.qvel[:states]
+    n = len(qpos)
+    sim = VecPhysics(empty_pool(PhysicsConfig()).models, n, num_threads, PhysicsConfig())
+    controllers = [FloorRiseController(checkpoint) for _ in range(n)]
+    dt = 1.0 / PhysicsConfig().control_hz
+    steps, last = int(round(seconds / dt)), int(round(1.0 / dt))
+    upright, handed = np.zeros(n), np.zeros(n, dtype=bool)
+    try:
+        sim.reset(np.arange(n), np.zeros(n, dtype=np.int64), qpos, qvel, np.tile(FAR_AWAY, (n, 1)),
+                  np.tile([1.0, 0, 0, 0], (n, 1)))
+        for step in range(steps):
+            b = sim.character_batch()
+            targets = np.stack([controllers[i].pd_targets(CharacterState(
+                step * dt, step, b.root_pos[i], b.root_quat[i], b.root_lin_vel[i], b.root_ang_vel[i], b.dof_pos[i],
+                b.dof_vel[i], b.body_pos[i], b.body_quat[i], b.body_lin_vel[i], b.body_ang_vel[i])) for i in range(n)])
+            handed |= np.array([ctrl._hold_xy is not None for ctrl in controllers])
+            sim.step(targets)
+            if step >= steps - last:
+                b = sim.character_batch()
+                upright += (b.root_pos[:, 2] > STOOD_ROOT_HEIGHT) & (b.body_pos[:, HEAD_BODY_ID, 2] > UPRIGHT_HEAD_HEIGHT)
+        diverged = sim.diverged[:n].copy()
+    finally:
+        sim.close()
+    stood = (upright >= last) & ~diverged
+    kinds = orientation(qpos[:, 3:7])
+    by = {k: {"states": int((kinds == k).sum()), "stood": int(stood[kinds == k].sum()),
+              "rose": int(handed[kinds == k].sum())} for k in ("facedown", "faceup", "side")}
+    return {"checkpoint": checkpoint, "states": n, "seconds": seconds, "split": "test",
+            "stood": int(stood.sum()), "stood_rate": float(stood.mean()), "rose": int(handed.sum()),
+            "diverged": int(diverged.sum()), "by_orientation": by}
+
+
+def evaluate(args) -> int:
+    summary = evaluate_checkpoint(args.checkpoint, args.states, args.seconds, args.num_threads)
+    text = json.dumps(summary, indent=1)
+    print(text)
+    if args.json:
+        Path(args.json).write_text(text + "\n")
+    return 0
+
+
+def export(args) -> int:
+    schedules = {}
+    for path in (p for p in args.schedules.split(",") if p.strip()):
+        schedule = KeyframeSchedule.load(path.strip())
+        schedules[schedule.clip] = schedule
+    save_floor_rise(args.out, schedules, args.balance)
+    print(f"checkpoint: {args.out} ({', '.join(sorted(schedules))}; balance {args.balance})")
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--balance", default="", help="follow checkpoint that takes over once upright ('' = none)")
+    common.add_argument("--switch-head", type=float, default=SWITCH_HEAD, help="m: head height of the hand-over")
+    common.add_argument("--seconds", type=float, default=12.0, help="s per rollout")
+    common.add_argument("--num-threads", type=int, default=1)
+    opt = sub.add_parser("optimise", parents=[common], help="CMA-ES on training fallen states")
+    opt.add_argument("--clip", choices=CLIPS, required=True)
+    opt.add_argument("--motions", default="data/motions/clips")
+    opt.add_argument("--generations", type=int, default=80)
+    opt.add_argument("--population", type=int, default=16)
+    opt.add_argument("--starts", type=int, default=8, help="training fallen states per candidate")
+    opt.add_argument("--sigma", type=float, default=0.3, help="rad: CMA-ES initial step size")
+    opt.add_argument("--seed", type=int, default=1)
+    opt.add_argument("--init", default="", help="start from this schedule instead of the clip's frames")
+    opt.add_argument("--out", required=True)
+    ev = sub.add_parser("evaluate", help="the controller of a checkpoint on test fallen states")
+    ev.add_argument("--checkpoint", default="policies/getup_floor")
+    ev.add_argument("--states", type=int, default=128)
+    ev.add_argument("--seconds", type=float, default=15.0, help="s per trial (the recover step's limit)")
+    ev.add_argument("--num-threads", type=int, default=1)
+    ev.add_argument("--json", default="", help="write the summary here")
+    ex = sub.add_parser("export", help="schedules + balance policy -> a getup_floor checkpoint")
+    ex.add_argument("--schedules", required=True, help="schedule JSON files, comma-separated (one per clip)")
+    ex.add_argument("--balance", default="../follow/policy.json", help="follow checkpoint, relative to --out")
+    ex.add_argument("--out", default="policies/getup_floor")
+    args = parser.parse_args(argv)
+    if args.command == "optimise":
+        if args.generations < 1 or args.population < 2 or args.starts < 1 or not args.sigma > 0:
+            parser.error("--generations >= 1, --population >= 2, --starts >= 1 and --sigma > 0")
+        return optimise(args)
+    if args.command == "evaluate":
+        if args.states < 1 or not args.seconds > 1.0:
+            parser.error("--states >= 1 and --seconds > 1")
+        return evaluate(args)
+    return export(args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
