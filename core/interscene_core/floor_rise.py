@@ -8,7 +8,11 @@ optimised by CMA-ES in simulation (`interscene_training.floor_keyframes`). A sch
 the character but cannot balance it (its last keyframe is a PD hold), so
 :class:`FloorRiseController` hands over, at the first state with the head above ``switch_head`` and
 the root above ``switch_root`` (m, world z of the body origins), to the follow policy asked to
-stand where it is (its ten path targets at the root's xy of the hand-over).
+stand where it is (its ten path targets at the root's xy of the hand-over). The scheduler's
+recover step starts the moment a body touches below the fall height, often while the character
+is still sliding off a seat; the controller first holds the pose of its first state until the root
+is slower than SETTLE_SPEED (at most SETTLE_MAX_S), as the fallen states it was optimised on were
+left to settle, and starts the schedule from there.
 
 The checkpoint (``policies/getup_floor/policy.json`` + ``.safetensors``): the JSON has
 ``format`` = FORMAT, the joint order, the hand-over heights, the balance policy's path (relative to
@@ -35,6 +39,10 @@ FORMAT_VERSION = 1
 CLIPS = ("facedown", "faceup")
 SWITCH_HEAD = 1.2
 SWITCH_ROOT = 0.8
+SETTLE_SPEED = 0.1
+"""m/s: the schedule starts once the root is slower than this (the fallen states' settle rule) ..."""
+SETTLE_MAX_S = 2.0
+"""s: ... or after this long; until then the pose of the first state is held."""
 
 
 @dataclass
@@ -157,11 +165,16 @@ class FloorRiseController:
         if not self.schedules:
             raise ValueError(f"{json_path}: no schedule")
         self.switch_head, self.switch_root = float(contract["switch_head"]), float(contract["switch_root"])
-        self.balance = load_policy(json_path.parent / contract["balance"], skill="follow")
+        balance, _ = policy_paths(json_path.parent / contract["balance"])
+        if not balance.is_file():
+            raise ValueError(f"{json_path}: its balance policy {balance} is missing")
+        self.balance = load_policy(balance, skill="follow")
         self.reset()
 
     def reset(self) -> None:
         self._schedule: KeyframeSchedule | None = None
+        self._first_dof: np.ndarray | None = None
+        self._first_time = 0.0
         self._start_dof = np.zeros(NUM_DOF)
         self._start_time = 0.0
         self._hold_xy: np.ndarray | None = None
@@ -175,10 +188,17 @@ class FloorRiseController:
     def pd_targets(self, state: CharacterState, goal=None) -> np.ndarray:
         from .features import follow_goal_features, policy_features_from_state
 
+        now = float(state.time)
+        if self._first_dof is None:
+            self._first_dof = np.asarray(state.dof_pos, dtype=np.float64).copy()
+            self._first_time = now
         if self._schedule is None:
+            moving = float(np.linalg.norm(np.asarray(state.root_lin_vel, dtype=np.float64))) > SETTLE_SPEED
+            if moving and now - self._first_time < SETTLE_MAX_S:
+                return self._first_dof.copy()
             self._schedule = self._pick(state.root_quat)
             self._start_dof = np.asarray(state.dof_pos, dtype=np.float64).copy()
-            self._start_time = float(state.time)
+            self._start_time = now
         body_pos = np.asarray(state.body_pos)
         if (self._hold_xy is None and body_pos[HEAD_BODY_ID, 2] > self.switch_head
                 and float(state.root_pos[2]) > self.switch_root):

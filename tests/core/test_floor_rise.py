@@ -31,13 +31,14 @@ def two_key_schedule(clip="facedown", knee=(1.0, 2.0)) -> KeyframeSchedule:
     return KeyframeSchedule(clip, [0.0] * NUM_DOF, keys.tolist(), [0.5, 1.0], arrange_s=1.0)
 
 
-def state(time, root_quat=FACE_DOWN, root_height=0.15, head_height=0.2, dof=0.4) -> CharacterState:
+def state(time, root_quat=FACE_DOWN, root_height=0.15, head_height=0.2, dof=0.4, speed=0.0) -> CharacterState:
     body_pos = np.zeros((NUM_BODIES, 3))
     body_pos[:, 2] = 0.15
     body_pos[0, 2] = root_height
     body_pos[HEAD_BODY_ID, 2] = head_height
     return CharacterState(time=time, step=0, root_pos=np.array([0.3, -0.2, root_height]), root_quat=root_quat,
-                          root_lin_vel=np.zeros(3), root_ang_vel=np.zeros(3), dof_pos=np.full(NUM_DOF, dof),
+                          root_lin_vel=np.array([speed, 0.0, 0.0]), root_ang_vel=np.zeros(3),
+                          dof_pos=np.full(NUM_DOF, dof),
                           dof_vel=np.zeros(NUM_DOF), body_pos=body_pos,
                           body_quat=np.tile([1.0, 0, 0, 0], (NUM_BODIES, 1)), body_lin_vel=np.zeros((NUM_BODIES, 3)),
                           body_ang_vel=np.zeros((NUM_BODIES, 3)))
@@ -121,3 +122,18 @@ def test_schedule_files_round_trip_and_bad_ones_are_refused(tmp_path):
     path.write_text(json.dumps(data))
     with pytest.raises(ValueError, match="durations"):
         KeyframeSchedule.load(path)
+
+
+def test_the_controller_holds_the_first_pose_until_the_character_has_settled(checkpoint):
+    controller = make_controller("getup_floor", str(checkpoint))
+    # Still sliding (0.5 m/s > 0.1 m/s): the first state's pose is held, whatever comes after.
+    np.testing.assert_allclose(controller.pd_targets(state(10.0, speed=0.5, dof=0.3), None), 0.3)
+    np.testing.assert_allclose(controller.pd_targets(state(11.0, speed=0.5, dof=0.1), None), 0.3)
+    # Settled at 11.5 s: the schedule starts there, from that state's angles.
+    np.testing.assert_allclose(controller.pd_targets(state(11.5, dof=0.2), None), 0.2)
+    np.testing.assert_allclose(controller.pd_targets(state(12.0, speed=0.5), None), 0.1)  # half-way to 0
+    # Never settling: the schedule starts after SETTLE_MAX_S (2 s) anyway.
+    controller.reset()
+    controller.pd_targets(state(0.0, speed=0.5, dof=0.3), None)
+    np.testing.assert_allclose(controller.pd_targets(state(1.9, speed=0.5, dof=0.2), None), 0.3)
+    np.testing.assert_allclose(controller.pd_targets(state(2.0, speed=0.5, dof=0.2), None), 0.2)

@@ -11,7 +11,8 @@
 frames evenly spaced over the clip, its timing stretched by ``STRETCH``, the first frame the arrange
 pose (or ``--init``, a saved schedule). CMA-ES (the ``cma`` package) optimises offsets of the K
 keyframes (clipped to the joint ranges) and log-factors of their durations on a fixed set of
-training fallen states lying the clip's way up (``orientation``), maximising, averaged over them,
+training fallen states lying the clip's way up (``orientation``; with ``--any-orientation`` lying
+any way, as the controller meets them with one schedule), maximising, averaged over them,
 ``stood + 0.5 mean(heights) + 0.3 max(head) / 1.4`` per rollout (stood: the share of the last 1 s
 upright, root above 0.7 m and head above 1.2 m; heights: root / 0.9 m plus head / 1.4 m, capped,
 averaged over the rollout). With ``--balance`` the rollouts hand over to that follow policy as the
@@ -131,10 +132,11 @@ class Rollouts:
 
 
 def fallen_of(clip: str, split: str, count: int, num_threads: int) -> tuple[np.ndarray, np.ndarray]:
-    """Up to `count` fallen states of `split` lying the clip's way up (qpos, qvel)."""
+    """Up to `count` fallen states of `split` lying the clip's way up (qpos, qvel); clip "all": any way."""
     c = GetupFloorTaskConfig()
     states = generate_fallen_states(256, c, [c.fallen_seed, SPLIT_STREAMS[split]], num_threads)
-    keep = np.flatnonzero(orientation(states.qpos[:, 3:7]) == clip)[:count]
+    kinds = orientation(states.qpos[:, 3:7])
+    keep = np.flatnonzero((kinds == clip) | (clip == "all"))[:count]
     return states.qpos[keep], states.qvel[keep]
 
 
@@ -144,7 +146,7 @@ def optimise(args) -> int:
     base = KeyframeSchedule.load(args.init) if args.init else clip_schedule(args.clip, args.motions)
     if base.clip != args.clip:
         raise SystemExit(f"--init {args.init} is a schedule of the {base.clip} clip, not {args.clip}")
-    qpos, qvel = fallen_of(args.clip, "train", args.starts, args.num_threads)
+    qpos, qvel = fallen_of("all" if args.any_orientation else args.clip, "train", args.starts, args.num_threads)
     rollouts = Rollouts(args.population * len(qpos), args.num_threads, args.balance, args.switch_head)
     dims = len(base.keys) * NUM_DOF + len(base.keys)
     es = cma.CMAEvolutionStrategy(np.zeros(dims), args.sigma, {"popsize": args.population, "seed": args.seed,
@@ -168,10 +170,14 @@ def optimise(args) -> int:
     return 0
 
 
-def evaluate_checkpoint(checkpoint: str, states: int, seconds: float, num_threads: int = 1) -> dict:
+def evaluate_checkpoint(checkpoint: str, states: int, seconds: float, num_threads: int = 1,
+                        video: str = "", video_trials: int = 2) -> dict:
     """The deployed controller (:class:`FloorRiseController`, one per env, per-state calls as in the
     policy node) on the first `states` test fallen states: stood = upright (root above 0.7 m, head
-    above 1.2 m) for the whole last 1 s of `seconds`; by orientation too."""
+    above 1.2 m) for the whole last 1 s of `seconds`, by orientation too; rose = handed over to the
+    balance policy; the median hand-over time, the median time by which the character had been
+    upright for 1 s (the scheduler's recover rule is of that kind), and how far the root ended from
+    where it lay (those that stood). `video`: the first `video_trials` trials as an MP4."""
     from interscene_core.state import CharacterState
 
     c = GetupFloorTaskConfig()
@@ -183,6 +189,13 @@ def evaluate_checkpoint(checkpoint: str, states: int, seconds: float, num_thread
     dt = 1.0 / PhysicsConfig().control_hz
     steps, last = int(round(seconds / dt)), int(round(1.0 / dt))
     upright, handed = np.zeros(n), np.zeros(n, dtype=bool)
+    handed_at, first_up = np.full(n, np.nan), np.full(n, np.nan)
+    held = np.zeros(n)
+    tracks = []
+    if video:
+        from .eval_video import TrialTrack
+        tracks = [TrialTrack(sim.models[0], np.asarray(FAR_AWAY, dtype=float), np.array([1.0, 0, 0, 0]),
+                             label=f"fallen test state {i}") for i in range(min(video_trials, n))]
     try:
         sim.reset(np.arange(n), np.zeros(n, dtype=np.int64), qpos, qvel, np.tile(FAR_AWAY, (n, 1)),
                   np.tile([1.0, 0, 0, 0], (n, 1)))
@@ -191,30 +204,70 @@ def evaluate_checkpoint(checkpoint: str, states: int, seconds: float, num_thread
             targets = np.stack([controllers[i].pd_targets(CharacterState(
                 step * dt, step, b.root_pos[i], b.root_quat[i], b.root_lin_vel[i], b.root_ang_vel[i], b.dof_pos[i],
                 b.dof_vel[i], b.body_pos[i], b.body_quat[i], b.body_lin_vel[i], b.body_ang_vel[i])) for i in range(n)])
-            handed |= np.array([ctrl._hold_xy is not None for ctrl in controllers])
+            now_handed = np.array([ctrl._hold_xy is not None for ctrl in controllers])
+            handed_at[now_handed & ~handed] = step * dt
+            handed |= now_handed
+            for i, track in enumerate(tracks):
+                track.qpos.append(sim._qpos[i, :35].copy())
+                track.focus.append(sim._qpos[i, :2].copy())
             sim.step(targets)
+            b = sim.character_batch()
+            up = (b.root_pos[:, 2] > STOOD_ROOT_HEIGHT) & (b.body_pos[:, HEAD_BODY_ID, 2] > UPRIGHT_HEAD_HEIGHT)
+            held = np.where(up, held + 1, 0)
+            first_up[(held >= last) & np.isnan(first_up)] = (step + 1) * dt
             if step >= steps - last:
-                b = sim.character_batch()
-                upright += (b.root_pos[:, 2] > STOOD_ROOT_HEIGHT) & (b.body_pos[:, HEAD_BODY_ID, 2] > UPRIGHT_HEAD_HEIGHT)
+                upright += up
+        drift = np.linalg.norm(sim.character_batch().root_pos[:n, :2] - qpos[:, :2], axis=1)
         diverged = sim.diverged[:n].copy()
     finally:
         sim.close()
+    if tracks:
+        from .eval_video import render_trials
+        render_trials(tracks, video, fps=1.0 / dt)
     stood = (upright >= last) & ~diverged
     kinds = orientation(qpos[:, 3:7])
     by = {k: {"states": int((kinds == k).sum()), "stood": int(stood[kinds == k].sum()),
               "rose": int(handed[kinds == k].sum())} for k in ("facedown", "faceup", "side")}
     return {"checkpoint": checkpoint, "states": n, "seconds": seconds, "split": "test",
             "stood": int(stood.sum()), "stood_rate": float(stood.mean()), "rose": int(handed.sum()),
-            "diverged": int(diverged.sum()), "by_orientation": by}
+            "diverged": int(diverged.sum()),
+            "median_handover_s": float(np.nanmedian(handed_at)) if handed.any() else None,
+            "median_first_stand_s": float(np.nanmedian(first_up)) if np.isfinite(first_up).any() else None,
+            "median_root_drift_m": float(np.median(drift[stood])) if stood.any() else None,
+            "by_orientation": by}
 
 
 def evaluate(args) -> int:
-    summary = evaluate_checkpoint(args.checkpoint, args.states, args.seconds, args.num_threads)
+    summary = evaluate_checkpoint(args.checkpoint, args.states, args.seconds, args.num_threads, args.video,
+                                  args.video_trials)
     text = json.dumps(summary, indent=1)
     print(text)
     if args.json:
         Path(args.json).write_text(text + "\n")
     return 0
+
+
+def plot_curves(logs: list[str], out_png: str) -> None:
+    """Best score and its stood share per generation of each optimisation log (.log.json)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(9, 3.2))
+    FigureCanvasAgg(figure)
+    score_ax, stood_ax = figure.subplots(1, 2)
+    offset = 0
+    for path in logs:
+        log = json.loads(Path(path).read_text())
+        generations = offset + np.arange(len(log))
+        label = Path(path).name.replace(".log.json", "")
+        score_ax.plot(generations, [e["best_score"] for e in log], label=label)
+        stood_ax.plot(generations, [e["best_stood"] for e in log], label=label)
+        offset += len(log)
+    score_ax.set(xlabel="CMA-ES generation (stages in turn)", ylabel="best candidate's score")
+    stood_ax.set(xlabel="CMA-ES generation (stages in turn)", ylabel="its share of starts stood", ylim=(-0.05, 1.05))
+    score_ax.legend(fontsize=7)
+    figure.tight_layout()
+    figure.savefig(out_png, dpi=110)
 
 
 def export(args) -> int:
@@ -223,6 +276,8 @@ def export(args) -> int:
         schedule = KeyframeSchedule.load(path.strip())
         schedules[schedule.clip] = schedule
     save_floor_rise(args.out, schedules, args.balance)
+    if args.curve:
+        plot_curves([p.strip() for p in args.curve_logs.split(",") if p.strip()], args.curve)
     print(f"checkpoint: {args.out} ({', '.join(sorted(schedules))}; balance {args.balance})")
     return 0
 
@@ -243,6 +298,8 @@ def main(argv=None) -> int:
     opt.add_argument("--starts", type=int, default=8, help="training fallen states per candidate")
     opt.add_argument("--sigma", type=float, default=0.3, help="rad: CMA-ES initial step size")
     opt.add_argument("--seed", type=int, default=1)
+    opt.add_argument("--any-orientation", action="store_true",
+                     help="optimise on fallen states lying any way, not only the clip's way up")
     opt.add_argument("--init", default="", help="start from this schedule instead of the clip's frames")
     opt.add_argument("--out", required=True)
     ev = sub.add_parser("evaluate", help="the controller of a checkpoint on test fallen states")
@@ -251,10 +308,14 @@ def main(argv=None) -> int:
     ev.add_argument("--seconds", type=float, default=15.0, help="s per trial (the recover step's limit)")
     ev.add_argument("--num-threads", type=int, default=1)
     ev.add_argument("--json", default="", help="write the summary here")
+    ev.add_argument("--video", default="", help="render the first trials to this MP4")
+    ev.add_argument("--video-trials", type=int, default=2)
     ex = sub.add_parser("export", help="schedules + balance policy -> a getup_floor checkpoint")
     ex.add_argument("--schedules", required=True, help="schedule JSON files, comma-separated (one per clip)")
     ex.add_argument("--balance", default="../follow/policy.json", help="follow checkpoint, relative to --out")
     ex.add_argument("--out", default="policies/getup_floor")
+    ex.add_argument("--curve", default="", help="also plot the optimisation logs (--curve-logs) to this PNG")
+    ex.add_argument("--curve-logs", default="", help="optimise's .log.json files, comma-separated, in stage order")
     args = parser.parse_args(argv)
     if args.command == "optimise":
         if args.generations < 1 or args.population < 2 or args.starts < 1 or not args.sigma > 0:
