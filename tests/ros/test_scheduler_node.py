@@ -79,8 +79,7 @@ class Probe(Node):
         return future.result()
 
 
-@pytest.fixture
-def graph(monkeypatch):
+def _graph(monkeypatch, extra_skills=()):
     # The learned follow controller needs a checkpoint; here the follow node only stands.
     monkeypatch.setitem(controllers._REGISTRY, "follow", lambda checkpoint: StandingFollower())
     graph = InProcessGraph()
@@ -90,11 +89,26 @@ def graph(monkeypatch):
                           context=context))
     stand = graph.add(PolicyNode(PolicyConfig(skill="stand"), {"skill"}, context=context))
     follow = graph.add(PolicyNode(PolicyConfig(skill="follow"), {"skill"}, context=context))
+    for skill in extra_skills:  # with their committed checkpoints
+        graph.add(PolicyNode(PolicyConfig(skill=skill), {"skill"}, context=context))
     scheduler = graph.add(SchedulerNode(SchedulerConfig(discovery_timeout=1.0), {"discovery_timeout"},
                                         context=context))
     probe = graph.add(Probe(context))
     assert probe.action.wait_for_server(timeout_sec=10.0)
     graph.sim, graph.stand, graph.follow, graph.scheduler, graph.probe = sim, stand, follow, scheduler, probe
+    return graph
+
+
+@pytest.fixture
+def graph(monkeypatch):
+    graph = _graph(monkeypatch)
+    yield graph
+    graph.close()
+
+
+@pytest.fixture
+def recovering_graph(monkeypatch):
+    graph = _graph(monkeypatch, extra_skills=("getup_floor",))
     yield graph
     graph.close()
 
@@ -147,12 +161,28 @@ def test_follow_steps_are_planned_replanned_and_time_out(graph, probe):
     assert any(t.source == "follow" for t in probe.targets)
 
 
+def test_a_fall_is_recovered_by_the_committed_floor_rise_and_the_instruction_resumes(recovering_graph):
+    probe = recovering_graph.probe
+    handle = probe.send("wait 12", instruction_id="fall")
+    assert wait_until(lambda: any(s.state == "executing" for s in probe.feedback), 10.0)
+    qpos = np.zeros(35)
+    qpos[:3] = (0.0, -1.0, 0.25)
+    qpos[3:7] = (math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0)   # lying face down
+    assert call_service(probe, probe.reset, ResetSim.Request(qpos=qpos.tolist())).success
+    result = probe.result(handle, timeout_s=180.0).result
+    rows = [(r.step.action, r.success, r.error_code) for r in result.step_results]
+    assert rows[:2] == [("wait", False, codes.FELL), ("recover", True, codes.NONE)], result.error_msg
+    recover = result.step_results[1]
+    assert 3.0 < recover.duration < 15.0 and "within 0.2 m of the target" in recover.reason
+    assert any(s.active_skill == "getup_floor" for s in probe.feedback)
+
+
 def test_a_fall_inserts_a_recovery_that_fails_without_its_policy(graph, probe):
     handle = probe.send("wait 20", instruction_id="fall")
     assert wait_until(lambda: any(s.state == "executing" for s in probe.feedback), 10.0)
     qpos = np.zeros(35)
     qpos[:3] = (0.0, -1.0, 0.25)
-    qpos[3:7] = (math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0)   # lying on its back
+    qpos[3:7] = (math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0)   # lying face down
     assert call_service(probe, probe.reset, ResetSim.Request(qpos=qpos.tolist())).success
     result = probe.result(handle).result
     assert result.error_code == codes.FELL, result.error_msg
