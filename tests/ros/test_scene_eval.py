@@ -253,7 +253,8 @@ def test_evaluate_rejects_unknown_scenes_and_plans(child_env, tmp_path):
     for args, text in ((["--scenes", "living_room,no_such_room"], "no bundled scene 'no_such_room'"),
                        (["--scenes", "office", "--plans", "stand_still"], "scene 'office' has no plan 'stand_still'"),
                        (["--plan", "sit on the lamp"], "UNKNOWN_OBJECT"),
-                       (["--scenes", "office", "--plan", "wait 1", "--start-on", "lamp"], "unknown object 'lamp'")):
+                       (["--scenes", "office", "--plan", "wait 1", "--start-on", "lamp"], "unknown object 'lamp'"),
+                       (["--scenes", "office", "--arrival-speed", "-0.1"], "--arrival-speed must be >= 0 m/s")):
         result = evaluate([*args, "--out", str(tmp_path / "eval")], child_env, timeout=60)
         assert result.returncode == 2 and text in result.stderr, result.stdout + result.stderr
     assert not (tmp_path / "eval").exists()
