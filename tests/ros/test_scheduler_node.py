@@ -161,14 +161,19 @@ def test_follow_steps_are_planned_replanned_and_time_out(graph, probe):
     assert any(t.source == "follow" for t in probe.targets)
 
 
-def test_a_fall_is_recovered_by_the_committed_floor_rise_and_the_instruction_resumes(recovering_graph):
-    probe = recovering_graph.probe
-    handle = probe.send("wait 12", instruction_id="fall")
+def knock_down_while_executing(probe) -> None:
+    """Once the instruction executes, reset the simulator to the character lying face down."""
     assert wait_until(lambda: any(s.state == "executing" for s in probe.feedback), 10.0)
     qpos = np.zeros(35)
     qpos[:3] = (0.0, -1.0, 0.25)
     qpos[3:7] = (math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0)   # lying face down
     assert call_service(probe, probe.reset, ResetSim.Request(qpos=qpos.tolist())).success
+
+
+def test_a_fall_is_recovered_by_the_committed_floor_rise_and_the_instruction_resumes(recovering_graph):
+    probe = recovering_graph.probe
+    handle = probe.send("wait 12", instruction_id="fall")
+    knock_down_while_executing(probe)
     result = probe.result(handle, timeout_s=180.0).result
     rows = [(r.step.action, r.success, r.error_code) for r in result.step_results]
     assert rows[:2] == [("wait", False, codes.FELL), ("recover", True, codes.NONE)], result.error_msg
@@ -179,11 +184,7 @@ def test_a_fall_is_recovered_by_the_committed_floor_rise_and_the_instruction_res
 
 def test_a_fall_inserts_a_recovery_that_fails_without_its_policy(graph, probe):
     handle = probe.send("wait 20", instruction_id="fall")
-    assert wait_until(lambda: any(s.state == "executing" for s in probe.feedback), 10.0)
-    qpos = np.zeros(35)
-    qpos[:3] = (0.0, -1.0, 0.25)
-    qpos[3:7] = (math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0)   # lying face down
-    assert call_service(probe, probe.reset, ResetSim.Request(qpos=qpos.tolist())).success
+    knock_down_while_executing(probe)
     result = probe.result(handle).result
     assert result.error_code == codes.FELL, result.error_msg
     assert "fell:" in result.error_msg and "could not recover" in result.error_msg
