@@ -179,6 +179,11 @@ class FloorRiseController:
         self._start_time = 0.0
         self._hold_xy: np.ndarray | None = None
 
+    @property
+    def handed_over(self) -> bool:
+        """Whether the balance policy has taken over since the last reset."""
+        return self._hold_xy is not None
+
     def _pick(self, root_quat) -> KeyframeSchedule:
         kind = str(orientation(root_quat))
         if kind not in self.schedules:
@@ -200,10 +205,10 @@ class FloorRiseController:
             self._start_dof = np.asarray(state.dof_pos, dtype=np.float64).copy()
             self._start_time = now
         body_pos = np.asarray(state.body_pos)
-        if (self._hold_xy is None and body_pos[HEAD_BODY_ID, 2] > self.switch_head
+        if (not self.handed_over and body_pos[HEAD_BODY_ID, 2] > self.switch_head
                 and float(state.root_pos[2]) > self.switch_root):
             self._hold_xy = np.asarray(state.root_pos[:2], dtype=np.float64).copy()
-        if self._hold_xy is None:
+        if not self.handed_over:
             return schedule_targets(self._schedule, self._start_dof, float(state.time) - self._start_time)
         goal_features = follow_goal_features(state.root_pos, state.root_quat, np.tile(self._hold_xy, (10, 1)))
         targets = self.balance.pd_targets(np.concatenate((policy_features_from_state(state), goal_features)))

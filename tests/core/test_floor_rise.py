@@ -94,9 +94,15 @@ def test_the_controller_runs_the_schedule_of_its_first_state_then_hands_over_to_
     expected = follow.pd_targets(np.concatenate((policy_features_from_state(up), follow_goal_features(
         up.root_pos, up.root_quat, np.tile(up.root_pos[:2], (10, 1))))))
     np.testing.assert_allclose(controller.pd_targets(up, None), expected)
-    # It stays handed over, and a reset starts the schedule again.
-    assert not np.allclose(controller.pd_targets(state(6.1, head_height=0.2), None), 0.0)
+    # It stays handed over (the same policy and standing point for a low head), and a reset starts
+    # the schedule again.
+    low = state(6.1, head_height=0.2)
+    assert controller.handed_over
+    np.testing.assert_allclose(controller.pd_targets(low, None), follow.pd_targets(np.concatenate((
+        policy_features_from_state(low), follow_goal_features(low.root_pos, low.root_quat,
+                                                              np.tile(up.root_pos[:2], (10, 1)))))))
     controller.reset()
+    assert not controller.handed_over
     np.testing.assert_allclose(controller.pd_targets(state(0.0), None), 0.4)
 
 

@@ -26,6 +26,7 @@ World frame, m, s; quaternions w, x, y, z.
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import time
 from pathlib import Path
@@ -124,7 +125,6 @@ class Rollouts:
             best_head = np.maximum(best_head, np.minimum(head, 1.4))
             if step >= steps - last:
                 upright += (root > STOOD_ROOT_HEIGHT) & (head > UPRIGHT_HEAD_HEIGHT)
-        batch = self.sim.character_batch()
         stood = upright / last
         score = np.where(self.sim.diverged[:m], 0.0, stood + 0.5 * heights + 0.3 * best_head / 1.4)
         shape = (len(schedules), per)
@@ -132,9 +132,10 @@ class Rollouts:
 
 
 def fallen_of(clip: str, split: str, count: int, num_threads: int) -> tuple[np.ndarray, np.ndarray]:
-    """Up to `count` fallen states of `split` lying the clip's way up (qpos, qvel); clip "all": any way."""
+    """Up to `count` fallen states of `split` lying the clip's way up (qpos, qvel); clip "all": any
+    way. Drawn from max(256, count) generated states, so the first ones are the same for any count."""
     c = GetupFloorTaskConfig()
-    states = generate_fallen_states(256, c, [c.fallen_seed, SPLIT_STREAMS[split]], num_threads)
+    states = generate_fallen_states(max(256, count), c, [c.fallen_seed, SPLIT_STREAMS[split]], num_threads)
     kinds = orientation(states.qpos[:, 3:7])
     keep = np.flatnonzero((kinds == clip) | (clip == "all"))[:count]
     return states.qpos[keep], states.qvel[keep]
@@ -180,12 +181,13 @@ def evaluate_checkpoint(checkpoint: str, states: int, seconds: float, num_thread
     where it lay (those that stood). `video`: the first `video_trials` trials as an MP4."""
     from interscene_core.state import CharacterState
 
-    c = GetupFloorTaskConfig()
-    fallen = generate_fallen_states(max(states, 16), c, [c.fallen_seed, SPLIT_STREAMS["test"]], num_threads)
-    qpos, qvel = fallen.qpos[:states], fallen.qvel[:states]
+    qpos, qvel = fallen_of("all", "test", states, num_threads)
     n = len(qpos)
     sim = VecPhysics(empty_pool(PhysicsConfig()).models, n, num_threads, PhysicsConfig())
-    controllers = [FloorRiseController(checkpoint) for _ in range(n)]
+    template = FloorRiseController(checkpoint)  # loaded once; the copies share its schedules and policy
+    controllers = [copy.copy(template) for _ in range(n)]
+    for controller in controllers:
+        controller.reset()
     dt = 1.0 / PhysicsConfig().control_hz
     steps, last = int(round(seconds / dt)), int(round(1.0 / dt))
     upright, handed = np.zeros(n), np.zeros(n, dtype=bool)
@@ -204,7 +206,7 @@ def evaluate_checkpoint(checkpoint: str, states: int, seconds: float, num_thread
             targets = np.stack([controllers[i].pd_targets(CharacterState(
                 step * dt, step, b.root_pos[i], b.root_quat[i], b.root_lin_vel[i], b.root_ang_vel[i], b.dof_pos[i],
                 b.dof_vel[i], b.body_pos[i], b.body_quat[i], b.body_lin_vel[i], b.body_ang_vel[i])) for i in range(n)])
-            now_handed = np.array([ctrl._hold_xy is not None for ctrl in controllers])
+            now_handed = np.array([ctrl.handed_over for ctrl in controllers])
             handed_at[now_handed & ~handed] = step * dt
             handed |= now_handed
             for i, track in enumerate(tracks):

@@ -43,6 +43,7 @@ from interscene_msgs.srv import PlanPath
 
 from interscene_core.planning import time_path
 from interscene_core.planning.trajectory import STOP_DECELERATION
+from interscene_core.scheduling.machine import horizontal_speed
 from interscene_core.scene import ObjectInfo, Scene
 from interscene_core.scheduling import (ALL_SKILLS, CONTINUE, FELL, REPLAN, RETRY_GETUP_BELOW, STALLED, SUCCEEDED,
                                         ExecStep, InstructionError, Seat, Step, StepRules, anchored_to_feet, codes,
@@ -265,7 +266,7 @@ class InstructionRun:
         self.set_status(SchedulerStatus.STATE_PLANNING, reason=f"planning: {step.describe()}")
         state = self.graph.latest_state()
         start = np.asarray(state.root_pos[:2], dtype=float)
-        start_speed = float(np.linalg.norm(np.asarray(state.root_lin_vel[:2], dtype=float)))
+        start_speed = horizontal_speed(state)
         start_speed = min(start_speed, SPEED_RANGE[1]) if math.isfinite(start_speed) else 0.0
         planner, speed = self.graph.plan_settings()
         if step.waypoints is not None:
