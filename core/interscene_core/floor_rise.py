@@ -12,7 +12,9 @@ stand where it is (its ten path targets at the root's xy of the hand-over). The 
 recover step starts the moment a body touches below the fall height, often while the character
 is still sliding off a seat; the controller first holds the pose of its first state until the root
 is slower than SETTLE_SPEED (at most SETTLE_MAX_S), as the fallen states it was optimised on were
-left to settle, and starts the schedule from there.
+left to settle, and starts the schedule from there. A fall after the hand-over (the shared fall
+rule, `episode_checks.fallen_mask`) starts the controller over: settle, schedule, hand-over
+(``attempts`` counts the starts); the scheduler's step limit bounds the tries.
 
 The checkpoint (``policies/getup_floor/policy.json`` + ``.safetensors``): the JSON has
 ``format`` = FORMAT, the joint order, the hand-over heights, the balance policy's path (relative to
@@ -31,6 +33,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .episode_checks import fallen_mask
 from .humanoid import DOF_NAMES, HEAD_BODY_ID, NUM_DOF
 from .state import CharacterState
 
@@ -172,6 +175,10 @@ class FloorRiseController:
         self.reset()
 
     def reset(self) -> None:
+        self.attempts = 0
+        self._start_over()
+
+    def _start_over(self) -> None:
         self._schedule: KeyframeSchedule | None = None
         self._first_dof: np.ndarray | None = None
         self._first_time = 0.0
@@ -181,7 +188,7 @@ class FloorRiseController:
 
     @property
     def handed_over(self) -> bool:
-        """Whether the balance policy has taken over since the last reset."""
+        """Whether the balance policy has taken over in the current attempt."""
         return self._hold_xy is not None
 
     def _pick(self, root_quat) -> KeyframeSchedule:
@@ -194,7 +201,11 @@ class FloorRiseController:
         from .features import follow_goal_features, policy_features_from_state
 
         now = float(state.time)
+        body_pos = np.asarray(state.body_pos)
+        if self.handed_over and bool(fallen_mask(body_pos[:, 2])):
+            self._start_over()  # fell again after rising: begin another attempt from here
         if self._first_dof is None:
+            self.attempts += 1
             self._first_dof = np.asarray(state.dof_pos, dtype=np.float64).copy()
             self._first_time = now
         if self._schedule is None:
@@ -204,7 +215,6 @@ class FloorRiseController:
             self._schedule = self._pick(state.root_quat)
             self._start_dof = np.asarray(state.dof_pos, dtype=np.float64).copy()
             self._start_time = now
-        body_pos = np.asarray(state.body_pos)
         if (not self.handed_over and body_pos[HEAD_BODY_ID, 2] > self.switch_head
                 and float(state.root_pos[2]) > self.switch_root):
             self._hold_xy = np.asarray(state.root_pos[:2], dtype=np.float64).copy()

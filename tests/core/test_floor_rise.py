@@ -31,9 +31,10 @@ def two_key_schedule(clip="facedown", knee=(1.0, 2.0)) -> KeyframeSchedule:
     return KeyframeSchedule(clip, [0.0] * NUM_DOF, keys.tolist(), [0.5, 1.0], arrange_s=1.0)
 
 
-def state(time, root_quat=FACE_DOWN, root_height=0.15, head_height=0.2, dof=0.4, speed=0.0) -> CharacterState:
+def state(time, root_quat=FACE_DOWN, root_height=0.15, head_height=0.2, dof=0.4, speed=0.0,
+          body_height=0.15) -> CharacterState:
     body_pos = np.zeros((NUM_BODIES, 3))
-    body_pos[:, 2] = 0.15
+    body_pos[:, 2] = body_height
     body_pos[0, 2] = root_height
     body_pos[HEAD_BODY_ID, 2] = head_height
     return CharacterState(time=time, step=0, root_pos=np.array([0.3, -0.2, root_height]), root_quat=root_quat,
@@ -94,15 +95,18 @@ def test_the_controller_runs_the_schedule_of_its_first_state_then_hands_over_to_
     expected = follow.pd_targets(np.concatenate((policy_features_from_state(up), follow_goal_features(
         up.root_pos, up.root_quat, np.tile(up.root_pos[:2], (10, 1))))))
     np.testing.assert_allclose(controller.pd_targets(up, None), expected)
-    # It stays handed over (the same policy and standing point for a low head), and a reset starts
-    # the schedule again.
-    low = state(6.1, head_height=0.2)
-    assert controller.handed_over
+    # It stays handed over in a crouch below the hand-over heights (the same policy and standing point) ...
+    low = state(6.1, root_height=0.6, head_height=0.9, body_height=0.4)
     np.testing.assert_allclose(controller.pd_targets(low, None), follow.pd_targets(np.concatenate((
         policy_features_from_state(low), follow_goal_features(low.root_pos, low.root_quat,
                                                               np.tile(up.root_pos[:2], (10, 1)))))))
+    assert controller.handed_over and controller.attempts == 1
+    # ... but a fall (head below 0.3 m) starts another attempt: the schedule from this state's angles.
+    np.testing.assert_allclose(controller.pd_targets(state(7.0, head_height=0.2, dof=0.1), None), 0.1)
+    assert not controller.handed_over and controller.attempts == 2
+    assert controller.pd_targets(state(8.25, dof=0.0), None)[17] == pytest.approx(0.5)  # face down; clock from 7 s
     controller.reset()
-    assert not controller.handed_over
+    assert not controller.handed_over and controller.attempts == 0
     np.testing.assert_allclose(controller.pd_targets(state(0.0), None), 0.4)
 
 

@@ -9,9 +9,12 @@ import pathlib
 import numpy as np
 import pytest
 
+from interscene_training.tasks.reach import FAR_AWAY
+
 from interscene_core.humanoid import NUM_DOF
 from interscene_core.floor_rise import KeyframeSchedule
-from interscene_training.floor_keyframes import Rollouts, perturbed
+from interscene_training.floor_keyframes import perturbed
+from interscene_training.floor_rollouts import Rollouts, StartStates
 
 
 def two_key_schedule() -> KeyframeSchedule:
@@ -38,7 +41,9 @@ def test_a_short_rollout_reports_per_schedule_and_state():
         qpos = np.zeros((2, 35))
         qpos[:, 2] = 0.12                                                    # lying on its back
         qpos[:, 3:7] = [math.sqrt(0.5), 0.0, -math.sqrt(0.5), 0.0]
-        result = rollouts.run([two_key_schedule(), two_key_schedule()], qpos, np.zeros((2, 34)), seconds=0.5)
+        starts = StartStates(qpos, np.zeros((2, 34)), np.zeros(2, dtype=np.int64), np.tile(FAR_AWAY, (2, 1)),
+                             np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)), rollouts.models)
+        result = rollouts.run([two_key_schedule(), two_key_schedule()], starts, seconds=0.5)
     finally:
         rollouts.close()
     assert result["stood"].shape == result["score"].shape == (2, 2)

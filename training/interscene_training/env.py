@@ -13,6 +13,7 @@ newest first, then the task's `context_features` (the target object's state) at 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -84,6 +85,9 @@ class TaskEnv:
         self.obs = np.zeros((n, self.obs_size), dtype=np.float32)
         self.episodes_started = 0
         self._hold = DwellStreak(n, task.hold_steps)  # consecutive `task.holding` steps per env
+        self.on_episode_end: Callable[[np.ndarray, np.ndarray], None] | None = None
+        """Called by `step` with the ids of the envs whose episode ended and their fell flags, before
+        they are reset: their simulations still hold the last state (e.g. to keep fallen states)."""
 
     def close(self) -> None:
         self.physics.close()
@@ -182,6 +186,9 @@ class TaskEnv:
         self.obs = obs
         final_obs = obs.copy()
         done = fell | finished | timed_out
+        if done.any() and self.on_episode_end is not None:
+            ended = np.flatnonzero(done)
+            self.on_episode_end(ended, fell[ended])
         if done.any():
             self._reset_envs(np.flatnonzero(done))
         return StepResult(self.obs.copy(), reward, fell, timed_out, finished, final_obs, amp_obs,

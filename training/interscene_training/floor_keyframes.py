@@ -6,6 +6,7 @@
     python -m interscene_training.floor_keyframes export \
         --schedules runs/floor_keyframes/facedown.json,runs/floor_keyframes/faceup.json --out policies/getup_floor
     python -m interscene_training.floor_keyframes evaluate --checkpoint policies/getup_floor --states 128
+    python -m interscene_training.floor_keyframes evaluate --checkpoint policies/getup_floor --falls data/falls/test_getup
 
 *optimise*: the starting schedule is a getup_floor clip (face down or face up, DeepMimic): K+1 = 6
 frames evenly spaced over the clip, its timing stretched by ``STRETCH``, the first frame the arrange
@@ -15,11 +16,15 @@ training fallen states lying the clip's way up (``orientation``; with ``--any-or
 any way, as the controller meets them with one schedule), maximising, averaged over them,
 ``stood + 0.5 mean(heights) + 0.3 max(head) / 1.4`` per rollout (stood: the share of the last 1 s
 upright, root above 0.7 m and head above 1.2 m; heights: root / 0.9 m plus head / 1.4 m, capped,
-averaged over the rollout). With ``--balance`` the rollouts hand over to that follow policy as the
-controller does (``Rollouts``, batched); without, the schedule holds its last keyframe.
+averaged over the rollout). With ``--falls`` the starts also take the first ``--falls-starts``
+states of a training file of fallen states beside furniture (`furniture_falls`: where failed
+get-ups end). With ``--balance`` the rollouts hand over to that follow policy as the controller
+does (`floor_rollouts.Rollouts`, batched, with the controller's settle phase); without, the
+schedule holds its last keyframe.
 *export* writes the checkpoint; *evaluate* runs its controller itself, one per env with per-state
-calls as in the policy node, on test fallen states. Fallen states: `tasks.getup_floor`'s generator,
-the training split for optimising, the test split for evaluating (distinct random streams).
+calls as in the policy node, on test fallen states (or, with ``--falls``, a collected file's).
+Open-floor fallen states: `tasks.getup_floor`'s generator, the training split for optimising, the
+test split for evaluating (distinct random streams).
 World frame, m, s; quaternions w, x, y, z.
 """
 
@@ -33,23 +38,19 @@ from pathlib import Path
 
 import numpy as np
 
-from interscene_core.floor_rise import (CLIPS, SWITCH_HEAD, SWITCH_ROOT, FloorRiseController, KeyframeSchedule,
-                                        forward_up, orientation, save_floor_rise, schedule_targets)
+from interscene_core.floor_rise import CLIPS, SWITCH_HEAD, FloorRiseController, KeyframeSchedule, orientation, \
+    save_floor_rise
 from interscene_core.humanoid import DOF_RANGE_HIGH, DOF_RANGE_LOW, HEAD_BODY_ID, NUM_DOF, PhysicsConfig
 from interscene_core.motion.clip_io import load_clip
 from interscene_core.motion.library import MotionLibrary
 from interscene_core.standing_targets import UPRIGHT_HEAD_HEIGHT
 
-from .config import GetupFloorTaskConfig
-from .object_pool import empty_pool
-from .tasks.getup_floor import SPLIT_STREAMS, generate_fallen_states
-from .tasks.reach import FAR_AWAY
+from .floor_rollouts import STOOD_ROOT_HEIGHT, Rollouts, StartStates, open_floor_starts
 from .vec_env import VecPhysics
 
 KEYFRAMES = 5
 STRETCH = 1.5
 """The clip's timing is slowed by this factor in the starting schedule."""
-STOOD_ROOT_HEIGHT = 0.7
 
 
 def clip_schedule(clip: str, motions: str = "data/motions/clips", keyframes: int = KEYFRAMES) -> KeyframeSchedule:
@@ -70,75 +71,20 @@ def perturbed(base: KeyframeSchedule, theta: np.ndarray) -> KeyframeSchedule:
     return KeyframeSchedule(base.clip, base.arrange_pose, moved.tolist(), durations.tolist(), base.arrange_s)
 
 
-class Rollouts:
-    """Batched open-loop rollouts of schedules from fallen states, with an optional balance policy."""
+def training_starts(args) -> StartStates:
+    """The optimisation's starts: `--starts` open-floor training falls (lying the clip's way up, or
+    any way), then with `--falls` the first `--falls-starts` states of that collected file
+    (`furniture_falls`), all in the file's furniture models."""
+    floor = open_floor_starts("all" if args.any_orientation else args.clip, "train", args.starts, args.num_threads)
+    if not args.falls:
+        return floor
+    from .furniture_falls import load_falls
 
-    def __init__(self, envs: int, num_threads: int = 1, balance: str = "", switch_head: float = SWITCH_HEAD):
-        self.envs, self.switch_head = envs, switch_head
-        self.sim = VecPhysics(empty_pool(PhysicsConfig()).models, envs, num_threads, PhysicsConfig())
-        self.balance = None
-        if balance:
-            from interscene_core.checkpoint import load_policy
-            self.balance = load_policy(balance, skill="follow")
-
-    def close(self) -> None:
-        self.sim.close()
-
-    def run(self, schedules: list[KeyframeSchedule], qpos: np.ndarray, qvel: np.ndarray, seconds: float) -> dict:
-        """Each schedule from every state: (len(schedules), len(qpos)) arrays "stood" (share of the
-        last 1 s upright), "score" (module docstring), "switched_s" (hand-over time, -1: none)."""
-        from interscene_core.features import follow_goal_features, policy_character_features
-
-        per = len(qpos)
-        m = per * len(schedules)
-        if m > self.envs:
-            raise ValueError(f"{m} rollouts need {m} envs, the simulator has {self.envs}")
-        ids = np.arange(m)
-        self.sim.reset(ids, np.zeros(m, dtype=np.int64), np.tile(qpos, (len(schedules), 1)),
-                       np.tile(qvel, (len(schedules), 1)), np.tile(FAR_AWAY, (m, 1)), np.tile([1.0, 0, 0, 0], (m, 1)))
-        start = self.sim.character_batch().dof_pos[:m].copy()
-        dt = 1.0 / PhysicsConfig().control_hz
-        steps = int(round(seconds / dt))
-        last = max(1, int(round(1.0 / dt)))
-        switched, hold_xy = np.full(m, -1.0), np.zeros((m, 2))
-        upright, heights, best_head = np.zeros(m), np.zeros(m), np.zeros(m)
-        targets = np.zeros((self.envs, NUM_DOF))
-        for step in range(steps):
-            batch = self.sim.character_batch()
-            root, head = batch.root_pos[:m, 2], batch.body_pos[:m, HEAD_BODY_ID, 2]
-            for i, schedule in enumerate(schedules):
-                rows = slice(i * per, (i + 1) * per)
-                targets[rows] = schedule_targets(schedule, start[rows], step * dt)
-            if self.balance is not None:
-                new = (switched < 0) & (head > self.switch_head) & (root > SWITCH_ROOT)
-                switched[new], hold_xy[new] = step * dt, batch.root_pos[:m, :2][new]
-                on = np.flatnonzero(switched >= 0)
-                if len(on):
-                    b = batch.take(on)
-                    obs = np.concatenate((policy_character_features(b.root_pos, b.root_quat, b.body_pos, b.body_quat,
-                                                                    b.body_lin_vel, b.body_ang_vel),
-                                          follow_goal_features(b.root_pos, b.root_quat,
-                                                               np.repeat(hold_xy[on][:, None, :], 10, axis=1))), axis=-1)
-                    targets[on] = self.balance.pd_targets(obs)
-            self.sim.step(targets)
-            heights += (np.minimum(root, 0.9) / 0.9 + np.minimum(head, 1.4) / 1.4) / steps
-            best_head = np.maximum(best_head, np.minimum(head, 1.4))
-            if step >= steps - last:
-                upright += (root > STOOD_ROOT_HEIGHT) & (head > UPRIGHT_HEAD_HEIGHT)
-        stood = upright / last
-        score = np.where(self.sim.diverged[:m], 0.0, stood + 0.5 * heights + 0.3 * best_head / 1.4)
-        shape = (len(schedules), per)
-        return {"stood": stood.reshape(shape), "score": score.reshape(shape), "switched_s": switched.reshape(shape)}
-
-
-def fallen_of(clip: str, split: str, count: int, num_threads: int) -> tuple[np.ndarray, np.ndarray]:
-    """Up to `count` fallen states of `split` lying the clip's way up (qpos, qvel); clip "all": any
-    way. Drawn from max(256, count) generated states, so the first ones are the same for any count."""
-    c = GetupFloorTaskConfig()
-    states = generate_fallen_states(max(256, count), c, [c.fallen_seed, SPLIT_STREAMS[split]], num_threads)
-    kinds = orientation(states.qpos[:, 3:7])
-    keep = np.flatnonzero((kinds == clip) | (clip == "all"))[:count]
-    return states.qpos[keep], states.qvel[keep]
+    falls = load_falls(args.falls)
+    if falls.meta.get("split") != "train":
+        raise SystemExit(f"--falls {args.falls}: states of the {falls.meta.get('split')} split; optimise on training ones")
+    return StartStates.concatenate([floor.on_models(falls.models), falls.take(np.arange(min(args.falls_starts,
+                                                                                           len(falls))))])
 
 
 def optimise(args) -> int:
@@ -147,8 +93,9 @@ def optimise(args) -> int:
     base = KeyframeSchedule.load(args.init) if args.init else clip_schedule(args.clip, args.motions)
     if base.clip != args.clip:
         raise SystemExit(f"--init {args.init} is a schedule of the {base.clip} clip, not {args.clip}")
-    qpos, qvel = fallen_of("all" if args.any_orientation else args.clip, "train", args.starts, args.num_threads)
-    rollouts = Rollouts(args.population * len(qpos), args.num_threads, args.balance, args.switch_head)
+    starts = training_starts(args)
+    rollouts = Rollouts(args.population * len(starts), starts.models, args.num_threads, args.balance,
+                        args.switch_head)
     dims = len(base.keys) * NUM_DOF + len(base.keys)
     es = cma.CMAEvolutionStrategy(np.zeros(dims), args.sigma, {"popsize": args.population, "seed": args.seed,
                                                                "verbose": -9})
@@ -156,12 +103,15 @@ def optimise(args) -> int:
     try:
         for generation in range(args.generations):
             thetas = es.ask()
-            result = rollouts.run([perturbed(base, np.asarray(t)) for t in thetas], qpos, qvel, args.seconds)
+            result = rollouts.run([perturbed(base, np.asarray(t)) for t in thetas], starts, args.seconds)
             scores = result["score"].mean(axis=1)
             es.tell(thetas, list(-scores))
             best = int(np.argmax(scores))
             log.append({"generation": generation, "best_score": float(scores[best]),
                         "best_stood": float(result["stood"][best].mean()), "seconds": time.perf_counter() - started})
+            if args.falls:  # the open-floor starts come first
+                log[-1]["best_stood_floor"] = float(result["stood"][best, :args.starts].mean())
+                log[-1]["best_stood_furniture"] = float(result["stood"][best, args.starts:].mean())
             print(json.dumps(log[-1]), flush=True)
     finally:
         rollouts.close()
@@ -172,18 +122,27 @@ def optimise(args) -> int:
 
 
 def evaluate_checkpoint(checkpoint: str, states: int, seconds: float, num_threads: int = 1,
-                        video: str = "", video_trials: int = 2) -> dict:
+                        video: str = "", video_trials: int = 2, falls: str = "") -> dict:
     """The deployed controller (:class:`FloorRiseController`, one per env, per-state calls as in the
     policy node) on the first `states` test fallen states: stood = upright (root above 0.7 m, head
     above 1.2 m) for the whole last 1 s of `seconds`, by orientation too; rose = handed over to the
-    balance policy; the median hand-over time, the median time by which the character had been
+    balance policy in some attempt (the controller starts over after a fall once risen), and how many
+    stood only after another attempt; the median hand-over time, the median time by which the character had been
     upright for 1 s (the scheduler's recover rule is of that kind), and how far the root ended from
-    where it lay (those that stood). `video`: the first `video_trials` trials as an MP4."""
+    where it lay (those that stood). `video`: the first `video_trials` trials as an MP4. `falls`: the
+    first `states` states of that collected file (`furniture_falls`, beside furniture) instead of
+    open-floor ones."""
     from interscene_core.state import CharacterState
 
-    qpos, qvel = fallen_of("all", "test", states, num_threads)
-    n = len(qpos)
-    sim = VecPhysics(empty_pool(PhysicsConfig()).models, n, num_threads, PhysicsConfig())
+    if falls:
+        from .furniture_falls import load_falls
+
+        starts = load_falls(falls)
+        starts = starts.take(np.arange(min(states, len(starts))))
+    else:
+        starts = open_floor_starts("all", "test", states, num_threads)
+    qpos, n = starts.qpos, len(starts)
+    sim = VecPhysics(starts.models, n, num_threads, PhysicsConfig())
     template = FloorRiseController(checkpoint)  # loaded once; the copies share its schedules and policy
     controllers = [copy.copy(template) for _ in range(n)]
     for controller in controllers:
@@ -196,11 +155,11 @@ def evaluate_checkpoint(checkpoint: str, states: int, seconds: float, num_thread
     tracks = []
     if video:
         from .eval_video import TrialTrack
-        tracks = [TrialTrack(sim.models[0], np.asarray(FAR_AWAY, dtype=float), np.array([1.0, 0, 0, 0]),
-                             label=f"fallen test state {i}") for i in range(min(video_trials, n))]
+        tracks = [TrialTrack(sim.models[starts.model_index[i]], starts.object_pos[i].astype(float),
+                             starts.object_quat[i].astype(float), label=f"fallen test state {i}")
+                  for i in range(min(video_trials, n))]
     try:
-        sim.reset(np.arange(n), np.zeros(n, dtype=np.int64), qpos, qvel, np.tile(FAR_AWAY, (n, 1)),
-                  np.tile([1.0, 0, 0, 0], (n, 1)))
+        sim.reset(np.arange(n), starts.model_index, qpos, starts.qvel, starts.object_pos, starts.object_quat)
         for step in range(steps):
             b = sim.character_batch()
             targets = np.stack([controllers[i].pd_targets(CharacterState(
@@ -227,11 +186,14 @@ def evaluate_checkpoint(checkpoint: str, states: int, seconds: float, num_thread
         from .eval_video import render_trials
         render_trials(tracks, video, fps=1.0 / dt)
     stood = (upright >= last) & ~diverged
+    attempts = np.array([ctrl.attempts for ctrl in controllers])
     kinds = orientation(qpos[:, 3:7])
     by = {k: {"states": int((kinds == k).sum()), "stood": int(stood[kinds == k].sum()),
               "rose": int(handed[kinds == k].sum())} for k in ("facedown", "faceup", "side")}
-    return {"checkpoint": checkpoint, "states": n, "seconds": seconds, "split": "test",
+    return {"checkpoint": checkpoint, "states": n, "seconds": seconds,
+            "split": starts.meta.get("split", "test"), "source": falls or "open floor",
             "stood": int(stood.sum()), "stood_rate": float(stood.mean()), "rose": int(handed.sum()),
+            "stood_after_another_attempt": int((stood & (attempts > 1)).sum()),
             "diverged": int(diverged.sum()),
             "median_handover_s": float(np.nanmedian(handed_at)) if handed.any() else None,
             "median_first_stand_s": float(np.nanmedian(first_up)) if np.isfinite(first_up).any() else None,
@@ -241,7 +203,7 @@ def evaluate_checkpoint(checkpoint: str, states: int, seconds: float, num_thread
 
 def evaluate(args) -> int:
     summary = evaluate_checkpoint(args.checkpoint, args.states, args.seconds, args.num_threads, args.video,
-                                  args.video_trials)
+                                  args.video_trials, args.falls)
     text = json.dumps(summary, indent=1)
     print(text)
     if args.json:
@@ -302,6 +264,9 @@ def main(argv=None) -> int:
     opt.add_argument("--seed", type=int, default=1)
     opt.add_argument("--any-orientation", action="store_true",
                      help="optimise on fallen states lying any way, not only the clip's way up")
+    opt.add_argument("--falls", default="", help="also optimise on fallen states beside furniture: a training "
+                                                 "file of furniture_falls (stem)")
+    opt.add_argument("--falls-starts", type=int, default=8, help="with --falls: its first states used")
     opt.add_argument("--init", default="", help="start from this schedule instead of the clip's frames")
     opt.add_argument("--out", required=True)
     ev = sub.add_parser("evaluate", help="the controller of a checkpoint on test fallen states")
@@ -309,6 +274,8 @@ def main(argv=None) -> int:
     ev.add_argument("--states", type=int, default=128)
     ev.add_argument("--seconds", type=float, default=15.0, help="s per trial (the recover step's limit)")
     ev.add_argument("--num-threads", type=int, default=1)
+    ev.add_argument("--falls", default="", help="start from the states of this furniture_falls file (stem) "
+                                                "instead of open-floor test falls")
     ev.add_argument("--json", default="", help="write the summary here")
     ev.add_argument("--video", default="", help="render the first trials to this MP4")
     ev.add_argument("--video-trials", type=int, default=2)
