@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import pathlib
 
@@ -72,3 +73,28 @@ def test_start_sets_join_only_on_shared_models():
     with pytest.raises(ValueError, match="share one models tuple"):
         StartStates.concatenate([floor, StartStates(floor.qpos, floor.qvel, floor.model_index, floor.object_pos,
                                                     floor.object_quat, ("b",))])
+
+
+def test_the_optimiser_runs_on_open_floor_and_furniture_starts_together(tmp_path):
+    from interscene_core.floor_rise import KeyframeSchedule
+    from interscene_training import floor_keyframes
+
+    toppling_database(tmp_path / "db")
+    falls = tmp_path / "falls"
+    assert main(["collect", "--policy", str(REPO / "policies" / "getup"), "--database", str(tmp_path / "db"),
+                 "--split", "train", "--count", "2", "--num-envs", "4", "--out", str(falls)]) == 0
+    out = tmp_path / "schedule.json"
+    _hold_schedule().save(tmp_path / "init.json")
+    assert floor_keyframes.main(["optimise", "--clip", "facedown", "--any-orientation", "--init",
+                                 str(tmp_path / "init.json"), "--starts", "1", "--falls", str(falls),
+                                 "--falls-starts", "2", "--generations", "1", "--population", "2",
+                                 "--seconds", "1.5", "--out", str(out)]) == 0
+    assert KeyframeSchedule.load(out).clip == "facedown"
+    log = json.loads(out.with_suffix(".log.json").read_text())
+    assert len(log) == 1 and {"best_stood_floor", "best_stood_furniture", "mean_score"} <= set(log[0])
+    # The test split is for measuring only.
+    (tmp_path / "falls.json").write_text(json.dumps(json.loads((tmp_path / "falls.json").read_text())
+                                                    | {"split": "test"}))
+    with pytest.raises(SystemExit, match="training ones"):
+        floor_keyframes.main(["optimise", "--clip", "facedown", "--falls", str(falls), "--starts", "1",
+                              "--generations", "1", "--population", "2", "--out", str(out)])

@@ -16,7 +16,8 @@ training fallen states lying the clip's way up (``orientation``; with ``--any-or
 any way, as the controller meets them with one schedule), maximising, averaged over them,
 ``stood + 0.5 mean(heights) + 0.3 max(head) / 1.4`` per rollout (stood: the share of the last 1 s
 upright, root above 0.7 m and head above 1.2 m; heights: root / 0.9 m plus head / 1.4 m, capped,
-averaged over the rollout). With ``--falls`` the starts also take the first ``--falls-starts``
+averaged over the rollout). Each generation also rolls out the distribution's mean; the schedule
+written (whenever it improves) is the best one rolled out. With ``--falls`` the starts also take the first ``--falls-starts``
 states of a training file of fallen states beside furniture (`furniture_falls`: where failed
 get-ups end). With ``--balance`` the rollouts hand over to that follow policy as the controller
 does (`floor_rollouts.Rollouts`, batched, with the controller's settle phase); without, the
@@ -46,6 +47,7 @@ from interscene_core.motion.library import MotionLibrary
 from interscene_core.standing_targets import UPRIGHT_HEAD_HEIGHT
 
 from .floor_rollouts import STOOD_ROOT_HEIGHT, Rollouts, StartStates, open_floor_starts
+from .tasks.reach import FAR_AWAY
 from .vec_env import VecPhysics
 
 KEYFRAMES = 5
@@ -72,10 +74,11 @@ def perturbed(base: KeyframeSchedule, theta: np.ndarray) -> KeyframeSchedule:
 
 
 def training_starts(args) -> StartStates:
-    """The optimisation's starts: `--starts` open-floor training falls (lying the clip's way up, or
-    any way), then with `--falls` the first `--falls-starts` states of that collected file
-    (`furniture_falls`), all in the file's furniture models."""
-    floor = open_floor_starts("all" if args.any_orientation else args.clip, "train", args.starts, args.num_threads)
+    """The optimisation's starts: `--starts` open-floor training falls, then with `--falls` the first
+    `--falls-starts` states of that collected file (`furniture_falls`), all in the file's furniture
+    models; both lying the clip's way up, or with `--any-orientation` any way."""
+    kind = "all" if args.any_orientation else args.clip
+    floor = open_floor_starts(kind, "train", args.starts, args.num_threads)
     if not args.falls:
         return floor
     from .furniture_falls import load_falls
@@ -83,8 +86,8 @@ def training_starts(args) -> StartStates:
     falls = load_falls(args.falls)
     if falls.meta.get("split") != "train":
         raise SystemExit(f"--falls {args.falls}: states of the {falls.meta.get('split')} split; optimise on training ones")
-    return StartStates.concatenate([floor.on_models(falls.models), falls.take(np.arange(min(args.falls_starts,
-                                                                                           len(falls))))])
+    rows = np.flatnonzero((orientation(falls.qpos[:, 3:7]) == kind) | (kind == "all"))[:args.falls_starts]
+    return StartStates.concatenate([floor.on_models(falls.models), falls.take(rows)])
 
 
 def optimise(args) -> int:
@@ -92,32 +95,44 @@ def optimise(args) -> int:
 
     base = KeyframeSchedule.load(args.init) if args.init else clip_schedule(args.clip, args.motions)
     if base.clip != args.clip:
-        raise SystemExit(f"--init {args.init} is a schedule of the {base.clip} clip, not {args.clip}")
+        if not args.init_other_clip:
+            raise SystemExit(f"--init {args.init} is a schedule of the {base.clip} clip, not {args.clip} "
+                             f"(--init-other-clip starts the {args.clip} schedule from it)")
+        base.clip = args.clip
     starts = training_starts(args)
-    rollouts = Rollouts(args.population * len(starts), starts.models, args.num_threads, args.balance,
+    rollouts = Rollouts((args.population + 1) * len(starts), starts.models, args.num_threads, args.balance,
                         args.switch_head)
     dims = len(base.keys) * NUM_DOF + len(base.keys)
     es = cma.CMAEvolutionStrategy(np.zeros(dims), args.sigma, {"popsize": args.population, "seed": args.seed,
                                                                "verbose": -9})
+    floor = int(np.sum(starts.object_pos[:, 2] == FAR_AWAY[2]))  # the open-floor starts come first
     started, log = time.perf_counter(), []
+    best_theta, best_score = np.zeros(dims), -np.inf
     try:
         for generation in range(args.generations):
             thetas = es.ask()
-            result = rollouts.run([perturbed(base, np.asarray(t)) for t in thetas], starts, args.seconds)
+            # The distribution's mean is rolled out too (not told): on a sharp landscape it can beat
+            # every sample, and in generation 0 it is the starting schedule itself.
+            candidates = [np.asarray(t) for t in thetas] + [np.asarray(es.mean)]
+            result = rollouts.run([perturbed(base, t) for t in candidates], starts, args.seconds)
             scores = result["score"].mean(axis=1)
-            es.tell(thetas, list(-scores))
+            es.tell(thetas, list(-scores[:-1]))
             best = int(np.argmax(scores))
+            if scores[best] > best_score:
+                best_theta, best_score = candidates[best].copy(), float(scores[best])
+                perturbed(base, best_theta).save(args.out)  # a stopped run keeps its best
             log.append({"generation": generation, "best_score": float(scores[best]),
-                        "best_stood": float(result["stood"][best].mean()), "seconds": time.perf_counter() - started})
-            if args.falls:  # the open-floor starts come first
-                log[-1]["best_stood_floor"] = float(result["stood"][best, :args.starts].mean())
-                log[-1]["best_stood_furniture"] = float(result["stood"][best, args.starts:].mean())
+                        "best_stood": float(result["stood"][best].mean()), "mean_score": float(scores[-1]),
+                        "mean_stood": float(result["stood"][-1].mean()), "seconds": time.perf_counter() - started})
+            if floor < len(starts):
+                log[-1]["best_stood_floor"] = float(result["stood"][best, :floor].mean())
+                log[-1]["best_stood_furniture"] = float(result["stood"][best, floor:].mean())
             print(json.dumps(log[-1]), flush=True)
     finally:
         rollouts.close()
-    perturbed(base, np.asarray(es.result.xbest)).save(args.out)
+    perturbed(base, best_theta).save(args.out)  # the best schedule rolled out, samples and means alike
     Path(args.out).with_suffix(".log.json").write_text(json.dumps(log))
-    print(f"schedule: {args.out}")
+    print(f"schedule: {args.out} (score {best_score:.3f})")
     return 0
 
 
@@ -268,6 +283,8 @@ def main(argv=None) -> int:
                                                  "file of furniture_falls (stem)")
     opt.add_argument("--falls-starts", type=int, default=8, help="with --falls: its first states used")
     opt.add_argument("--init", default="", help="start from this schedule instead of the clip's frames")
+    opt.add_argument("--init-other-clip", action="store_true",
+                     help="let --init be another orientation's schedule: a copy of it becomes this clip's start")
     opt.add_argument("--out", required=True)
     ev = sub.add_parser("evaluate", help="the controller of a checkpoint on test fallen states")
     ev.add_argument("--checkpoint", default="policies/getup_floor")
