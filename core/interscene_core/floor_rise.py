@@ -46,6 +46,8 @@ SETTLE_SPEED = 0.1
 """m/s: the schedule starts once the root is slower than this (the fallen states' settle rule) ..."""
 SETTLE_MAX_S = 2.0
 """s: ... or after this long; until then the pose of the first state is held."""
+STUCK_AFTER_S = 1.0
+"""s: a schedule that has not handed over this long after its last keyframe starts over."""
 
 
 @dataclass
@@ -67,6 +69,11 @@ class KeyframeSchedule:
             raise ValueError(f"{where}: keys must be finite (K, {NUM_DOF}) with K positive durations, a finite "
                              f"({NUM_DOF},) arrange pose and arrange_s > 0")
         return self
+
+    @property
+    def duration_s(self) -> float:
+        """s from the start to the last keyframe."""
+        return float(self.arrange_s + sum(self.durations))
 
     def save(self, path: str | pathlib.Path) -> None:
         pathlib.Path(path).parent.mkdir(parents=True, exist_ok=True)
@@ -204,6 +211,9 @@ class FloorRiseController:
         body_pos = np.asarray(state.body_pos)
         if self.handed_over and bool(fallen_mask(body_pos[:, 2])):
             self._start_over()  # fell again after rising: begin another attempt from here
+        elif (self._schedule is not None and not self.handed_over
+              and now - self._start_time > self._schedule.duration_s + STUCK_AFTER_S):
+            self._start_over()  # the schedule ended without lifting it: another attempt from here
         if self._first_dof is None:
             self.attempts += 1
             self._first_dof = np.asarray(state.dof_pos, dtype=np.float64).copy()

@@ -147,3 +147,14 @@ def test_the_controller_holds_the_first_pose_until_the_character_has_settled(che
     controller.pd_targets(state(0.0, speed=0.5, dof=0.3), None)
     np.testing.assert_allclose(controller.pd_targets(state(1.9, speed=0.5, dof=0.2), None), 0.3)
     np.testing.assert_allclose(controller.pd_targets(state(2.0, speed=0.5, dof=0.2), None), 0.2)
+
+
+def test_a_schedule_that_ends_without_lifting_the_character_starts_over(checkpoint):
+    controller = make_controller("getup_floor", str(checkpoint))
+    controller.pd_targets(state(0.0, dof=0.4), None)           # the schedule starts: it ends at 2.5 s
+    assert controller.pd_targets(state(3.4, dof=0.3), None)[17] == pytest.approx(2.0)  # holding the last key
+    assert controller.attempts == 1
+    # 1 s after the last keyframe (STUCK_AFTER_S), still on the floor: a new attempt from this state.
+    np.testing.assert_allclose(controller.pd_targets(state(3.6, dof=0.3), None), 0.3)
+    assert controller.attempts == 2 and not controller.handed_over
+    np.testing.assert_allclose(controller.pd_targets(state(4.1, dof=0.0), None), 0.15)  # half-way to 0

@@ -43,6 +43,7 @@ from interscene_core.floor_rise import CLIPS, SWITCH_HEAD, FloorRiseController, 
     save_floor_rise
 from interscene_core.humanoid import DOF_RANGE_HIGH, DOF_RANGE_LOW, HEAD_BODY_ID, NUM_DOF, PhysicsConfig
 from interscene_core.motion.clip_io import load_clip
+from interscene_core.scheduling.machine import RECOVER_TIME_LIMIT_S
 from interscene_core.motion.library import MotionLibrary
 from interscene_core.standing_targets import UPRIGHT_HEAD_HEIGHT
 
@@ -289,7 +290,7 @@ def main(argv=None) -> int:
     ev = sub.add_parser("evaluate", help="the controller of a checkpoint on test fallen states")
     ev.add_argument("--checkpoint", default="policies/getup_floor")
     ev.add_argument("--states", type=int, default=128)
-    ev.add_argument("--seconds", type=float, default=15.0, help="s per trial (the recover step's limit)")
+    ev.add_argument("--seconds", type=float, default=RECOVER_TIME_LIMIT_S, help="s per trial (the recover step's limit)")
     ev.add_argument("--num-threads", type=int, default=1)
     ev.add_argument("--falls", default="", help="start from the states of this furniture_falls file (stem) "
                                                 "instead of open-floor test falls")

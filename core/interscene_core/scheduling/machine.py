@@ -138,6 +138,12 @@ class ActionRule:
     needed: Callable[[float], bool] | None = None
 
 
+RECOVER_TIME_LIMIT_S = 25.0
+"""s for a recover step: the floor-rise controller starts over when it falls again or its schedule
+ends without lifting the character, and beside furniture a second attempt is often what stands it
+up (on training falls beside chairs 80 % stood within 15 s, 93 % within 25 s)."""
+
+
 def _fixed(seconds: float) -> Callable[[ExecStep, StepRules], float]:
     return lambda step, rules: seconds
 
@@ -159,7 +165,7 @@ ACTION_RULES: dict[str, ActionRule] = {
                          radius="arrival_radius", speed_bound="arrival_speed"),
     "wait": ActionRule(_distance_none, dwell_s=0.0, time_limit_s=_wait_limit),
     "tuck": ActionRule(_distance_none, dwell_s=0.0, time_limit_s=_wait_limit, needed=needs_tuck),
-    "recover": ActionRule(_distance_height, dwell_s=1.0, time_limit_s=_fixed(15.0), checks_fall=False,
+    "recover": ActionRule(_distance_height, dwell_s=1.0, time_limit_s=_fixed(RECOVER_TIME_LIMIT_S), checks_fall=False,
                           needs_upright=True),
 }
 """Action -> rule. sit / lie / getup: 3D root distance; follow: xy distance to the path end;
