@@ -43,8 +43,8 @@ from interscene_core.floor_rise import CLIPS, SWITCH_HEAD, FloorRiseController, 
     save_floor_rise
 from interscene_core.humanoid import DOF_RANGE_HIGH, DOF_RANGE_LOW, HEAD_BODY_ID, NUM_DOF, PhysicsConfig
 from interscene_core.motion.clip_io import load_clip
-from interscene_core.scheduling.machine import RECOVER_TIME_LIMIT_S
 from interscene_core.motion.library import MotionLibrary
+from interscene_core.scheduling.machine import RECOVER_TIME_LIMIT_S
 from interscene_core.standing_targets import UPRIGHT_HEAD_HEIGHT
 
 from .floor_rollouts import STOOD_ROOT_HEIGHT, Rollouts, StartStates, open_floor_starts
@@ -106,7 +106,7 @@ def optimise(args) -> int:
     dims = len(base.keys) * NUM_DOF + len(base.keys)
     es = cma.CMAEvolutionStrategy(np.zeros(dims), args.sigma, {"popsize": args.population, "seed": args.seed,
                                                                "verbose": -9})
-    floor = int(np.sum(starts.object_pos[:, 2] == FAR_AWAY[2]))  # the open-floor starts come first
+    floor = int(np.sum(starts.object_pos[:, 2] == FAR_AWAY[2]))  # the open-floor starts (object away) come first
     started, log = time.perf_counter(), []
     best_theta, best_score = np.zeros(dims), -np.inf
     try:
@@ -142,9 +142,9 @@ def evaluate_checkpoint(checkpoint: str, states: int, seconds: float, num_thread
     """The deployed controller (:class:`FloorRiseController`, one per env, per-state calls as in the
     policy node) on the first `states` test fallen states: stood = upright (root above 0.7 m, head
     above 1.2 m) for the whole last 1 s of `seconds`, by orientation too; rose = handed over to the
-    balance policy in some attempt (the controller starts over after a fall once risen), and how many
-    stood only after another attempt; the median hand-over time, the median time by which the character had been
-    upright for 1 s (the scheduler's recover rule is of that kind), and how far the root ended from
+    balance policy in some attempt (the controller starts over after a fall once risen and when its
+    schedule ends without lifting the character), and how many stood only after another attempt;
+    the median hand-over time, the median time by which the character had been upright for 1 s (the scheduler's recover rule is of that kind), and how far the root ended from
     where it lay (those that stood). `video`: the first `video_trials` trials as an MP4. `falls`: the
     first `states` states of that collected file (`furniture_falls`, beside furniture) instead of
     open-floor ones."""
