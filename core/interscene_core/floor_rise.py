@@ -13,7 +13,8 @@ recover step starts the moment a body touches below the fall height, often while
 is still sliding off a seat; the controller first holds the pose of its first state until the root
 is slower than SETTLE_SPEED (at most SETTLE_MAX_S), as the fallen states it was optimised on were
 left to settle, and starts the schedule from there. A fall after the hand-over (the shared fall
-rule, `episode_checks.fallen_mask`) starts the controller over: settle, schedule, hand-over
+rule, `episode_checks.fallen_mask`), or a schedule that has not handed over STUCK_AFTER_S after
+its last keyframe, starts the controller over from the state reached: settle, schedule, hand-over
 (``attempts`` counts the starts); the scheduler's step limit bounds the tries.
 
 The checkpoint (``policies/getup_floor/policy.json`` + ``.safetensors``): the JSON has

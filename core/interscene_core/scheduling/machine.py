@@ -141,7 +141,7 @@ class ActionRule:
 RECOVER_TIME_LIMIT_S = 25.0
 """s for a recover step: the floor-rise controller starts over when it falls again or its schedule
 ends without lifting the character, and beside furniture a second attempt is often what stands it
-up (on training falls beside chairs 80 % stood within 15 s, 93 % within 25 s)."""
+up (on 256 training falls beside furniture 80 % stood within 15 s, 93 % within 25 s)."""
 
 
 def _fixed(seconds: float) -> Callable[[ExecStep, StepRules], float]:
@@ -165,8 +165,8 @@ ACTION_RULES: dict[str, ActionRule] = {
                          radius="arrival_radius", speed_bound="arrival_speed"),
     "wait": ActionRule(_distance_none, dwell_s=0.0, time_limit_s=_wait_limit),
     "tuck": ActionRule(_distance_none, dwell_s=0.0, time_limit_s=_wait_limit, needed=needs_tuck),
-    "recover": ActionRule(_distance_height, dwell_s=1.0, time_limit_s=_fixed(RECOVER_TIME_LIMIT_S), checks_fall=False,
-                          needs_upright=True),
+    "recover": ActionRule(_distance_height, dwell_s=1.0, time_limit_s=_fixed(RECOVER_TIME_LIMIT_S),
+                          checks_fall=False, needs_upright=True),
 }
 """Action -> rule. sit / lie / getup: 3D root distance; follow: xy distance to the path end;
 recover: root height vs standing height; wait and tuck: no target (done after their duration); getup and
