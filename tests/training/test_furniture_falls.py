@@ -96,5 +96,5 @@ def test_the_optimiser_runs_on_open_floor_and_furniture_starts_together(tmp_path
     (tmp_path / "falls.json").write_text(json.dumps(json.loads((tmp_path / "falls.json").read_text())
                                                     | {"split": "test"}))
     with pytest.raises(SystemExit, match="training ones"):
-        floor_keyframes.main(["optimise", "--clip", "facedown", "--falls", str(falls), "--starts", "1",
-                              "--generations", "1", "--population", "2", "--out", str(out)])
+        floor_keyframes.main(["optimise", "--clip", "facedown", "--init", str(tmp_path / "init.json"), "--falls",
+                              str(falls), "--starts", "1", "--generations", "1", "--population", "2", "--out", str(out)])
