@@ -9,12 +9,11 @@ import pathlib
 import numpy as np
 import pytest
 
-from interscene_training.tasks.reach import FAR_AWAY
-
 from interscene_core.humanoid import NUM_DOF
 from interscene_core.floor_rise import KeyframeSchedule
 from interscene_training.floor_keyframes import perturbed
 from interscene_training.floor_rollouts import Rollouts, StartStates
+from interscene_training.tasks.reach import FAR_AWAY
 
 
 def two_key_schedule() -> KeyframeSchedule:

@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from interscene_core.episode_checks import fallen_mask
 from interscene_core.humanoid import BODY_NAMES, SPAWN_HEIGHT
 from interscene_training.floor_rollouts import Rollouts, StartStates
 from interscene_training.furniture_falls import SECONDS, load_falls, main
@@ -48,8 +49,8 @@ def test_collected_falls_are_fallen_and_replay_on_their_furniture(tmp_path):
         data.qpos[:] = falls.qpos[k]
         data.mocap_pos[0], data.mocap_quat[0] = falls.object_pos[k], falls.object_quat[k]
         mujoco.mj_kinematics(model, data)
-        z = np.array([data.body(name).xpos[2] for name in BODY_NAMES if "foot" not in name])
-        assert z.min() < 0.30              # the environment's fall rule fired here
+        heights = np.array([data.body(name).xpos[2] for name in BODY_NAMES])
+        assert fallen_mask(heights)        # the fall rule (the environment's and the scheduler's) holds here
     rollouts = Rollouts(envs=3, models=falls.models)
     try:
         result = rollouts.run([_hold_schedule()], falls, seconds=0.3)

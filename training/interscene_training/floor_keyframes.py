@@ -48,7 +48,6 @@ from interscene_core.scheduling.machine import RECOVER_TIME_LIMIT_S
 from interscene_core.standing_targets import UPRIGHT_HEAD_HEIGHT
 
 from .floor_rollouts import STOOD_ROOT_HEIGHT, Rollouts, StartStates, open_floor_starts
-from .tasks.reach import FAR_AWAY
 from .vec_env import VecPhysics
 
 KEYFRAMES = 5
@@ -74,21 +73,22 @@ def perturbed(base: KeyframeSchedule, theta: np.ndarray) -> KeyframeSchedule:
     return KeyframeSchedule(base.clip, base.arrange_pose, moved.tolist(), durations.tolist(), base.arrange_s)
 
 
-def training_starts(args) -> StartStates:
-    """The optimisation's starts: `--starts` open-floor training falls, then with `--falls` the first
-    `--falls-starts` states of that collected file (`furniture_falls`), all in the file's furniture
-    models; both lying the clip's way up, or with `--any-orientation` any way."""
+def training_starts(args) -> tuple[StartStates, int]:
+    """The optimisation's starts and how many of them (the first) are on the open floor: `--starts`
+    open-floor training falls, then with `--falls` the first `--falls-starts` states of that collected
+    file (`furniture_falls`), all in the file's furniture models; both lying the clip's way up, or
+    with `--any-orientation` any way."""
     kind = "all" if args.any_orientation else args.clip
     floor = open_floor_starts(kind, "train", args.starts, args.num_threads)
     if not args.falls:
-        return floor
+        return floor, len(floor)
     from .furniture_falls import load_falls
 
     falls = load_falls(args.falls)
     if falls.meta.get("split") != "train":
         raise SystemExit(f"--falls {args.falls}: states of the {falls.meta.get('split')} split; optimise on training ones")
     rows = np.flatnonzero((orientation(falls.qpos[:, 3:7]) == kind) | (kind == "all"))[:args.falls_starts]
-    return StartStates.concatenate([floor.on_models(falls.models), falls.take(rows)])
+    return StartStates.concatenate([floor.on_models(falls.models), falls.take(rows)]), len(floor)
 
 
 def optimise(args) -> int:
@@ -100,13 +100,12 @@ def optimise(args) -> int:
             raise SystemExit(f"--init {args.init} is a schedule of the {base.clip} clip, not {args.clip} "
                              f"(--init-other-clip starts the {args.clip} schedule from it)")
         base.clip = args.clip
-    starts = training_starts(args)
+    starts, floor = training_starts(args)
     rollouts = Rollouts((args.population + 1) * len(starts), starts.models, args.num_threads, args.balance,
                         args.switch_head)
     dims = len(base.keys) * NUM_DOF + len(base.keys)
     es = cma.CMAEvolutionStrategy(np.zeros(dims), args.sigma, {"popsize": args.population, "seed": args.seed,
                                                                "verbose": -9})
-    floor = int(np.sum(starts.object_pos[:, 2] == FAR_AWAY[2]))  # the open-floor starts (object away) come first
     started, log = time.perf_counter(), []
     best_theta, best_score = np.zeros(dims), -np.inf
     try:

@@ -6,7 +6,7 @@ failed get-up.
     python -m interscene_training.furniture_falls collect --policy policies/getup \
         --database data/seated/test_sit_ho_tuck06 --split test --count 256 --out data/falls/test_getup
 
-*collect* runs a get-up policy (deterministic actions, the evaluation's settings: IET off, 15 s, the
+*collect* runs a get-up policy (deterministic actions, the evaluation's settings: IET off, 15 s (the getup step's limit), the
 recover step's fall rule, i.e. the environment's: a body other than the feet below 0.20 m or the head
 below 0.30 m) from the states of a seated-pose database on that database's furniture, and keeps the
 state of every trial at the control step its fall is detected, with the object it fell beside. That
@@ -31,13 +31,14 @@ from pathlib import Path
 import numpy as np
 
 from interscene_core.checkpoint import load_policy
+from interscene_core.scheduling.machine import ACTION_RULES, StepRules
 
 from . import tasks
 from .env import TaskEnv
 from .evaluate import evaluation_config
 from .floor_rollouts import StartStates
 
-SECONDS = 15.0
+SECONDS = ACTION_RULES["getup"].time_limit_s(None, StepRules())
 """s per get-up trial: the scheduler's getup step limit."""
 
 
@@ -48,7 +49,7 @@ def getup_pool_models(database: str, split: str) -> tuple:
 
 
 def collect(policy_path: str, database: str, split: str, count: int, seed: int = 0, num_envs: int = 64,
-            num_threads: int = 1, max_trials: int = 4096) -> tuple[dict, dict]:
+            num_threads: int = 1, max_trials: int = 16384) -> tuple[dict, dict]:
     """Run get-up trials until `count` falls are kept or `max_trials` trials have ended; returns the
     arrays and the metadata of the file (module docstring)."""
     policy = load_policy(policy_path, skill="getup")
@@ -114,7 +115,8 @@ def main(argv=None) -> int:
     c.add_argument("--database", required=True, help="seated-pose database (stem) the get-ups start from")
     c.add_argument("--split", choices=("train", "test"), required=True, help="the database's object split")
     c.add_argument("--count", type=int, default=256, help="fallen states to keep")
-    c.add_argument("--max-trials", type=int, default=4096, help="stop after this many get-up trials")
+    c.add_argument("--max-trials", type=int, default=16384,
+                   help="stop after this many get-up trials (256 training falls took 5411)")
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--num-envs", type=int, default=64)
     c.add_argument("--num-threads", type=int, default=1)
